@@ -1,0 +1,34 @@
+# skystitch_add_module(NAME <module> SOURCES ... [PUBLIC_LIBS ...] [PRIVATE_LIBS ...])
+# A static library target skystitch_<module> with the include root src/, installed and exported.
+function(skystitch_add_module)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;PUBLIC_LIBS;PRIVATE_LIBS" ${ARGN})
+  set(target skystitch_${ARG_NAME})
+  add_library(${target} STATIC ${ARG_SOURCES})
+  add_library(skystitch::${ARG_NAME} ALIAS ${target})
+  set_target_properties(${target} PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME ${ARG_NAME})
+  target_include_directories(${target} PUBLIC
+    $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/src>
+    $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+  target_link_libraries(${target} PUBLIC ${ARG_PUBLIC_LIBS} PRIVATE skystitch_compile_options ${ARG_PRIVATE_LIBS})
+  install(TARGETS ${target} EXPORT skystitchTargets
+          ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+endfunction()
+
+# skystitch_add_test(NAME <name> SOURCES ... LIBS ... [LABELS ...])
+# A GoogleTest executable whose tests ctest discovers one by one.
+function(skystitch_add_test)
+  if(NOT SKYSTITCH_ENABLE_TESTS)
+    return()
+  endif()
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_LIBS} skystitch_compile_options GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${ARG_NAME} PRIVATE
+    SKYSTITCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    SKYSTITCH_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 60
+    PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS "${ARG_LABELS}")
+endfunction()

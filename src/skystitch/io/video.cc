@@ -1,0 +1,304 @@
+#include "skystitch/io/video.h"
+
+extern "C" {
+#include <libavcodec/avcodec.h>
+#include <libavformat/avformat.h>
+#include <libavutil/imgutils.h>
+#include <libavutil/opt.h>
+#include <libswscale/swscale.h>
+}
+
+#include <spdlog/spdlog.h>
+
+namespace skystitch {
+namespace {
+
+std::string av_error_text(int code) {
+  char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
+  av_strerror(code, buf, sizeof(buf));
+  return buf;
+}
+
+}  // namespace
+
+bool VideoWriterOptions::check() const {
+  return fps > 0 && fps <= 1000 && crf >= 0 && crf <= 51 && gop > 0 && threads >= 0 && !preset.empty();
+}
+
+// ---------------------------------------------------------------------------------------------------
+struct VideoWriter::Impl {
+  std::string path;
+  AVFormatContext* format = nullptr;
+  AVCodecContext* codec = nullptr;
+  AVStream* stream = nullptr;
+  AVFrame* frame = nullptr;
+  AVPacket* packet = nullptr;
+  SwsContext* sws = nullptr;
+  int width = 0, height = 0;
+  bool header_written = false;
+  bool closed = false;
+
+  ~Impl() {
+    sws_freeContext(sws);
+    av_packet_free(&packet);
+    av_frame_free(&frame);
+    avcodec_free_context(&codec);
+    if (format) {
+      if (!(format->oformat->flags & AVFMT_NOFILE) && format->pb) avio_closep(&format->pb);
+      avformat_free_context(format);
+    }
+  }
+
+  // Sends `f` (nullptr flushes) and writes every packet the encoder returns.
+  Status encode(AVFrame* f) {
+    int ret = avcodec_send_frame(codec, f);
+    if (ret < 0) return Status::error(path + ": encoding failed: " + av_error_text(ret));
+    for (;;) {
+      ret = avcodec_receive_packet(codec, packet);
+      if (ret == AVERROR(EAGAIN) || ret == AVERROR_EOF) return Status();
+      if (ret < 0) return Status::error(path + ": encoding failed: " + av_error_text(ret));
+      av_packet_rescale_ts(packet, codec->time_base, stream->time_base);
+      packet->stream_index = stream->index;
+      ret = av_interleaved_write_frame(format, packet);
+      av_packet_unref(packet);
+      if (ret < 0) return Status::error(path + ": write failed: " + av_error_text(ret));
+    }
+  }
+};
+
+VideoWriter::VideoWriter(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+VideoWriter::~VideoWriter() {
+  if (impl_ && !impl_->closed) {
+    if (Status s = close(); !s) spdlog::error("{}", s.message());
+  }
+}
+
+Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, int width, int height,
+                                                       const VideoWriterOptions& options) {
+  if (!options.check()) return Status::error(path + ": invalid video writer options");
+  if (width <= 0 || height <= 0 || width % 2 || height % 2) {
+    return Status::error(path + ": frame size " + std::to_string(width) + "x" + std::to_string(height) +
+                         " must be positive and even for H.264 4:2:0");
+  }
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
+  impl->width = width;
+  impl->height = height;
+  int ret = avformat_alloc_output_context2(&impl->format, nullptr, nullptr, path.c_str());
+  if (ret < 0 || !impl->format) {
+    return Status::error(path + ": no container format for this file name: " + av_error_text(ret));
+  }
+  const AVCodec* encoder = avcodec_find_encoder_by_name("libx264");
+  if (!encoder) encoder = avcodec_find_encoder(AV_CODEC_ID_H264);
+  if (!encoder) return Status::error("no H.264 encoder in this FFmpeg build (install libavcodec with libx264)");
+  impl->stream = avformat_new_stream(impl->format, nullptr);
+  impl->codec = avcodec_alloc_context3(encoder);
+  if (!impl->stream || !impl->codec) return Status::error(path + ": out of memory");
+  AVCodecContext* c = impl->codec;
+  c->width = width;
+  c->height = height;
+  c->time_base = AVRational{1, options.fps};
+  c->framerate = AVRational{options.fps, 1};
+  c->pix_fmt = AV_PIX_FMT_YUV420P;
+  c->gop_size = options.gop;
+  c->max_b_frames = 0;  // one frame in, one frame out: what a live link needs
+  c->thread_count = options.threads;
+  c->color_range = AVCOL_RANGE_MPEG;
+  c->colorspace = AVCOL_SPC_SMPTE170M;
+  c->color_primaries = AVCOL_PRI_SMPTE170M;
+  c->color_trc = AVCOL_TRC_SMPTE170M;
+  if (impl->format->oformat->flags & AVFMT_GLOBALHEADER) c->flags |= AV_CODEC_FLAG_GLOBAL_HEADER;
+  if (std::string(encoder->name) == "libx264") {
+    av_opt_set(c->priv_data, "preset", options.preset.c_str(), 0);
+    av_opt_set(c->priv_data, "crf", std::to_string(options.crf).c_str(), 0);
+  }
+  if ((ret = avcodec_open2(c, encoder, nullptr)) < 0) {
+    return Status::error(path + ": cannot open the H.264 encoder: " + av_error_text(ret));
+  }
+  if ((ret = avcodec_parameters_from_context(impl->stream->codecpar, c)) < 0) {
+    return Status::error(path + ": " + av_error_text(ret));
+  }
+  impl->stream->time_base = c->time_base;
+  impl->stream->avg_frame_rate = c->framerate;
+  if (!(impl->format->oformat->flags & AVFMT_NOFILE)) {
+    if ((ret = avio_open(&impl->format->pb, path.c_str(), AVIO_FLAG_WRITE)) < 0) {
+      return Status::error(path + ": cannot create file: " + av_error_text(ret));
+    }
+  }
+  // Bit-exact output: no encoder version string that would differ between builds' timestamps.
+  impl->format->flags |= AVFMT_FLAG_BITEXACT;
+  if ((ret = avformat_write_header(impl->format, nullptr)) < 0) {
+    return Status::error(path + ": cannot write the container header: " + av_error_text(ret));
+  }
+  impl->header_written = true;
+  impl->frame = av_frame_alloc();
+  impl->packet = av_packet_alloc();
+  if (!impl->frame || !impl->packet) return Status::error(path + ": out of memory");
+  impl->frame->format = c->pix_fmt;
+  impl->frame->width = width;
+  impl->frame->height = height;
+  if ((ret = av_frame_get_buffer(impl->frame, 0)) < 0) return Status::error(path + ": " + av_error_text(ret));
+  impl->sws = sws_getContext(width, height, AV_PIX_FMT_BGR24, width, height, AV_PIX_FMT_YUV420P,
+                             SWS_BILINEAR | SWS_ACCURATE_RND, nullptr, nullptr, nullptr);
+  if (!impl->sws) return Status::error(path + ": cannot set up colour conversion");
+  return std::unique_ptr<VideoWriter>(new VideoWriter(std::move(impl)));
+}
+
+Status VideoWriter::write(const cv::Mat& bgr) {
+  Impl& m = *impl_;
+  if (m.closed) return Status::error(m.path + ": write after close");
+  if (bgr.type() != CV_8UC3 || bgr.cols != m.width || bgr.rows != m.height) {
+    return Status::error(m.path + ": frame must be " + std::to_string(m.width) + "x" + std::to_string(m.height) +
+                         " 8-bit BGR");
+  }
+  int ret = av_frame_make_writable(m.frame);
+  if (ret < 0) return Status::error(m.path + ": " + av_error_text(ret));
+  const uint8_t* src[1] = {bgr.data};
+  const int src_stride[1] = {static_cast<int>(bgr.step[0])};
+  sws_scale(m.sws, src, src_stride, 0, m.height, m.frame->data, m.frame->linesize);
+  m.frame->pts = frames_;
+  if (Status s = m.encode(m.frame); !s) return s;
+  ++frames_;
+  return Status();
+}
+
+Status VideoWriter::close() {
+  Impl& m = *impl_;
+  if (m.closed) return Status();
+  m.closed = true;
+  Status flushed = m.encode(nullptr);
+  const int ret = av_write_trailer(m.format);
+  if (!flushed) return flushed;
+  if (ret < 0) return Status::error(m.path + ": cannot finalise the file: " + av_error_text(ret));
+  return Status();
+}
+
+// ---------------------------------------------------------------------------------------------------
+struct VideoReader::Impl {
+  std::string path;
+  AVFormatContext* format = nullptr;
+  AVCodecContext* codec = nullptr;
+  AVFrame* frame = nullptr;
+  AVPacket* packet = nullptr;
+  SwsContext* sws = nullptr;
+  int sws_width = 0, sws_height = 0, sws_format = -1;
+  int stream_index = -1;
+  bool draining = false;
+  bool finished = false;
+  int64_t corrupt = 0;
+  int64_t frames = 0;
+  int consecutive_errors = 0;
+
+  ~Impl() {
+    sws_freeContext(sws);
+    av_packet_free(&packet);
+    av_frame_free(&frame);
+    avcodec_free_context(&codec);
+    avformat_close_input(&format);
+  }
+};
+
+VideoReader::VideoReader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+VideoReader::~VideoReader() = default;
+
+Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path) {
+  auto impl = std::make_unique<Impl>();
+  impl->path = path;
+  int ret = avformat_open_input(&impl->format, path.c_str(), nullptr, nullptr);
+  if (ret < 0) return Status::error(path + ": cannot open video: " + av_error_text(ret));
+  if ((ret = avformat_find_stream_info(impl->format, nullptr)) < 0) {
+    return Status::error(path + ": cannot read stream information: " + av_error_text(ret));
+  }
+  const AVCodec* decoder = nullptr;
+  ret = av_find_best_stream(impl->format, AVMEDIA_TYPE_VIDEO, -1, -1, &decoder, 0);
+  if (ret < 0 || !decoder) return Status::error(path + ": no decodable video stream");
+  impl->stream_index = ret;
+  impl->codec = avcodec_alloc_context3(decoder);
+  if (!impl->codec) return Status::error(path + ": out of memory");
+  avcodec_parameters_to_context(impl->codec, impl->format->streams[ret]->codecpar);
+  impl->codec->thread_count = 0;  // decoder picks
+  if ((ret = avcodec_open2(impl->codec, decoder, nullptr)) < 0) {
+    return Status::error(path + ": cannot open decoder: " + av_error_text(ret));
+  }
+  impl->frame = av_frame_alloc();
+  impl->packet = av_packet_alloc();
+  if (!impl->frame || !impl->packet) return Status::error(path + ": out of memory");
+  return std::unique_ptr<VideoReader>(new VideoReader(std::move(impl)));
+}
+
+int VideoReader::width() const { return impl_->codec->width; }
+int VideoReader::height() const { return impl_->codec->height; }
+double VideoReader::fps() const {
+  const AVRational r = impl_->format->streams[impl_->stream_index]->avg_frame_rate;
+  return r.den ? av_q2d(r) : 0.0;
+}
+int64_t VideoReader::frame_count() const { return impl_->format->streams[impl_->stream_index]->nb_frames; }
+int64_t VideoReader::corrupt_packets() const { return impl_->corrupt; }
+int64_t VideoReader::frames_read() const { return impl_->frames; }
+
+bool VideoReader::read(cv::Mat* bgr) {
+  Impl& m = *impl_;
+  while (!m.finished) {
+    int ret = avcodec_receive_frame(m.codec, m.frame);
+    if (ret == 0) {
+      const int w = m.frame->width, h = m.frame->height;
+      if (!m.sws || w != m.sws_width || h != m.sws_height || m.frame->format != m.sws_format) {
+        sws_freeContext(m.sws);
+        m.sws = sws_getContext(w, h, static_cast<AVPixelFormat>(m.frame->format), w, h, AV_PIX_FMT_BGR24,
+                               SWS_BILINEAR | SWS_ACCURATE_RND, nullptr, nullptr, nullptr);
+        m.sws_width = w;
+        m.sws_height = h;
+        m.sws_format = m.frame->format;
+        if (!m.sws) {
+          spdlog::error("{}: cannot convert pixel format {}", m.path, m.frame->format);
+          m.finished = true;
+          return false;
+        }
+      }
+      bgr->create(h, w, CV_8UC3);
+      uint8_t* dst[1] = {bgr->data};
+      const int dst_stride[1] = {static_cast<int>(bgr->step[0])};
+      sws_scale(m.sws, m.frame->data, m.frame->linesize, 0, h, dst, dst_stride);
+      av_frame_unref(m.frame);
+      ++m.frames;
+      return true;
+    }
+    if (ret == AVERROR_EOF) {
+      m.finished = true;
+      return false;
+    }
+    if (ret != AVERROR(EAGAIN)) {
+      // A decoding error on the frame: count it and keep going, unless the decoder is stuck.
+      ++m.corrupt;
+      if (++m.consecutive_errors > 1000) {
+        spdlog::error("{}: decoder keeps failing, giving up: {}", m.path, av_error_text(ret));
+        m.finished = true;
+        return false;
+      }
+      continue;
+    }
+    m.consecutive_errors = 0;
+    if (m.draining) {
+      m.finished = true;
+      return false;
+    }
+    // The decoder needs input.
+    ret = av_read_frame(m.format, m.packet);
+    if (ret < 0) {
+      if (ret != AVERROR_EOF) spdlog::warn("{}: read error, treating as end of stream: {}", m.path, av_error_text(ret));
+      m.draining = true;
+      avcodec_send_packet(m.codec, nullptr);
+      continue;
+    }
+    if (m.packet->stream_index == m.stream_index) {
+      ret = avcodec_send_packet(m.codec, m.packet);
+      if (ret < 0 && ret != AVERROR(EAGAIN)) {
+        if (m.corrupt++ == 0) spdlog::warn("{}: skipping corrupt video data: {}", m.path, av_error_text(ret));
+      }
+    }
+    av_packet_unref(m.packet);
+  }
+  return false;
+}
+
+}  // namespace skystitch

@@ -1,0 +1,71 @@
+// H.264 video files through FFmpeg's libraries: an encoder that writes BGR frames to MP4 (or any
+// container FFmpeg knows by extension) and a decoder that reads any video FFmpeg opens into BGR frames.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "skystitch/util/status.h"
+
+namespace skystitch {
+
+struct VideoWriterOptions {
+  int fps = 20;                      // frames per second written into the container
+  int crf = 18;                      // x264 constant rate factor: 0 lossless .. 51 worst; 18 is near transparent
+  std::string preset = "veryfast";   // x264 speed/size trade-off
+  int gop = 20;                      // frames between key frames
+  int threads = 1;                   // encoder threads; 1 keeps output bit-exact across machines
+
+  bool check() const;
+};
+
+class VideoWriter {
+ public:
+  ~VideoWriter();
+  VideoWriter(const VideoWriter&) = delete;
+  VideoWriter& operator=(const VideoWriter&) = delete;
+
+  // Opens `path` for frames of width x height (both even, as 4:2:0 needs).
+  static Result<std::unique_ptr<VideoWriter>> open(const std::string& path, int width, int height,
+                                                   const VideoWriterOptions& options);
+  // Encodes one CV_8UC3 BGR frame of the opened size.
+  Status write(const cv::Mat& bgr);
+  // Flushes the encoder and finalises the file; write() after close() fails. Also done on destruction.
+  Status close();
+  int64_t frames_written() const { return frames_; }
+
+ private:
+  struct Impl;
+  explicit VideoWriter(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+  int64_t frames_ = 0;
+};
+
+class VideoReader {
+ public:
+  ~VideoReader();
+  VideoReader(const VideoReader&) = delete;
+  VideoReader& operator=(const VideoReader&) = delete;
+
+  static Result<std::unique_ptr<VideoReader>> open(const std::string& path);
+  int width() const;
+  int height() const;
+  double fps() const;            // from the container; 0 when unknown
+  int64_t frame_count() const;   // from the container; 0 when unknown
+
+  // Decodes the next frame into a CV_8UC3 BGR image. Returns false at the end of the stream.
+  // Corrupt packets are skipped and counted (corrupt_packets()), never fatal.
+  bool read(cv::Mat* bgr);
+  int64_t corrupt_packets() const;
+  int64_t frames_read() const;
+
+ private:
+  struct Impl;
+  explicit VideoReader(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace skystitch

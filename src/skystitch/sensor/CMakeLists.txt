@@ -1,0 +1,6 @@
+skystitch_add_module(NAME sensor
+  SOURCES telemetry.cc calibration.cc
+  PUBLIC_LIBS skystitch_geometry skystitch_util
+  PRIVATE_LIBS opencv_core)
+
+skystitch_add_test(NAME sensor_test SOURCES sensor_test.cc LIBS skystitch_sensor)

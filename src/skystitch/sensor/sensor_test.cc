@@ -1,0 +1,129 @@
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+#include <Eigen/Dense>
+#include <gtest/gtest.h>
+
+#include "skystitch/geometry/rotation.h"
+#include "skystitch/sensor/calibration.h"
+#include "skystitch/sensor/telemetry.h"
+
+namespace skystitch {
+namespace {
+
+namespace fs = std::filesystem;
+
+class SensorFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() / ("skystitch_sensor_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string write(const std::string& name, const std::string& text) {
+    const std::string path = (dir_ / name).string();
+    std::ofstream(path) << text;
+    return path;
+  }
+  fs::path dir_;
+};
+
+TEST_F(SensorFiles, TelemetryRoundTripKeepsSubMillimetrePrecision) {
+  std::vector<TelemetrySample> in;
+  for (int i = 0; i < 5; ++i) {
+    TelemetrySample s;
+    s.frame = i;
+    s.t_us = 1767225600000000LL + i * 50000;
+    s.lat_deg = 1.2966 + i * 1.234567891e-6;
+    s.lon_deg = 103.7764 - i * 2.1e-7;
+    s.alt_agl_m = 20.0 + 0.01 * i;
+    s.attitude = {1.5 * i, -0.25 * i, 359.0 - i};
+    in.push_back(s);
+  }
+  const std::string path = (dir_ / "t.csv").string();
+  ASSERT_TRUE(write_telemetry_csv(path, in).ok());
+  auto out = read_telemetry_csv(path);
+  ASSERT_TRUE(out.ok()) << out.status().message();
+  ASSERT_EQ(out->size(), in.size());
+  for (size_t i = 0; i < in.size(); ++i) {
+    EXPECT_EQ((*out)[i].frame, in[i].frame);
+    EXPECT_EQ((*out)[i].t_us, in[i].t_us);
+    EXPECT_NEAR((*out)[i].lat_deg, in[i].lat_deg, 1e-10);  // ~0.01 mm
+    EXPECT_NEAR((*out)[i].lon_deg, in[i].lon_deg, 1e-10);
+    EXPECT_NEAR((*out)[i].alt_agl_m, in[i].alt_agl_m, 1e-4);
+    EXPECT_NEAR((*out)[i].attitude.yaw_deg, in[i].attitude.yaw_deg, 1e-5);
+  }
+}
+
+TEST_F(SensorFiles, TelemetryErrorsNameFileLineAndField) {
+  const std::string h = std::string(kTelemetryCsvHeader) + "\n";
+  auto missing = read_telemetry_csv((dir_ / "nope.csv").string());
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.status().message().find("nope.csv"), std::string::npos);
+
+  auto bad_header = read_telemetry_csv(write("h.csv", "frame,t,lat\n0,1,2\n"));
+  ASSERT_FALSE(bad_header.ok());
+  EXPECT_NE(bad_header.status().message().find("h.csv:1"), std::string::npos);
+
+  auto bad_field = read_telemetry_csv(write("f.csv", h + "0,100,1.0,2.0,20,0,0,0\n1,200,1.0,abc,20,0,0,0\n"));
+  ASSERT_FALSE(bad_field.ok());
+  EXPECT_NE(bad_field.status().message().find("f.csv:3"), std::string::npos);
+  EXPECT_NE(bad_field.status().message().find("lon_deg"), std::string::npos);
+
+  auto short_row = read_telemetry_csv(write("s.csv", h + "0,100,1.0,2.0\n"));
+  ASSERT_FALSE(short_row.ok());
+  EXPECT_NE(short_row.status().message().find("fields"), std::string::npos);
+
+  auto backwards = read_telemetry_csv(write("b.csv", h + "1,100,1,2,20,0,0,0\n1,200,1,2,20,0,0,0\n"));
+  ASSERT_FALSE(backwards.ok());
+  EXPECT_NE(backwards.status().message().find("does not follow"), std::string::npos);
+}
+
+TEST_F(SensorFiles, NanTelemetryIsReadButMarkedUnusable) {
+  auto r = read_telemetry_csv(
+      write("n.csv", std::string(kTelemetryCsvHeader) + "\n0,100,nan,2.0,20,0,0,0\n1,150,1.0,2.0,20,0,0,0\n"));
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_FALSE((*r)[0].is_finite());
+  EXPECT_TRUE((*r)[1].is_finite());
+}
+
+TEST_F(SensorFiles, CalibrationRoundTripAndValidation) {
+  CameraCalibration c;
+  c.intrinsics = intrinsics_from_diagonal_fov(1280, 1024, 62.3);
+  c.intrinsics.distortion = {0.01, -0.002, 0.0, 0.0, 0.0};
+  const std::string path = (dir_ / "camera.yaml").string();
+  ASSERT_TRUE(write_calibration(path, c).ok());
+  auto back = read_calibration(path);
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(back->intrinsics.width, 1280);
+  EXPECT_EQ(back->intrinsics.height, 1024);
+  EXPECT_LT((back->intrinsics.camera_matrix - c.intrinsics.camera_matrix).norm(), 1e-9);
+  EXPECT_LT((back->body_from_camera - default_body_from_camera()).norm(), 1e-12);
+  ASSERT_EQ(back->intrinsics.distortion.size(), 5u);
+  EXPECT_DOUBLE_EQ(back->intrinsics.distortion[0], 0.01);
+
+  // A mounting that is not a rotation is refused by name.
+  const std::string bad = write("bad.yaml",
+                                "%YAML:1.0\nimage_width: 640\nimage_height: 480\n"
+                                "camera_matrix: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+                                "  data: [500, 0, 319.5, 0, 500, 239.5, 0, 0, 1]\n"
+                                "body_from_camera: !!opencv-matrix\n  rows: 3\n  cols: 3\n  dt: d\n"
+                                "  data: [2, 0, 0, 0, 1, 0, 0, 0, 1]\n");
+  auto r = read_calibration(bad);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("body_from_camera"), std::string::npos);
+
+  // Missing camera matrix.
+  auto m = read_calibration(write("m.yaml", "%YAML:1.0\nimage_width: 640\nimage_height: 480\n"));
+  ASSERT_FALSE(m.ok());
+  EXPECT_NE(m.status().message().find("camera_matrix"), std::string::npos);
+  // Not YAML at all.
+  auto g = read_calibration(write("g.yaml", "\x01\x02 this is not yaml {{{"));
+  EXPECT_FALSE(g.ok());
+}
+
+}  // namespace
+}  // namespace skystitch
