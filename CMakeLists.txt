@@ -60,18 +60,18 @@ add_subdirectory(src/skystitch/geo)
 add_subdirectory(src/skystitch/geometry)
 add_subdirectory(src/skystitch/sensor)
 add_subdirectory(src/skystitch/io)
-#add_subdirectory(src/skystitch/sim)
-#add_subdirectory(src/skystitch/exe)
+add_subdirectory(src/skystitch/sim)
+add_subdirectory(src/skystitch/exe)
 
 # The umbrella library: link skystitch::skystitch to get every module.
 add_library(skystitch INTERFACE)
 add_library(skystitch::skystitch ALIAS skystitch)
 target_link_libraries(skystitch INTERFACE
-  skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_io)
+  skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_io skystitch_sim)
 install(TARGETS skystitch EXPORT skystitchTargets)
 
 install(DIRECTORY src/skystitch DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
-        FILES_MATCHING PATTERN "*.h" PATTERN "*_test*" EXCLUDE)
+        FILES_MATCHING PATTERN "*.h" PATTERN "*_test*" EXCLUDE PATTERN "testing.h" EXCLUDE)
 install(FILES data/brighton_DJI_0018.jpg data/LICENSE.brighton DESTINATION ${CMAKE_INSTALL_DATADIR}/skystitch)
 install(EXPORT skystitchTargets NAMESPACE skystitch:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/skystitch)
 include(CMakePackageConfigHelpers)

@@ -1,5 +1,3 @@
-#include <unistd.h>
-
 #include <filesystem>
 #include <fstream>
 
@@ -9,6 +7,7 @@
 
 #include "skystitch/io/scene.h"
 #include "skystitch/io/video.h"
+#include "skystitch/util/testing.h"
 
 namespace skystitch {
 namespace {
@@ -17,12 +16,8 @@ namespace fs = std::filesystem;
 
 class IoFiles : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("skystitch_io_" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  skystitch::testing::TempDir tmp_{"io"};
+  const fs::path& dir_ = tmp_.path();
 };
 
 cv::Mat test_frame(int w, int h, int k) {

@@ -8,10 +8,19 @@ extern "C" {
 #include <libswscale/swscale.h>
 }
 
+#include <mutex>
+
 #include <spdlog/spdlog.h>
 
 namespace skystitch {
 namespace {
+
+// FFmpeg's own log goes to stderr at its default level (info): keep only its errors, the rest
+// reaches the user through our Status messages.
+void quiet_ffmpeg_logging() {
+  static std::once_flag once;
+  std::call_once(once, [] { av_log_set_level(AV_LOG_ERROR); });
+}
 
 std::string av_error_text(int code) {
   char buf[AV_ERROR_MAX_STRING_SIZE] = {0};
@@ -75,6 +84,7 @@ VideoWriter::~VideoWriter() {
 
 Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, int width, int height,
                                                        const VideoWriterOptions& options) {
+  quiet_ffmpeg_logging();
   if (!options.check()) return Status::error(path + ": invalid video writer options");
   if (width <= 0 || height <= 0 || width % 2 || height % 2) {
     return Status::error(path + ": frame size " + std::to_string(width) + "x" + std::to_string(height) +
@@ -202,6 +212,7 @@ VideoReader::VideoReader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 VideoReader::~VideoReader() = default;
 
 Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path) {
+  quiet_ffmpeg_logging();
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   int ret = avformat_open_input(&impl->format, path.c_str(), nullptr, nullptr);

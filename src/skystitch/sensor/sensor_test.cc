@@ -2,7 +2,6 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
-#include <unistd.h>
 
 #include <Eigen/Dense>
 #include <gtest/gtest.h>
@@ -10,6 +9,7 @@
 #include "skystitch/geometry/rotation.h"
 #include "skystitch/sensor/calibration.h"
 #include "skystitch/sensor/telemetry.h"
+#include "skystitch/util/testing.h"
 
 namespace skystitch {
 namespace {
@@ -18,17 +18,9 @@ namespace fs = std::filesystem;
 
 class SensorFiles : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("skystitch_sensor_" + std::to_string(::getpid()));
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string write(const std::string& name, const std::string& text) {
-    const std::string path = (dir_ / name).string();
-    std::ofstream(path) << text;
-    return path;
-  }
-  fs::path dir_;
+  std::string write(const std::string& name, const std::string& text) { return tmp_.write(name, text); }
+  skystitch::testing::TempDir tmp_{"sensor"};
+  const fs::path& dir_ = tmp_.path();
 };
 
 TEST_F(SensorFiles, TelemetryRoundTripKeepsSubMillimetrePrecision) {

@@ -1,0 +1,11 @@
+skystitch_add_module(NAME cli
+  SOURCES data_paths.cc simulate_command.cc
+  PUBLIC_LIBS skystitch_sim CLI11::CLI11 spdlog::spdlog)
+target_compile_definitions(skystitch_cli PRIVATE
+  SKYSTITCH_INSTALL_DATA_DIR="${SKYSTITCH_INSTALL_DATA_DIR}"
+  SKYSTITCH_SOURCE_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+
+add_executable(skystitch_exe main.cc)
+set_target_properties(skystitch_exe PROPERTIES OUTPUT_NAME skystitch RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+target_link_libraries(skystitch_exe PRIVATE skystitch_cli skystitch_compile_options)
+install(TARGETS skystitch_exe RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

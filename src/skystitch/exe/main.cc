@@ -1,0 +1,31 @@
+// The one skystitch binary: every tool is a subcommand.
+#include <cstdio>
+
+#include <CLI/CLI.hpp>
+
+#include "skystitch/exe/simulate_command.h"
+#include "skystitch/util/log.h"
+
+int main(int argc, char** argv) {
+  CLI::App app{"skystitch: real-time panoramic stitching of live multi-UAV video"};
+  app.require_subcommand(1);
+  app.set_version_flag("--version", "skystitch 0.1.0");
+  std::string log_level = "info";
+  app.add_option("--log-level", log_level, "Logging: trace, debug, info, warn, error, off (name)")
+      ->capture_default_str();
+
+  skystitch::SimulateCommandArgs simulate;
+  CLI::App* simulate_cmd = skystitch::add_simulate_command(app, simulate);
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  if (skystitch::Status s = skystitch::setup_logging(log_level); !s) {
+    std::fprintf(stderr, "skystitch: error: %s\n", s.message().c_str());
+    return 2;
+  }
+  if (simulate_cmd->parsed()) return skystitch::run_simulate_command(simulate);
+  return 0;
+}

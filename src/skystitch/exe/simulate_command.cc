@@ -1,0 +1,153 @@
+#include "skystitch/exe/simulate_command.h"
+
+#include <csignal>
+#include <cstdio>
+
+#include <spdlog/spdlog.h>
+
+#include "skystitch/exe/data_paths.h"
+
+namespace skystitch {
+
+namespace {
+std::atomic<bool> g_cancel{false};
+void on_signal(int) { g_cancel = true; }
+}  // namespace
+
+CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
+  CLI::App* sub = app.add_subcommand(
+      "simulate",
+      "Simulate a multi-UAV recording with exact ground truth: H.264 video, telemetry CSV and truth per UAV "
+      "(docs/FORMATS.md, docs/SIMULATOR.md).");
+  SimulatorOptions& o = a.options;
+  o.ground.texture_path = default_texture_path();
+
+  sub->add_option("--out", a.out_dir, "Scene directory to write (path)")->required();
+  sub->add_option("--seconds", o.seconds, "Duration of the recording (s)")->capture_default_str();
+  sub->add_option("--fps", o.fps, "Frame rate of every camera (Hz)")->capture_default_str();
+  sub->add_option("--seed", o.seed, "Seed of every random draw; same seed, same scene (integer)")->capture_default_str();
+  sub->add_option("--start-time-us", o.start_time_us, "Capture time of frame 0 since the UNIX epoch (us)")
+      ->capture_default_str();
+  sub->add_option("--ref-lat", o.reference.lat_deg, "Latitude of the ENU origin, WGS84 (deg)")
+      ->default_str(std::to_string(o.reference.lat_deg));
+  sub->add_option("--ref-lon", o.reference.lon_deg, "Longitude of the ENU origin, WGS84 (deg)")
+      ->default_str(std::to_string(o.reference.lon_deg));
+  sub->add_option("--ref-alt", o.reference.alt_m, "Ellipsoidal height of the ground plane (m)")->capture_default_str();
+
+  auto* grid = sub->add_option_group("Formation", "Hover grid (default) or --path for one UAV on a line");
+  FormationOptions& f = o.formation;
+  auto* path = grid->add_flag("--path", f.path, "One UAV flying a straight line instead of a hover grid (flag)");
+  grid->add_option("--rows", f.rows, "Grid rows, front to back (count)")->capture_default_str()->excludes(path);
+  grid->add_option("--cols", f.cols, "Grid columns, left to right (count)")->capture_default_str()->excludes(path);
+  grid->add_option("--overlap", f.overlap,
+                   "Share of a footprint's width/height that grid neighbours share (fraction, 0..1)")
+      ->capture_default_str()
+      ->excludes(path);
+  grid->add_option("--altitude", f.altitude_m, "Altitude above ground (m)")->capture_default_str();
+  grid->add_option("--heading", f.heading_deg, "Grid mode: heading of every UAV, clockwise from north (deg)")
+      ->capture_default_str();
+  grid->add_option("--speed", f.speed_mps, "Path mode: ground speed (m/s)")->capture_default_str();
+  grid->add_option("--path-heading", f.path_heading_deg, "Path mode: direction of flight, clockwise from north (deg)")
+      ->capture_default_str();
+
+  auto* cam = sub->add_option_group("Camera");
+  cam->add_option("--width", o.camera.width, "Image width, even (px)")->capture_default_str();
+  cam->add_option("--height", o.camera.height, "Image height, even (px)")->capture_default_str();
+  cam->add_option("--fov", o.camera.diagonal_fov_deg, "Diagonal field of view (deg)")->capture_default_str();
+  cam->add_option("--supersample", o.camera.supersample,
+                  "Samples per pixel along each axis; the sensor integrates its pixel area (count)")
+      ->capture_default_str();
+
+  auto* ground = sub->add_option_group("Ground");
+  ground->add_option("--texture", o.ground.texture_path, "Ground texture image, centred on the origin, north up (path)")
+      ->capture_default_str();
+  ground->add_option("--texture-gsd", o.ground.texture_gsd_m, "Ground size of one texture pixel (m/px)")
+      ->capture_default_str();
+  ground->add_option("--terrain", a.terrain, "'texture', or 'uniform' for textureless ground of its mean colour (name)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"texture", "uniform"}));
+  ground->add_option("--objects", o.ground.objects, "Moving objects, 2 m x 1 m textured patches (count)")
+      ->capture_default_str();
+  ground->add_option("--object-speed", o.ground.object_speed_mps, "Mean speed of the moving objects (m/s)")
+      ->capture_default_str();
+
+  auto* motion = sub->add_option_group("Disturbances", "True motion of the airframes");
+  MotionOptions& m = o.motion;
+  motion->add_option("--wind", m.wind_deg, "Std of roll and pitch from wind turbulence (deg)")->capture_default_str();
+  motion->add_option("--wind-tau", m.wind_tau_s, "Correlation time of the turbulence (s)")->capture_default_str();
+  motion->add_option("--yaw-wander", m.yaw_wander_deg, "Std of heading wander, correlation 5 s (deg)")
+      ->capture_default_str();
+  motion->add_option("--position-wander", m.position_wander_m,
+                     "Std of horizontal hover wander per axis, correlation 4 s (m)")
+      ->capture_default_str();
+  motion->add_option("--altitude-wander", m.altitude_wander_m, "Std of true altitude wander, correlation 4 s (m)")
+      ->capture_default_str();
+  motion->add_option("--lateral-drift", m.lateral_drift_m, "Path mode: std of cross-track drift, correlation 6 s (m)")
+      ->capture_default_str();
+
+  auto* errors = sub->add_option_group("Sensor errors", "What the UAVs report against the truth");
+  SensorErrorOptions& e = o.errors;
+  errors->add_option("--gps-error", e.gps_error_m, "Std of the GPS horizontal error per axis, slowly drifting (m)")
+      ->capture_default_str();
+  errors->add_option("--gps-tau", e.gps_tau_s, "Correlation time of the GPS error (s)")->capture_default_str();
+  errors->add_option("--altitude-noise", e.altitude_noise_m, "Std of the reported altitude error, correlation 1 s (m)")
+      ->capture_default_str();
+  errors->add_option("--attitude-noise", e.attitude_noise_deg,
+                     "Std of the reported roll and pitch error, correlation 3 s (deg)")
+      ->capture_default_str();
+  errors->add_option("--yaw-noise", e.yaw_noise_deg, "Std of the reported yaw error, correlation 10 s (deg)")
+      ->capture_default_str();
+  errors->add_option("--time-offset", e.time_offset_ms,
+                     "Capture-time offset of each UAV, uniform in +-this, fixed per UAV (ms)")
+      ->capture_default_str();
+
+  auto* photo = sub->add_option_group("Photometry");
+  photo->add_option("--exposure-spread", o.photometric.exposure_spread,
+                    "Std of each camera's exposure gain around 1 (fraction)")
+      ->capture_default_str();
+  photo->add_option("--wb-spread", o.photometric.white_balance_spread,
+                    "Std of each camera's red and blue gain relative to green (fraction)")
+      ->capture_default_str();
+  photo->add_option("--noise", o.photometric.noise_sigma, "Std of additive sensor noise (grey levels)")
+      ->capture_default_str();
+
+  auto* output = sub->add_option_group("Output");
+  output->add_option("--crf", a.run.video.crf, "x264 quality, 0 lossless .. 51 worst (CRF)")->capture_default_str();
+  output->add_option("--preset", a.run.video.preset, "x264 speed preset, ultrafast .. veryslow (name)")
+      ->capture_default_str();
+  output->add_option("--threads", a.run.threads, "UAVs rendered at once, 0 = one per core (count)")
+      ->capture_default_str();
+  output->add_flag("--no-video", [&a](int64_t) { a.run.write_video = false; },
+                   "Write telemetry and truth only, no video (flag)");
+  output->add_flag("--force", a.run.overwrite, "Replace a scene already in --out (flag)");
+  output->add_flag("--quiet", a.quiet, "No progress bar (flag)");
+  return sub;
+}
+
+int run_simulate_command(SimulateCommandArgs& a) {
+  a.options.ground.uniform = a.terrain == "uniform";
+  a.run.progress = !a.quiet;
+  a.run.cancel = &g_cancel;
+  std::signal(SIGINT, on_signal);
+  std::signal(SIGTERM, on_signal);
+  auto report = simulate_scene(a.options, a.out_dir, a.run);
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (!report.ok()) {
+    std::fprintf(stderr, "skystitch simulate: error: %s\n", report.status().message().c_str());
+    return 2;
+  }
+  if (report->cancelled) {
+    std::fprintf(stderr, "skystitch simulate: interrupted; %s is incomplete\n", a.out_dir.c_str());
+    return 130;
+  }
+  std::printf("wrote %d UAV%s x %d frames to %s/scene.json in %.1f s\n", report->uavs, report->uavs == 1 ? "" : "s",
+              report->frames_per_uav, a.out_dir.c_str(), report->seconds);
+  if (a.run.write_video && report->min_valid_fraction < 0.999) {
+    std::printf("note: some frames see beyond the texture (worst frame: %.1f %% valid pixels)\n",
+                100.0 * report->min_valid_fraction);
+  }
+  return 0;
+}
+
+}  // namespace skystitch

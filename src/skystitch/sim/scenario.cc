@@ -1,0 +1,231 @@
+#include "skystitch/sim/scenario.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <numbers>
+#include <random>
+
+#include "skystitch/geometry/rotation.h"
+
+namespace skystitch {
+namespace {
+
+constexpr double kDegToRad = std::numbers::pi / 180.0;
+
+// Fixed correlation times of the disturbances that have no option of their own (docs/SIMULATOR.md).
+constexpr double kYawWanderTauS = 5.0;
+constexpr double kPositionWanderTauS = 4.0;
+constexpr double kLateralDriftTauS = 6.0;
+constexpr double kAltitudeNoiseTauS = 1.0;
+constexpr double kAttitudeNoiseTauS = 3.0;
+constexpr double kYawNoiseTauS = 10.0;
+
+// Stream numbers for mix_seed: one per random quantity, stable across versions.
+enum Stream : uint64_t {
+  kRoll = 1, kPitch, kYaw, kEast, kNorth, kUp, kLateral,
+  kGpsEast, kGpsNorth, kAltError, kRollError, kPitchError, kYawError, kCameraDraws
+};
+
+// Unit vectors on the ground of "forward" and "right" for a heading (clockwise from north).
+Eigen::Vector2d forward_of(double heading_deg) {
+  return {std::sin(heading_deg * kDegToRad), std::cos(heading_deg * kDegToRad)};
+}
+Eigen::Vector2d right_of(double heading_deg) {
+  return {std::cos(heading_deg * kDegToRad), -std::sin(heading_deg * kDegToRad)};
+}
+
+void require(std::vector<std::string>* out, bool ok, const char* text) {
+  if (!ok) out->emplace_back(text);
+}
+
+}  // namespace
+
+std::vector<std::string> SimulatorOptions::problems() const {
+  std::vector<std::string> p;
+  auto finite = [](double v) { return std::isfinite(v); };
+  require(&p, finite(seconds) && seconds > 0 && seconds <= 3600, "--seconds must be in (0, 3600]");
+  require(&p, finite(fps) && fps > 0 && fps <= 240, "--fps must be in (0, 240]");
+  require(&p, finite(reference.lat_deg) && std::abs(reference.lat_deg) <= 89.0, "--ref-lat must be in [-89, 89] degrees");
+  require(&p, finite(reference.lon_deg) && std::abs(reference.lon_deg) <= 180.0, "--ref-lon must be in [-180, 180] degrees");
+  require(&p, finite(reference.alt_m), "--ref-alt must be finite");
+  const FormationOptions& f = formation;
+  require(&p, f.rows >= 1 && f.rows <= 16, "--rows must be in [1, 16]");
+  require(&p, f.cols >= 1 && f.cols <= 16, "--cols must be in [1, 16]");
+  require(&p, finite(f.overlap) && f.overlap >= 0.0 && f.overlap < 1.0, "--overlap must be in [0, 1)");
+  require(&p, finite(f.altitude_m) && f.altitude_m >= 1.0 && f.altitude_m <= 2000.0, "--altitude must be in [1, 2000] m");
+  require(&p, finite(f.heading_deg), "--heading must be finite");
+  require(&p, finite(f.speed_mps) && f.speed_mps >= 0.0 && f.speed_mps <= 100.0, "--speed must be in [0, 100] m/s");
+  require(&p, finite(f.path_heading_deg), "--path-heading must be finite");
+  const CameraSimOptions& c = camera;
+  require(&p, c.width >= 16 && c.width <= 8192 && c.width % 2 == 0, "--width must be even and in [16, 8192]");
+  require(&p, c.height >= 16 && c.height <= 8192 && c.height % 2 == 0, "--height must be even and in [16, 8192]");
+  require(&p, finite(c.diagonal_fov_deg) && c.diagonal_fov_deg >= 5.0 && c.diagonal_fov_deg <= 150.0,
+          "--fov must be in [5, 150] degrees");
+  require(&p, c.supersample >= 1 && c.supersample <= 8, "--supersample must be in [1, 8]");
+  const MotionOptions& m = motion;
+  require(&p, finite(m.wind_deg) && m.wind_deg >= 0 && m.wind_deg <= 20, "--wind must be in [0, 20] degrees");
+  require(&p, finite(m.wind_tau_s) && m.wind_tau_s >= 0.05 && m.wind_tau_s <= 600, "--wind-tau must be in [0.05, 600] s");
+  require(&p, finite(m.yaw_wander_deg) && m.yaw_wander_deg >= 0 && m.yaw_wander_deg <= 45, "--yaw-wander must be in [0, 45] degrees");
+  require(&p, finite(m.position_wander_m) && m.position_wander_m >= 0 && m.position_wander_m <= 50,
+          "--position-wander must be in [0, 50] m");
+  require(&p, finite(m.altitude_wander_m) && m.altitude_wander_m >= 0 && m.altitude_wander_m <= 0.25 * f.altitude_m,
+          "--altitude-wander must be in [0, altitude / 4] m");
+  require(&p, finite(m.lateral_drift_m) && m.lateral_drift_m >= 0 && m.lateral_drift_m <= 50, "--lateral-drift must be in [0, 50] m");
+  const SensorErrorOptions& e = errors;
+  require(&p, finite(e.gps_error_m) && e.gps_error_m >= 0 && e.gps_error_m <= 100, "--gps-error must be in [0, 100] m");
+  require(&p, finite(e.gps_tau_s) && e.gps_tau_s >= 0.1 && e.gps_tau_s <= 3600, "--gps-tau must be in [0.1, 3600] s");
+  require(&p, finite(e.altitude_noise_m) && e.altitude_noise_m >= 0 && e.altitude_noise_m <= 50, "--altitude-noise must be in [0, 50] m");
+  require(&p, finite(e.attitude_noise_deg) && e.attitude_noise_deg >= 0 && e.attitude_noise_deg <= 20,
+          "--attitude-noise must be in [0, 20] degrees");
+  require(&p, finite(e.yaw_noise_deg) && e.yaw_noise_deg >= 0 && e.yaw_noise_deg <= 90, "--yaw-noise must be in [0, 90] degrees");
+  require(&p, finite(e.time_offset_ms) && e.time_offset_ms >= 0 && e.time_offset_ms <= 10000,
+          "--time-offset must be in [0, 10000] ms");
+  const PhotometricOptions& ph = photometric;
+  require(&p, finite(ph.exposure_spread) && ph.exposure_spread >= 0 && ph.exposure_spread <= 0.5,
+          "--exposure-spread must be in [0, 0.5]");
+  require(&p, finite(ph.white_balance_spread) && ph.white_balance_spread >= 0 && ph.white_balance_spread <= 0.5,
+          "--wb-spread must be in [0, 0.5]");
+  require(&p, finite(ph.noise_sigma) && ph.noise_sigma >= 0 && ph.noise_sigma <= 50, "--noise must be in [0, 50] grey levels");
+  const GroundOptions& g = ground;
+  require(&p, finite(g.texture_gsd_m) && g.texture_gsd_m > 1e-4 && g.texture_gsd_m <= 10.0,
+          "--texture-gsd must be in (0.0001, 10] m per pixel");
+  require(&p, g.objects >= 0 && g.objects <= 100, "--objects must be in [0, 100]");
+  require(&p, finite(g.object_speed_mps) && g.object_speed_mps >= 0 && g.object_speed_mps <= 50,
+          "--object-speed must be in [0, 50] m/s");
+  return p;
+}
+
+int SimulatorOptions::frame_count() const { return std::max(1, static_cast<int>(std::lround(seconds * fps))); }
+
+Scenario::Scenario(const SimulatorOptions& options)
+    : options_(options),
+      intrinsics_(intrinsics_from_diagonal_fov(options.camera.width, options.camera.height,
+                                               options.camera.diagonal_fov_deg)),
+      body_from_camera_(default_body_from_camera()),
+      enu_(options.reference) {
+  const FormationOptions& f = options.formation;
+  const MotionOptions& m = options.motion;
+  const SensorErrorOptions& e = options.errors;
+  const PhotometricOptions& ph = options.photometric;
+  const Eigen::Vector2d footprint = nominal_footprint_m();
+  const uint64_t seed = options.seed;
+  const int n = options.uav_count();
+  uavs_.resize(static_cast<size_t>(n));
+  for (int k = 0; k < n; ++k) {
+    UavModel& u = uavs_[static_cast<size_t>(k)];
+    const uint64_t id = static_cast<uint64_t>(k);
+    if (f.path) {
+      u.slot = Eigen::Vector2d::Zero();
+    } else {
+      // Row 0 is the front row, column 0 the left column; the grid is centred on the reference.
+      const int row = k / f.cols, col = k % f.cols;
+      const double dx = (1.0 - f.overlap) * footprint.x(), dy = (1.0 - f.overlap) * footprint.y();
+      u.slot = (col - 0.5 * (f.cols - 1)) * dx * right_of(f.heading_deg) +
+               (0.5 * (f.rows - 1) - row) * dy * forward_of(f.heading_deg);
+    }
+    u.roll = SmoothNoise(m.wind_deg, m.wind_tau_s, mix_seed(seed, id, kRoll));
+    u.pitch = SmoothNoise(m.wind_deg, m.wind_tau_s, mix_seed(seed, id, kPitch));
+    u.yaw = SmoothNoise(m.yaw_wander_deg, kYawWanderTauS, mix_seed(seed, id, kYaw));
+    u.east = SmoothNoise(m.position_wander_m, kPositionWanderTauS, mix_seed(seed, id, kEast));
+    u.north = SmoothNoise(m.position_wander_m, kPositionWanderTauS, mix_seed(seed, id, kNorth));
+    u.up = SmoothNoise(m.altitude_wander_m, kPositionWanderTauS, mix_seed(seed, id, kUp));
+    u.lateral = SmoothNoise(f.path ? m.lateral_drift_m : 0.0, kLateralDriftTauS, mix_seed(seed, id, kLateral));
+    u.gps_east = SmoothNoise(e.gps_error_m, e.gps_tau_s, mix_seed(seed, id, kGpsEast));
+    u.gps_north = SmoothNoise(e.gps_error_m, e.gps_tau_s, mix_seed(seed, id, kGpsNorth));
+    u.alt_error = SmoothNoise(e.altitude_noise_m, kAltitudeNoiseTauS, mix_seed(seed, id, kAltError));
+    u.roll_error = SmoothNoise(e.attitude_noise_deg, kAttitudeNoiseTauS, mix_seed(seed, id, kRollError));
+    u.pitch_error = SmoothNoise(e.attitude_noise_deg, kAttitudeNoiseTauS, mix_seed(seed, id, kPitchError));
+    u.yaw_error = SmoothNoise(e.yaw_noise_deg, kYawNoiseTauS, mix_seed(seed, id, kYawError));
+
+    std::mt19937_64 rng(mix_seed(seed, id, kCameraDraws));
+    std::uniform_real_distribution<double> unit(-1.0, 1.0);
+    std::normal_distribution<double> normal(0.0, 1.0);
+    u.time_offset_us = std::llround(unit(rng) * e.time_offset_ms * 1000.0);
+    const double exposure = std::clamp(1.0 + ph.exposure_spread * normal(rng), 0.5, 1.5);
+    const double blue = std::clamp(1.0 + ph.white_balance_spread * normal(rng), 0.5, 1.5);
+    const double red = std::clamp(1.0 + ph.white_balance_spread * normal(rng), 0.5, 1.5);
+    u.gain_bgr = {exposure * blue, exposure, exposure * red};
+  }
+}
+
+std::string Scenario::uav_id(int uav) const {
+  char id[16];
+  std::snprintf(id, sizeof(id), "uav%02d", uav);
+  return id;
+}
+
+Eigen::Vector2d Scenario::nominal_footprint_m() const {
+  const double f = intrinsics_.camera_matrix(0, 0);
+  const double alt = options_.formation.altitude_m;
+  return {intrinsics_.width / f * alt, intrinsics_.height / f * alt};
+}
+
+Eigen::Vector4d Scenario::nominal_coverage_enu() const {
+  const Eigen::Vector2d fp = nominal_footprint_m();
+  const FormationOptions& f = options_.formation;
+  const double half_diag = 0.5 * fp.norm();
+  Eigen::Vector4d box(1e300, 1e300, -1e300, -1e300);
+  auto include = [&](const Eigen::Vector2d& c) {
+    box[0] = std::min(box[0], c.x() - half_diag);
+    box[1] = std::min(box[1], c.y() - half_diag);
+    box[2] = std::max(box[2], c.x() + half_diag);
+    box[3] = std::max(box[3], c.y() + half_diag);
+  };
+  if (f.path) {
+    const double half_length = 0.5 * f.speed_mps * options_.seconds;
+    include(-half_length * forward_of(f.path_heading_deg));
+    include(half_length * forward_of(f.path_heading_deg));
+  } else {
+    for (const UavModel& u : uavs_) include(u.slot);
+  }
+  return box;
+}
+
+int64_t Scenario::nominal_t_us(int64_t frame) const {
+  return options_.start_time_us + std::llround(static_cast<double>(frame) / options_.fps * 1e6);
+}
+
+double Scenario::seconds_since_start(int64_t t_us) const {
+  return static_cast<double>(t_us - options_.start_time_us) * 1e-6;
+}
+
+UavFrame Scenario::sample(int uav, int64_t frame) const {
+  const UavModel& u = uavs_.at(static_cast<size_t>(uav));
+  const FormationOptions& f = options_.formation;
+  UavFrame out;
+  out.frame = frame;
+  out.t_us = nominal_t_us(frame) + u.time_offset_us;
+  // Continuous time of this capture, seconds from the nominal start of the recording.
+  const double t = seconds_since_start(out.t_us);
+
+  double heading = f.heading_deg;
+  Eigen::Vector2d ground = u.slot;
+  if (f.path) {
+    heading = f.path_heading_deg;
+    const double along = f.speed_mps * (t - 0.5 * options_.seconds);
+    ground = along * forward_of(heading) + u.lateral(t) * right_of(heading);
+  }
+  ground += Eigen::Vector2d(u.east(t), u.north(t));
+  out.position = Eigen::Vector3d(ground.x(), ground.y(), f.altitude_m + u.up(t));
+  out.attitude = {u.roll(t), u.pitch(t), wrap_degrees(heading + u.yaw(t))};
+  out.pose.position = out.position;
+  out.pose.enu_from_cam = enu_from_camera(out.attitude, body_from_camera_);
+  out.ground_from_cam = ground_from_cam(intrinsics_.camera_matrix, out.pose);
+
+  // What the UAV reports: GPS position with its drifting error, barometric/rangefinder altitude
+  // with its error, the flight controller's attitude estimate with its error.
+  TelemetrySample& s = out.telemetry;
+  s.frame = frame;
+  s.t_us = out.t_us;
+  const Eigen::Vector3d gps_enu(out.position.x() + u.gps_east(t), out.position.y() + u.gps_north(t), out.position.z());
+  const Geodetic g = enu_.geodetic_from_enu(gps_enu);
+  s.lat_deg = g.lat_deg;
+  s.lon_deg = g.lon_deg;
+  s.alt_agl_m = out.position.z() + u.alt_error(t);
+  s.attitude = {out.attitude.roll_deg + u.roll_error(t), out.attitude.pitch_deg + u.pitch_error(t),
+                wrap_degrees(out.attitude.yaw_deg + u.yaw_error(t))};
+  return out;
+}
+
+}  // namespace skystitch

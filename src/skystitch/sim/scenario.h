@@ -1,0 +1,152 @@
+// The simulated world: a formation of UAVs over a flat textured ground, their true poses over time,
+// and what their sensors report. Rendering is in renderer.h; writing a scene in simulator.h.
+//
+// Units: metres, seconds, degrees unless a name says otherwise. Every default is the one documented in
+// docs/SIMULATOR.md and printed by `skystitch simulate --help`.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "skystitch/geo/wgs84.h"
+#include "skystitch/geometry/camera.h"
+#include "skystitch/sensor/telemetry.h"
+#include "skystitch/sim/noise_process.h"
+#include "skystitch/util/status.h"
+
+namespace skystitch {
+
+struct FormationOptions {
+  bool path = false;              // false: a rows x cols hover grid; true: one UAV flying a straight line
+  int rows = 2;                   // grid rows (front to back)
+  int cols = 6;                   // grid columns (left to right)
+  double overlap = 0.8;           // share of a footprint's width (height) that horizontal (vertical) neighbours share
+  double altitude_m = 20.0;       // hover / flight altitude above the ground
+  double heading_deg = 0.0;       // grid mode: heading of every UAV and of the grid's front
+  double speed_mps = 3.0;         // path mode: ground speed
+  double path_heading_deg = 90.0; // path mode: direction of flight, clockwise from north
+};
+
+struct CameraSimOptions {
+  int width = 1280;               // image width, pixels (even)
+  int height = 1024;              // image height, pixels (even)
+  double diagonal_fov_deg = 62.3; // field of view across the image diagonal
+  int supersample = 2;            // samples per pixel along each axis: the sensor integrates its pixel area
+};
+
+// True motion of the airframes.
+struct MotionOptions {
+  double wind_deg = 2.0;          // std of roll and pitch from wind turbulence
+  double wind_tau_s = 1.0;        // correlation time of the turbulence
+  double yaw_wander_deg = 2.0;    // std of heading wander around the commanded heading (tau 5 s)
+  double position_wander_m = 0.3; // std of horizontal position wander while hovering, per axis (tau 4 s)
+  double altitude_wander_m = 0.1; // std of true altitude wander (tau 4 s)
+  double lateral_drift_m = 0.5;   // path mode: std of cross-track drift (tau 6 s)
+};
+
+// Errors of what the UAV reports against the truth.
+struct SensorErrorOptions {
+  double gps_error_m = 1.5;       // std of the GPS horizontal error, per axis, slowly drifting
+  double gps_tau_s = 30.0;        // correlation time of the GPS error
+  double altitude_noise_m = 0.2;  // std of the reported altitude's error (tau 1 s)
+  double attitude_noise_deg = 0.3;// std of the reported roll and pitch error (tau 3 s)
+  double yaw_noise_deg = 1.0;     // std of the reported yaw (compass) error (tau 10 s)
+  double time_offset_ms = 0.0;    // capture times of UAVs are offset by up to +- this, uniformly per UAV
+};
+
+// Camera-to-camera photometric differences and sensor noise.
+struct PhotometricOptions {
+  double exposure_spread = 0.10;  // std of each camera's overall exposure gain around 1
+  double white_balance_spread = 0.05; // std of each camera's red and blue gains relative to green
+  double noise_sigma = 1.0;       // std of additive sensor noise, 8-bit grey levels
+};
+
+// The ground and what moves on it.
+struct GroundOptions {
+  std::string texture_path;       // image used as the ground texture, centred on the reference, north up
+  double texture_gsd_m = 0.017;   // ground size of one texture pixel (the bundled photo: 1.7 cm)
+  bool uniform = false;           // textureless ground: the texture's mean colour everywhere in its extent
+  int objects = 0;                // moving objects (flat textured patches, 2 m x 1 m)
+  double object_speed_mps = 1.5;  // mean speed of the moving objects
+};
+
+struct SimulatorOptions {
+  double seconds = 10.0;          // duration
+  double fps = 20.0;              // frames per second of every camera
+  uint64_t seed = 1;              // every random draw derives from this
+  int64_t start_time_us = 1767225600000000LL;  // capture time of frame 0, us since the UNIX epoch (2026-01-01)
+  Geodetic reference{1.2966, 103.7764, 0.0};   // ENU origin; the ground plane is at its height
+  FormationOptions formation;
+  CameraSimOptions camera;
+  MotionOptions motion;
+  SensorErrorOptions errors;
+  PhotometricOptions photometric;
+  GroundOptions ground;
+
+  // Empty when valid, else one line per problem naming the option.
+  std::vector<std::string> problems() const;
+  bool check() const { return problems().empty(); }
+  int frame_count() const;
+  int uav_count() const { return formation.path ? 1 : formation.rows * formation.cols; }
+};
+
+// The truth and the telemetry of one UAV at one frame.
+struct UavFrame {
+  int64_t frame = 0;
+  int64_t t_us = 0;               // capture time
+  CameraPose pose;                // true camera pose (ENU)
+  Eigen::Vector3d position = Eigen::Vector3d::Zero();  // true airframe position (= camera centre), ENU
+  Attitude attitude;              // true attitude
+  Eigen::Matrix3d ground_from_cam = Eigen::Matrix3d::Identity();  // exact, from the true pose
+  TelemetrySample telemetry;      // what the UAV reports
+};
+
+class Scenario {
+ public:
+  explicit Scenario(const SimulatorOptions& options);
+
+  const SimulatorOptions& options() const { return options_; }
+  const CameraIntrinsics& intrinsics() const { return intrinsics_; }
+  const Eigen::Matrix3d& body_from_camera() const { return body_from_camera_; }
+  const LocalEnu& enu() const { return enu_; }
+  int uav_count() const { return static_cast<int>(uavs_.size()); }
+  std::string uav_id(int uav) const;
+
+  // Where UAV `uav` is meant to be (grid slot or path centre), ENU metres.
+  Eigen::Vector2d slot(int uav) const { return uavs_[static_cast<size_t>(uav)].slot; }
+  int64_t time_offset_us(int uav) const { return uavs_[static_cast<size_t>(uav)].time_offset_us; }
+  // Per-channel (B, G, R) gain of the UAV's camera.
+  std::array<double, 3> gain_bgr(int uav) const { return uavs_[static_cast<size_t>(uav)].gain_bgr; }
+  // Ground footprint of a level nadir camera at the nominal altitude: width and height, metres.
+  Eigen::Vector2d nominal_footprint_m() const;
+  // The ground region (e_min, n_min, e_max, n_max) the formation's nominal footprints cover.
+  Eigen::Vector4d nominal_coverage_enu() const;
+
+  UavFrame sample(int uav, int64_t frame) const;
+
+  // Capture time of a frame on the nominal clock (no per-UAV offset).
+  int64_t nominal_t_us(int64_t frame) const;
+  // Seconds since the nominal start for a capture time.
+  double seconds_since_start(int64_t t_us) const;
+
+ private:
+  struct UavModel {
+    Eigen::Vector2d slot;
+    int64_t time_offset_us = 0;
+    std::array<double, 3> gain_bgr{1, 1, 1};
+    SmoothNoise roll, pitch, yaw, east, north, up, lateral;     // true motion
+    SmoothNoise gps_east, gps_north, alt_error, roll_error, pitch_error, yaw_error;  // sensor errors
+  };
+
+  SimulatorOptions options_;
+  CameraIntrinsics intrinsics_;
+  Eigen::Matrix3d body_from_camera_;
+  LocalEnu enu_;
+  std::vector<UavModel> uavs_;
+};
+
+}  // namespace skystitch

@@ -1,0 +1,285 @@
+#include "skystitch/sim/simulator.h"
+
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <mutex>
+#include <set>
+
+#include <opencv2/core.hpp>
+#include <spdlog/spdlog.h>
+
+#include "skystitch/io/scene.h"
+#include "skystitch/sensor/calibration.h"
+#include "skystitch/sim/renderer.h"
+#include "skystitch/sim/truth.h"
+#include "skystitch/util/progress.h"
+#include "skystitch/util/thread_pool.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kVersion = "skystitch simulate 0.1.0";
+
+// Makes `dir` ready: created if missing; if it has files, only an earlier scene may be replaced, and
+// only with `overwrite`; then just that scene's files are removed.
+Status prepare_output_dir(const std::string& dir, bool overwrite) {
+  std::error_code ec;
+  if (fs::exists(dir, ec) && !fs::is_directory(dir, ec)) return Status::error(dir + ": exists and is not a directory");
+  fs::create_directories(dir, ec);
+  if (ec) return Status::error(dir + ": cannot create directory: " + ec.message());
+  if (fs::is_empty(dir, ec)) return Status();
+  const bool is_scene = fs::exists(fs::path(dir) / "scene.json") || fs::exists(fs::path(dir) / "truth");
+  if (!is_scene) return Status::error(dir + ": directory is not empty and holds no scene; choose another --out");
+  if (!overwrite) return Status::error(dir + ": already holds a scene; pass --force to replace it");
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    const std::string name = entry.path().filename().string();
+    const bool ours = name == "scene.json" || name == "camera.yaml" || name == "truth" ||
+                      (name.rfind("uav", 0) == 0 && (entry.path().extension() == ".mp4" || entry.path().extension() == ".csv"));
+    if (ours) fs::remove_all(entry.path(), ec);
+  }
+  return Status();
+}
+
+nlohmann::json options_json(const SimulatorOptions& o) {
+  const FormationOptions& f = o.formation;
+  const MotionOptions& m = o.motion;
+  const SensorErrorOptions& e = o.errors;
+  const PhotometricOptions& p = o.photometric;
+  const GroundOptions& g = o.ground;
+  return {
+      {"seconds", o.seconds}, {"fps", o.fps}, {"seed", o.seed}, {"start_time_us", o.start_time_us},
+      {"formation", {{"mode", f.path ? "path" : "grid"}, {"rows", f.rows}, {"cols", f.cols}, {"overlap", f.overlap},
+                     {"altitude_m", f.altitude_m}, {"heading_deg", f.heading_deg}, {"speed_mps", f.speed_mps},
+                     {"path_heading_deg", f.path_heading_deg}}},
+      {"camera", {{"width", o.camera.width}, {"height", o.camera.height}, {"diagonal_fov_deg", o.camera.diagonal_fov_deg},
+                  {"supersample", o.camera.supersample}}},
+      {"motion", {{"wind_deg", m.wind_deg}, {"wind_tau_s", m.wind_tau_s}, {"yaw_wander_deg", m.yaw_wander_deg},
+                  {"position_wander_m", m.position_wander_m}, {"altitude_wander_m", m.altitude_wander_m},
+                  {"lateral_drift_m", m.lateral_drift_m}}},
+      {"errors", {{"gps_error_m", e.gps_error_m}, {"gps_tau_s", e.gps_tau_s}, {"altitude_noise_m", e.altitude_noise_m},
+                  {"attitude_noise_deg", e.attitude_noise_deg}, {"yaw_noise_deg", e.yaw_noise_deg},
+                  {"time_offset_ms", e.time_offset_ms}}},
+      {"photometric", {{"exposure_spread", p.exposure_spread}, {"white_balance_spread", p.white_balance_spread},
+                       {"noise_sigma", p.noise_sigma}}},
+      {"ground", {{"texture", g.texture_path}, {"texture_gsd_m", g.texture_gsd_m},
+                  {"terrain", g.uniform ? "uniform" : "texture"}, {"objects", g.objects},
+                  {"object_speed_mps", g.object_speed_mps}}},
+  };
+}
+
+template <typename M>
+nlohmann::json matrix_json(const M& m) {
+  nlohmann::json j = nlohmann::json::array();
+  for (int r = 0; r < m.rows(); ++r) {
+    for (int c = 0; c < m.cols(); ++c) j.push_back(m(r, c));
+  }
+  return j;
+}
+
+struct UavOutput {
+  std::vector<TelemetrySample> telemetry;
+  std::vector<TruthSample> truth;
+  double min_valid = 1.0;
+};
+
+// Restores OpenCV's thread count when the simulation ends (workers render in parallel themselves).
+class OpenCvThreads {
+ public:
+  explicit OpenCvThreads(int n) : saved_(cv::getNumThreads()) { cv::setNumThreads(n); }
+  ~OpenCvThreads() { cv::setNumThreads(saved_); }
+
+ private:
+  int saved_;
+};
+
+}  // namespace
+
+Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std::string& out_dir,
+                                      const SimulateRunOptions& run) {
+  const Stopwatch watch;
+  if (const auto problems = options.problems(); !problems.empty()) {
+    std::string text = "invalid simulation options:";
+    for (const std::string& p : problems) text += "\n  " + p;
+    return Status::error(text);
+  }
+  VideoWriterOptions video = run.video;
+  video.fps = static_cast<int>(std::lround(options.fps));
+  if (std::abs(video.fps - options.fps) > 1e-9) return Status::error("--fps must be a whole number for H.264 output");
+  video.gop = std::max(1, video.fps);
+  if (!video.check()) return Status::error("invalid video encoder settings (--crf 0..51, --preset name)");
+
+  auto ground = GroundTexture::load(options.ground);
+  if (!ground.ok()) return ground.status();
+  if (Status s = prepare_output_dir(out_dir, run.overwrite); !s) return s;
+  fs::create_directories(fs::path(out_dir) / "truth");
+
+  const Scenario scenario(options);
+  const std::vector<MovingObject> objects = make_moving_objects(scenario, *ground);
+  const Eigen::Vector4d cover = scenario.nominal_coverage_enu();
+  const Eigen::Vector4d extent = ground->extent_enu();
+  if (cover[0] < extent[0] || cover[1] < extent[1] || cover[2] > extent[2] || cover[3] > extent[3]) {
+    spdlog::warn(
+        "the formation sees ground from E {:.1f}..{:.1f} m, N {:.1f}..{:.1f} m but the texture covers only "
+        "E {:.1f}..{:.1f} m, N {:.1f}..{:.1f} m: pixels beyond it get the fill colour (see valid_frac in the truth)",
+        cover[0], cover[2], cover[1], cover[3], extent[0], extent[2], extent[1], extent[3]);
+  }
+
+  CameraCalibration calibration;
+  calibration.intrinsics = scenario.intrinsics();
+  calibration.body_from_camera = scenario.body_from_camera();
+  if (Status s = write_calibration((fs::path(out_dir) / "camera.yaml").string(), calibration); !s) return s;
+
+  const int uavs = scenario.uav_count();
+  const int frames = options.frame_count();
+  const size_t threads = run.threads > 0 ? static_cast<size_t>(run.threads)
+                                         : std::max<size_t>(1, std::thread::hardware_concurrency());
+  const size_t workers = std::min<size_t>(threads, static_cast<size_t>(uavs));
+  // Each worker renders whole frames; OpenCV's own threads only help when UAVs cannot keep all busy.
+  OpenCvThreads cv_threads(workers >= threads ? 1 : static_cast<int>(threads));
+  spdlog::info("simulating {} UAV{} x {} frames ({}x{} px, {:.0f} fps, {:.1f} s) into {}", uavs, uavs == 1 ? "" : "s",
+               frames, options.camera.width, options.camera.height, options.fps, options.seconds, out_dir);
+
+  std::vector<UavOutput> outputs(static_cast<size_t>(uavs));
+  ProgressBar progress("simulate", static_cast<int64_t>(uavs) * frames, "frames", run.progress);
+  std::atomic<bool> cancelled{false};
+  ThreadPool pool(workers);
+  std::mutex error_mutex;
+  Status first_error;
+  pool.parallel_for(static_cast<size_t>(uavs), [&](size_t index) {
+    const int uav = static_cast<int>(index);
+    UavOutput& out = outputs[index];
+    std::unique_ptr<VideoWriter> writer;
+    auto fail = [&](const Status& s) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (first_error.ok()) first_error = s;
+      cancelled = true;
+    };
+    if (run.write_video) {
+      auto w = VideoWriter::open((fs::path(out_dir) / (scenario.uav_id(uav) + ".mp4")).string(), options.camera.width,
+                                 options.camera.height, video);
+      if (!w.ok()) return fail(w.status());
+      writer = std::move(*w);
+    }
+    RenderedFrame rendered;
+    for (int f = 0; f < frames; ++f) {
+      if (cancelled || (run.cancel && run.cancel->load())) {
+        cancelled = true;
+        break;
+      }
+      const UavFrame sample = scenario.sample(uav, f);
+      TruthSample truth;
+      truth.frame = f;
+      truth.t_us = sample.t_us;
+      truth.position = sample.position;
+      truth.attitude = sample.attitude;
+      truth.ground_from_cam = sample.ground_from_cam;
+      if (writer) {
+        render_frame(scenario, *ground, objects, uav, sample, &rendered);
+        truth.valid_fraction = rendered.valid_fraction;
+        if (Status s = writer->write(rendered.bgr); !s) return fail(s);
+      } else {
+        truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
+      }
+      out.min_valid = std::min(out.min_valid, truth.valid_fraction);
+      out.telemetry.push_back(sample.telemetry);
+      out.truth.push_back(truth);
+      progress.advance();
+    }
+    if (writer) {
+      if (Status s = writer->close(); !s) return fail(s);
+    }
+  });
+  progress.finish();
+  if (!first_error.ok()) return first_error;
+
+  SimulateReport report;
+  report.uavs = uavs;
+  report.frames_per_uav = frames;
+  report.cancelled = cancelled.load();
+  if (report.cancelled) {
+    spdlog::warn("simulation interrupted: {} holds an incomplete scene without scene.json", out_dir);
+    report.seconds = watch.elapsed_s();
+    return report;
+  }
+
+  SceneInfo scene;
+  scene.reference = options.reference;
+  scene.fps = options.fps;
+  nlohmann::json truth_uavs = nlohmann::json::array();
+  for (int uav = 0; uav < uavs; ++uav) {
+    const std::string id = scenario.uav_id(uav);
+    const UavOutput& out = outputs[static_cast<size_t>(uav)];
+    if (Status s = write_telemetry_csv((fs::path(out_dir) / (id + ".csv")).string(), out.telemetry); !s) return s;
+    if (Status s = write_truth_csv((fs::path(out_dir) / "truth" / (id + ".csv")).string(), out.truth); !s) return s;
+    scene.uavs.push_back({id, run.write_video ? id + ".mp4" : "", id + ".csv", "camera.yaml"});
+    report.min_valid_fraction = std::min(report.min_valid_fraction, out.min_valid);
+    const auto gain = scenario.gain_bgr(uav);
+    truth_uavs.push_back({{"id", id}, {"truth", "truth/" + id + ".csv"},
+                          {"slot_enu_m", {scenario.slot(uav).x(), scenario.slot(uav).y()}},
+                          {"time_offset_us", scenario.time_offset_us(uav)},
+                          {"gain_bgr", {gain[0], gain[1], gain[2]}}});
+  }
+  if (!run.write_video) {
+    // Without video the scene is not stitchable: keep the video key honest but empty.
+    for (SceneUav& u : scene.uavs) u.video = "(not rendered)";
+  }
+
+  // Moving objects at every capture time of every UAV.
+  std::vector<ObjectTruth> object_rows;
+  if (!objects.empty()) {
+    std::set<int64_t> times;
+    for (const UavOutput& out : outputs) {
+      for (const TruthSample& t : out.truth) times.insert(t.t_us);
+    }
+    for (int64_t t_us : times) {
+      for (size_t i = 0; i < objects.size(); ++i) {
+        const MovingObject::State s = objects[i].state_at(scenario.seconds_since_start(t_us));
+        object_rows.push_back({static_cast<int>(i), t_us, s.centre.x(), s.centre.y(), s.heading_deg,
+                               objects[i].length_m, objects[i].width_m});
+      }
+    }
+  }
+  if (Status s = write_objects_csv((fs::path(out_dir) / "truth" / "objects.csv").string(), object_rows); !s) return s;
+
+  const nlohmann::json truth = {
+      {"generator", kVersion},
+      {"options", options_json(options)},
+      {"ground",
+       {{"terrain", options.ground.uniform ? "uniform" : "texture"},
+        {"texture", fs::absolute(options.ground.texture_path).string()},
+        {"texture_width_px", ground->bgr().cols},
+        {"texture_height_px", ground->bgr().rows},
+        {"gsd_m", ground->gsd_m()},
+        {"extent_enu_m", {{"e_min", extent[0]}, {"n_min", extent[1]}, {"e_max", extent[2]}, {"n_max", extent[3]}}},
+        {"tex_from_ground", matrix_json(ground->tex_from_ground())},
+        {"fill_bgr", {kFillBgr[0], kFillBgr[1], kFillBgr[2]}}}},
+      {"camera", {{"camera_matrix", matrix_json(scenario.intrinsics().camera_matrix)},
+                  {"body_from_camera", matrix_json(scenario.body_from_camera())}}},
+      {"rendering",
+       {{"filter", "supersample x supersample samples per pixel averaged (pixel-area integration), each a "
+                   "trilinear mipmap lookup (Gaussian pyramid), bilinear lookups in 1/32 px steps"},
+        {"pixel_convention", "pixel centres on integer coordinates"},
+        {"noise", "additive, per pixel and channel, std noise_sigma grey levels, then rounding to 8 bits"},
+        {"gain", "per-channel multiplicative gain_bgr applied to the texture before noise"},
+        {"objects", "flat textured patches composited over the ground"}}},
+      {"uavs", truth_uavs},
+      {"objects_csv", "truth/objects.csv"},
+  };
+  {
+    std::ofstream out(fs::path(out_dir) / "truth" / "scene_truth.json");
+    out << truth.dump(2) << "\n";
+    if (!out) return Status::error(out_dir + "/truth/scene_truth.json: write failed");
+  }
+  scene.extra["generator"] = kVersion;
+  scene.extra["truth"] = "truth/scene_truth.json";
+  if (Status s = write_scene(out_dir, scene); !s) return s;
+  report.seconds = watch.elapsed_s();
+  return report;
+}
+
+}  // namespace skystitch
