@@ -62,6 +62,9 @@ add_subdirectory(src/skystitch/sensor)
 add_subdirectory(src/skystitch/io)
 add_subdirectory(src/skystitch/sim)
 add_subdirectory(src/skystitch/exe)
+if(SKYSTITCH_ENABLE_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
 
 # The umbrella library: link skystitch::skystitch to get every module.
 add_library(skystitch INTERFACE)
@@ -83,3 +86,11 @@ write_basic_package_version_file("${CMAKE_CURRENT_BINARY_DIR}/skystitchConfigVer
 install(FILES "${CMAKE_CURRENT_BINARY_DIR}/skystitchConfig.cmake"
               "${CMAKE_CURRENT_BINARY_DIR}/skystitchConfigVersion.cmake"
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/skystitch)
+
+if(SKYSTITCH_ENABLE_TESTS)
+  # Packaging: install into a scratch prefix and build a separate project against it.
+  add_test(NAME install_consumer
+           COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
+                   -DWORK_DIR=${PROJECT_BINARY_DIR}/install_test -P ${PROJECT_SOURCE_DIR}/cmake/TestInstall.cmake)
+  set_tests_properties(install_consumer PROPERTIES TIMEOUT 300)
+endif()

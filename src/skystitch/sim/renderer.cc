@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <numbers>
 #include <random>
 
@@ -172,6 +173,10 @@ void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_i
 Result<GroundTexture> GroundTexture::load(const GroundOptions& options) {
   GroundTexture g;
   cv::Mat image;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(options.texture_path, ec)) {
+    return Status::error(options.texture_path + ": ground texture not found");
+  }
   try {
     image = cv::imread(options.texture_path, cv::IMREAD_COLOR);
   } catch (const cv::Exception&) {

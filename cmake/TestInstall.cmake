@@ -1,0 +1,31 @@
+# ctest -P script: install the build tree into a scratch prefix, then configure, build and run the
+# consumer project against it. Variables: BUILD_DIR, SOURCE_DIR, WORK_DIR.
+file(REMOVE_RECURSE "${WORK_DIR}")
+execute_process(COMMAND ${CMAKE_COMMAND} --install "${BUILD_DIR}" --prefix "${WORK_DIR}/prefix"
+                RESULT_VARIABLE rc OUTPUT_QUIET)
+if(rc)
+  message(FATAL_ERROR "install failed")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} -S "${SOURCE_DIR}/cmake/consumer" -B "${WORK_DIR}/consumer"
+                        -DCMAKE_PREFIX_PATH=${WORK_DIR}/prefix -DCMAKE_BUILD_TYPE=Release
+                RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "configuring the consumer against the installed package failed")
+endif()
+execute_process(COMMAND ${CMAKE_COMMAND} --build "${WORK_DIR}/consumer" RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "building the consumer failed")
+endif()
+execute_process(COMMAND "${WORK_DIR}/consumer/consumer" RESULT_VARIABLE rc)
+if(rc)
+  message(FATAL_ERROR "the consumer ran but got wrong values")
+endif()
+if(NOT EXISTS "${WORK_DIR}/prefix/bin/skystitch" OR NOT EXISTS "${WORK_DIR}/prefix/share/skystitch/brighton_DJI_0018.jpg")
+  message(FATAL_ERROR "the binary or its bundled data was not installed")
+endif()
+execute_process(COMMAND "${WORK_DIR}/prefix/bin/skystitch" simulate --help OUTPUT_VARIABLE help RESULT_VARIABLE rc)
+string(FIND "${help}" "${WORK_DIR}/prefix/share/skystitch/brighton_DJI_0018.jpg" where)
+if(rc OR where EQUAL -1)
+  message(FATAL_ERROR "the installed binary does not default to its installed texture")
+endif()
+file(REMOVE_RECURSE "${WORK_DIR}")
