@@ -124,6 +124,11 @@ TEST_F(IoFiles, SceneJsonRoundTripKeepsExtraKeys) {
   EXPECT_EQ(back->uavs[1].id, "uav01");
   EXPECT_DOUBLE_EQ(back->reference.lat_deg, 1.2966);
   EXPECT_EQ(back->extra["generator"], "test");
+  {
+    std::ifstream in(dir_ / "scene.json");
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    EXPECT_NE(text.find("\"fps\": 20,"), std::string::npos) << text;  // written as the format shows it
+  }
   EXPECT_EQ(SceneInfo::resolve("/a/b", "c.mp4"), "/a/b/c.mp4");
   EXPECT_EQ(SceneInfo::resolve("/a/b", "/x/c.mp4"), "/x/c.mp4");
 

@@ -84,7 +84,12 @@ Status write_scene(const std::string& scene_dir, const SceneInfo& scene) {
   nlohmann::json j = scene.extra.is_object() ? scene.extra : nlohmann::json::object();
   j["reference"] = {{"lat_deg", scene.reference.lat_deg}, {"lon_deg", scene.reference.lon_deg},
                     {"alt_m", scene.reference.alt_m}};
-  j["fps"] = scene.fps;
+  // A whole frame rate is written as an integer ("fps": 20), as the format shows it.
+  if (scene.fps == std::floor(scene.fps) && scene.fps < 1e6) {
+    j["fps"] = static_cast<int64_t>(scene.fps);
+  } else {
+    j["fps"] = scene.fps;
+  }
   j["uavs"] = nlohmann::json::array();
   for (const SceneUav& u : scene.uavs) {
     j["uavs"].push_back({{"id", u.id}, {"video", u.video}, {"telemetry", u.telemetry}, {"calibration", u.calibration}});
