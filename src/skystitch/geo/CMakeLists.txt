@@ -1,5 +1,5 @@
 skystitch_add_module(NAME geo
   SOURCES wgs84.cc
-  PUBLIC_LIBS Eigen3::Eigen)
+  PUBLIC_LIBS skystitch_util Eigen3::Eigen)
 
 skystitch_add_test(NAME geo_test SOURCES wgs84_test.cc LIBS skystitch_geo)

@@ -5,11 +5,9 @@
 
 #include <Eigen/Dense>
 
+#include "skystitch/util/units.h"
+
 namespace skystitch {
-namespace {
-constexpr double kDegToRad = std::numbers::pi / 180.0;
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-}  // namespace
 
 Eigen::Vector3d ecef_from_geodetic(const Geodetic& g) {
   using namespace wgs84;

@@ -6,11 +6,9 @@
 
 #include <Eigen/Geometry>
 
+#include "skystitch/util/units.h"
+
 namespace skystitch {
-namespace {
-constexpr double kDegToRad = std::numbers::pi / 180.0;
-constexpr double kRadToDeg = 180.0 / std::numbers::pi;
-}  // namespace
 
 Eigen::Matrix3d ned_from_body(const Attitude& a) {
   return (Eigen::AngleAxisd(a.yaw_deg * kDegToRad, Eigen::Vector3d::UnitZ()) *

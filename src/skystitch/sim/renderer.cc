@@ -13,11 +13,12 @@
 
 #include "skystitch/geometry/homography.h"
 #include "skystitch/sim/noise_process.h"
+#include "skystitch/util/units.h"
 
 namespace skystitch {
+
 namespace {
 
-constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 // Mip level (log2 of the texel-per-pixel scale) of tex_from_img at an image point.
 double lod_at(const Eigen::Matrix3d& h, double x, double y) {

@@ -6,7 +6,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
-#include "skystitch/util/testing.h"
+#include "skystitch/sim/testing.h"
 
 namespace skystitch {
 namespace {
@@ -58,15 +58,10 @@ TEST(Renderer, MipmapFilteringDoesNotAliasATextureFinerThanTheImage) {
 // The same view rendered by the renderer and, independently, as the mean of 8 x 8 point samples of
 // the texture per pixel (warpPerspective at 8x size, area-averaged down): PSNR between them.
 double psnr_vs_supersampled_reference(double altitude_m, int supersample) {
-  SimulatorOptions o;
-  o.camera.width = 320;
-  o.camera.height = 256;
+  SimulatorOptions o = skystitch::testing::one_uav_options(320, 256, true);
   o.camera.supersample = supersample;
-  o.formation.rows = o.formation.cols = 1;
   o.formation.altitude_m = altitude_m;
   o.motion.wind_deg = 3.0;
-  o.photometric = {0, 0, 0};
-  o.ground.texture_path = skystitch::testing::source_data_dir() + "/brighton_DJI_0018.jpg";
   o.ground.texture_gsd_m = 0.004;  // 16 m x 9 m of ground
   auto ground = GroundTexture::load(o.ground);
   EXPECT_TRUE(ground.ok());
@@ -116,15 +111,8 @@ TEST(Renderer, MagnifiedSamplingHitsPixelCentresExactly) {
 }
 
 TEST(Renderer, OutsideTheTextureIsTransparentAndCounted) {
-  SimulatorOptions o;
-  o.camera.width = 320;
-  o.camera.height = 256;
-  o.motion = {0, 1, 0, 0, 0, 0};
-  o.photometric = {0, 0, 0};
-  o.formation.rows = o.formation.cols = 1;
+  SimulatorOptions o = skystitch::testing::one_uav_options(320, 256, true);
   // A 40 m x 22.5 m texture; the camera is moved so its footprint's centre is on the texture's east edge.
-  const std::string texture_dir = skystitch::testing::source_data_dir();
-  o.ground.texture_path = texture_dir + "/brighton_DJI_0018.jpg";
   o.ground.texture_gsd_m = 0.01;  // the 4000 x 2250 px photo spans 40 m x 22.5 m
   auto ground = GroundTexture::load(o.ground);
   ASSERT_TRUE(ground.ok()) << ground.status().message();
@@ -162,13 +150,7 @@ TEST(Renderer, MovingObjectsStayInTheirBoxAndShowUpAtTheirSize) {
   EXPECT_NEAR(o.state_at(0.6).heading_deg, std::atan2(-2.0, 1.0) * 180 / M_PI, 1e-9);  // reflected off e = 5
 
   // Rendered: an object of 2 m x 1 m covers about 2 / gsd^2 pixels of a calm nadir frame.
-  SimulatorOptions opt;
-  opt.camera.width = 640;
-  opt.camera.height = 512;
-  opt.motion = {0, 1, 0, 0, 0, 0};
-  opt.photometric = {0, 0, 0};
-  opt.formation.rows = opt.formation.cols = 1;
-  opt.ground.texture_path = skystitch::testing::source_data_dir() + "/brighton_DJI_0018.jpg";
+  SimulatorOptions opt = skystitch::testing::one_uav_options(640, 512, true);
   opt.ground.objects = 1;
   auto ground = GroundTexture::load(opt.ground);
   ASSERT_TRUE(ground.ok());

@@ -7,11 +7,12 @@
 #include <random>
 
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/util/units.h"
 
 namespace skystitch {
+
 namespace {
 
-constexpr double kDegToRad = std::numbers::pi / 180.0;
 
 // Fixed correlation times of the disturbances that have no option of their own (docs/SIMULATOR.md).
 constexpr double kYawWanderTauS = 5.0;

@@ -21,15 +21,15 @@
 #include "skystitch/sensor/calibration.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/sim/truth.h"
-#include "skystitch/util/testing.h"
+#include "skystitch/sim/testing.h"
 
 namespace skystitch {
 namespace {
 
 namespace fs = std::filesystem;
+using skystitch::testing::bundled_texture_path;
+using skystitch::testing::one_uav_options;
 using skystitch::testing::TempDir;
-
-std::string bundled_texture() { return skystitch::testing::source_data_dir() + "/brighton_DJI_0018.jpg"; }
 
 SimulateRunOptions quiet_run() {
   SimulateRunOptions run;
@@ -118,7 +118,7 @@ TEST(Simulator, TruthHomographiesMatchTheDecodedPixels) {
   // Full-size frames with every default disturbance (turbulence, wander, gains, noise).
   TempDir dir("sim_psnr");
   SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
+  o.ground.texture_path = bundled_texture_path();
   o.formation.rows = 2;
   o.formation.cols = 2;
   o.seconds = 1.0;
@@ -140,12 +140,8 @@ TEST(Simulator, TextureFinerThanTheImageIsFilteredNotAliased) {
   // At 45 m the default texture (1.7 cm) is 1.95 times finer than the image (3.3 cm): the mipmap must
   // act. Reference: each pixel the average of 4 x 4 sub-pixel samples.
   TempDir dir("sim_alias");
-  SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
-  o.formation.rows = o.formation.cols = 1;
+  SimulatorOptions o = one_uav_options(640, 512, false);
   o.formation.altitude_m = 45.0;
-  o.camera.width = 640;
-  o.camera.height = 512;
   o.seconds = 0.5;
   SimulateRunOptions run = quiet_run();
   run.video.crf = 12;  // finer detail per pixel: keep the codec's loss below the filtering's
@@ -162,7 +158,7 @@ TEST(Simulator, TextureFinerThanTheImageIsFilteredNotAliased) {
 TEST(Simulator, TruthPosesReproduceTheTruthHomographies) {
   TempDir dir("sim_pose");
   SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
+  o.ground.texture_path = bundled_texture_path();
   o.formation.rows = 1;
   o.formation.cols = 3;
   o.seconds = 2.0;
@@ -190,7 +186,7 @@ TEST(Simulator, TelemetryErrorsHaveTheConfiguredStatistics) {
   // 64 UAVs for 10 minutes at 5 Hz, telemetry only; distinct values so that a swapped option shows.
   TempDir dir("sim_stats");
   SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
+  o.ground.texture_path = bundled_texture_path();
   o.formation.rows = 8;
   o.formation.cols = 8;
   o.seconds = 600.0;
@@ -264,7 +260,7 @@ TEST(Simulator, TelemetryErrorsHaveTheConfiguredStatistics) {
 
 TEST(Simulator, SameSeedSameBytesOtherSeedOtherScene) {
   SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
+  o.ground.texture_path = bundled_texture_path();
   o.formation.rows = 1;
   o.formation.cols = 2;
   o.camera.width = 320;
@@ -288,12 +284,8 @@ TEST(Simulator, SameSeedSameBytesOtherSeedOtherScene) {
 
 TEST(Simulator, UniformTerrainIsTextureless) {
   TempDir dir("sim_uniform");
-  SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
+  SimulatorOptions o = one_uav_options(320, 256, false);
   o.ground.uniform = true;
-  o.formation.rows = o.formation.cols = 1;
-  o.camera.width = 320;
-  o.camera.height = 256;
   o.seconds = 0.25;
   ASSERT_TRUE(simulate_scene(o, dir.path().string(), quiet_run()).ok());
   auto reader = VideoReader::open(dir.file("uav00.mp4"));
@@ -314,7 +306,7 @@ TEST(Simulator, UniformTerrainIsTextureless) {
 TEST(Simulator, RefusesBadInputWithClearErrors) {
   TempDir dir("sim_bad");
   SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
+  o.ground.texture_path = bundled_texture_path();
   o.formation.overlap = 1.5;
   auto bad = simulate_scene(o, dir.file("a"), quiet_run());
   ASSERT_FALSE(bad.ok());
@@ -331,10 +323,7 @@ TEST(Simulator, RefusesBadInputWithClearErrors) {
   dir.write("c_file", "precious");
   fs::create_directories(dir.file("c"));
   std::ofstream(dir.file("c/notes.txt")) << "keep me";
-  o.ground.texture_path = bundled_texture();
-  o.formation.rows = o.formation.cols = 1;
-  o.camera.width = 64;
-  o.camera.height = 64;
+  o = one_uav_options(64, 64, false);
   o.seconds = 0.1;
   auto foreign = simulate_scene(o, dir.file("c"), quiet_run());
   ASSERT_FALSE(foreign.ok());
@@ -354,11 +343,7 @@ TEST(Simulator, RefusesBadInputWithClearErrors) {
 
 TEST(Simulator, CancelledRunLeavesNoSceneJson) {
   TempDir dir("sim_cancel");
-  SimulatorOptions o;
-  o.ground.texture_path = bundled_texture();
-  o.formation.rows = o.formation.cols = 1;
-  o.camera.width = 64;
-  o.camera.height = 64;
+  const SimulatorOptions o = one_uav_options(64, 64, false);
   std::atomic<bool> cancel{true};
   SimulateRunOptions run = quiet_run();
   run.cancel = &cancel;
