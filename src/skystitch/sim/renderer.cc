@@ -19,7 +19,6 @@ namespace skystitch {
 
 namespace {
 
-
 // Mip level (log2 of the texel-per-pixel scale) of tex_from_img at an image point.
 double lod_at(const Eigen::Matrix3d& h, double x, double y) {
   const Eigen::Matrix2d j = homography_jacobian(h, {x, y});
@@ -83,6 +82,10 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
   map_x.create(roi.size(), CV_32F);
   map_y.create(roi.size(), CV_32F);
   if (!single_level) lod.create(roi.size(), CV_32F);
+  // Rays on the other side of the horizon from the ROI's centre never reach the ground: the
+  // homography's w changes sign there, and such pixels must see nothing, not a mirrored ground.
+  const double centre_w = h(2, 0) * (roi.x + 0.5 * roi.width) + h(2, 1) * (roi.y + 0.5 * roi.height) + h(2, 2);
+  const double w_sign = centre_w < 0 ? -1.0 : 1.0;
   for (int r = 0; r < roi.height; ++r) {
     float* mx = map_x.ptr<float>(r);
     float* my = map_y.ptr<float>(r);
@@ -91,6 +94,11 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
     for (int c = 0; c < roi.width; ++c) {
       const double x = roi.x + c;
       const double w = h(2, 0) * x + h(2, 1) * y + h(2, 2);
+      if (w * w_sign <= 1e-12) {
+        mx[c] = my[c] = -1e6f;  // far outside every level: transparent
+        if (ml) ml[c] = 0.0f;
+        continue;
+      }
       const double inv_w = 1.0 / w;
       const double u = (h(0, 0) * x + h(0, 1) * y + h(0, 2)) * inv_w;
       const double v = (h(1, 0) * x + h(1, 1) * y + h(1, 2)) * inv_w;

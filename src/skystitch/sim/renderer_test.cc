@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
+#include "skystitch/geometry/rotation.h"
 #include "skystitch/sim/testing.h"
 
 namespace skystitch {
@@ -127,6 +128,32 @@ TEST(Renderer, OutsideTheTextureIsTransparentAndCounted) {
   const cv::Scalar right = cv::mean(r.bgr(cv::Rect(170, 0, 150, 256)));
   EXPECT_EQ(right[0], kFillBgr[0]);
   EXPECT_GT(cv::mean(r.bgr(cv::Rect(0, 0, 150, 256)))[1], 20.0);
+}
+
+TEST(Renderer, PixelsAboveTheHorizonSeeNothing) {
+  // A 150-degree lens tilted by 20 degrees sees past the horizon in one corner.
+  SimulatorOptions o = skystitch::testing::one_uav_options(160, 128, true);
+  o.camera.diagonal_fov_deg = 150.0;
+  o.ground.texture_gsd_m = 1.0;  // 4 km x 2.25 km of ground: everything below the horizon is textured
+  auto ground = GroundTexture::load(o.ground);
+  ASSERT_TRUE(ground.ok());
+  const Scenario s(o);
+  UavFrame f = s.sample(0, 0);
+  f.pose.enu_from_cam = enu_from_camera({20.0, 0.0, 0.0}, s.body_from_camera());  // right wing down
+  f.ground_from_cam = ground_from_cam(s.intrinsics().camera_matrix, f.pose);
+  const RenderedFrame r = render_frame(s, *ground, {}, 0, f);
+  // The left edge of the image looks up past the horizon (roll right tilts the view to the left).
+  int beyond = 0;
+  for (int y = 0; y < 128; ++y) {
+    const Eigen::Vector3d ray = f.pose.enu_from_cam * s.intrinsics().camera_matrix.inverse() * Eigen::Vector3d(0, y, 1);
+    if (ray.z() >= 0) {
+      ++beyond;
+      EXPECT_EQ(r.bgr.at<cv::Vec3b>(y, 0), cv::Vec3b(kFillBgr[0], kFillBgr[1], kFillBgr[2])) << "row " << y;
+    }
+  }
+  EXPECT_GT(beyond, 10);
+  EXPECT_LT(r.valid_fraction, 0.99);
+  EXPECT_GT(r.valid_fraction, 0.5);
 }
 
 TEST(Renderer, MovingObjectsStayInTheirBoxAndShowUpAtTheirSize) {
