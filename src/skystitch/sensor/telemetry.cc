@@ -100,18 +100,35 @@ Result<std::vector<TelemetrySample>> read_telemetry_csv(const std::string& path)
   return samples;
 }
 
+Result<std::unique_ptr<TelemetryCsvWriter>> TelemetryCsvWriter::open(const std::string& path) {
+  std::FILE* file = std::fopen(path.c_str(), "w");
+  if (!file) return Status::error(path + ": cannot write telemetry file");
+  std::fprintf(file, "%s\n", kTelemetryCsvHeader);
+  return std::unique_ptr<TelemetryCsvWriter>(new TelemetryCsvWriter(path, file));
+}
+
+TelemetryCsvWriter::~TelemetryCsvWriter() { close(); }
+
+void TelemetryCsvWriter::write(const TelemetrySample& s) {
+  if (!file_) return;
+  // 1e-10 degrees is about 0.01 mm on the ground: far below any GPS error.
+  std::fprintf(file_, "%lld,%lld,%.10f,%.10f,%.4f,%.5f,%.5f,%.5f\n", static_cast<long long>(s.frame),
+               static_cast<long long>(s.t_us), s.lat_deg, s.lon_deg, s.alt_agl_m, s.attitude.roll_deg,
+               s.attitude.pitch_deg, s.attitude.yaw_deg);
+}
+
+Status TelemetryCsvWriter::close() {
+  if (!file_) return Status();
+  const bool ok = std::ferror(file_) == 0 && std::fclose(file_) == 0;
+  file_ = nullptr;
+  return ok ? Status() : Status::error(path_ + ": write failed");
+}
+
 Status write_telemetry_csv(const std::string& path, const std::vector<TelemetrySample>& samples) {
-  std::FILE* out = std::fopen(path.c_str(), "w");
-  if (!out) return Status::error(path + ": cannot write telemetry file");
-  std::fprintf(out, "%s\n", kTelemetryCsvHeader);
-  for (const TelemetrySample& s : samples) {
-    // 1e-10 degrees is about 0.01 mm on the ground: far below any GPS error.
-    std::fprintf(out, "%lld,%lld,%.10f,%.10f,%.4f,%.5f,%.5f,%.5f\n", static_cast<long long>(s.frame),
-                 static_cast<long long>(s.t_us), s.lat_deg, s.lon_deg, s.alt_agl_m, s.attitude.roll_deg,
-                 s.attitude.pitch_deg, s.attitude.yaw_deg);
-  }
-  const bool ok = std::fclose(out) == 0;
-  return ok ? Status() : Status::error(path + ": write failed");
+  auto writer = TelemetryCsvWriter::open(path);
+  if (!writer.ok()) return writer.status();
+  for (const TelemetrySample& s : samples) (*writer)->write(s);
+  return (*writer)->close();
 }
 
 }  // namespace skystitch

@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -32,6 +34,23 @@ extern const char* const kTelemetryCsvHeader;
 // accepted and show up in TelemetrySample::is_finite().
 Result<std::vector<TelemetrySample>> read_telemetry_csv(const std::string& path);
 Status write_telemetry_csv(const std::string& path, const std::vector<TelemetrySample>& samples);
+
+// Writes a telemetry CSV row by row, so that long recordings need no memory for their rows.
+class TelemetryCsvWriter {
+ public:
+  ~TelemetryCsvWriter();
+  TelemetryCsvWriter(const TelemetryCsvWriter&) = delete;
+  TelemetryCsvWriter& operator=(const TelemetryCsvWriter&) = delete;
+
+  static Result<std::unique_ptr<TelemetryCsvWriter>> open(const std::string& path);
+  void write(const TelemetrySample& sample);
+  Status close();  // flushes; reports any write error of the whole file
+
+ private:
+  TelemetryCsvWriter(std::string path, std::FILE* file) : path_(std::move(path)), file_(file) {}
+  std::string path_;
+  std::FILE* file_;
+};
 
 // Splits one CSV line on commas (no quoting: skystitch's CSVs hold only numbers).
 std::vector<std::string> split_csv_line(const std::string& line);

@@ -82,8 +82,6 @@ nlohmann::json matrix_json(const M& m) {
 }
 
 struct UavOutput {
-  std::vector<TelemetrySample> telemetry;
-  std::vector<TruthSample> truth;
   double min_valid = 1.0;
 };
 
@@ -159,8 +157,13 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
       if (first_error.ok()) first_error = s;
       cancelled = true;
     };
+    const std::string id = scenario.uav_id(uav);
+    auto telemetry_csv = TelemetryCsvWriter::open((fs::path(out_dir) / (id + ".csv")).string());
+    if (!telemetry_csv.ok()) return fail(telemetry_csv.status());
+    auto truth_csv = TruthCsvWriter::open((fs::path(out_dir) / "truth" / (id + ".csv")).string());
+    if (!truth_csv.ok()) return fail(truth_csv.status());
     if (run.write_video) {
-      auto w = VideoWriter::open((fs::path(out_dir) / (scenario.uav_id(uav) + ".mp4")).string(), options.camera.width,
+      auto w = VideoWriter::open((fs::path(out_dir) / (id + ".mp4")).string(), options.camera.width,
                                  options.camera.height, video);
       if (!w.ok()) return fail(w.status());
       writer = std::move(*w);
@@ -186,13 +189,15 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
         truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
       }
       out.min_valid = std::min(out.min_valid, truth.valid_fraction);
-      out.telemetry.push_back(sample.telemetry);
-      out.truth.push_back(truth);
+      (*telemetry_csv)->write(sample.telemetry);
+      (*truth_csv)->write(truth);
       progress.advance();
     }
     if (writer) {
       if (Status s = writer->close(); !s) return fail(s);
     }
+    if (Status s = (*telemetry_csv)->close(); !s) return fail(s);
+    if (Status s = (*truth_csv)->close(); !s) return fail(s);
   });
   progress.finish();
   if (!first_error.ok()) return first_error;
@@ -214,8 +219,6 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   for (int uav = 0; uav < uavs; ++uav) {
     const std::string id = scenario.uav_id(uav);
     const UavOutput& out = outputs[static_cast<size_t>(uav)];
-    if (Status s = write_telemetry_csv((fs::path(out_dir) / (id + ".csv")).string(), out.telemetry); !s) return s;
-    if (Status s = write_truth_csv((fs::path(out_dir) / "truth" / (id + ".csv")).string(), out.truth); !s) return s;
     scene.uavs.push_back({id, run.write_video ? id + ".mp4" : "", id + ".csv", "camera.yaml"});
     report.min_valid_fraction = std::min(report.min_valid_fraction, out.min_valid);
     const auto gain = scenario.gain_bgr(uav);
@@ -233,8 +236,8 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   std::vector<ObjectTruth> object_rows;
   if (!objects.empty()) {
     std::set<int64_t> times;
-    for (const UavOutput& out : outputs) {
-      for (const TruthSample& t : out.truth) times.insert(t.t_us);
+    for (int uav = 0; uav < uavs; ++uav) {
+      for (int f = 0; f < frames; ++f) times.insert(scenario.nominal_t_us(f) + scenario.time_offset_us(uav));
     }
     for (int64_t t_us : times) {
       for (size_t i = 0; i < objects.size(); ++i) {

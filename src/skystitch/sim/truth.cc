@@ -42,20 +42,39 @@ Status read_numeric_csv(const std::string& path, const char* header, RowFn row) 
 
 }  // namespace
 
-Status write_truth_csv(const std::string& path, const std::vector<TruthSample>& samples) {
-  std::FILE* out = std::fopen(path.c_str(), "w");
-  if (!out) return Status::error(path + ": cannot write");
-  std::fprintf(out, "%s\n", kTruthCsvHeader);
-  for (const TruthSample& s : samples) {
-    std::fprintf(out, "%lld,%lld,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.6f", static_cast<long long>(s.frame),
-                 static_cast<long long>(s.t_us), s.position.x(), s.position.y(), s.position.z(), s.attitude.roll_deg,
-                 s.attitude.pitch_deg, s.attitude.yaw_deg, s.valid_fraction);
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) std::fprintf(out, ",%.17g", s.ground_from_cam(r, c));
-    }
-    std::fprintf(out, "\n");
+Result<std::unique_ptr<TruthCsvWriter>> TruthCsvWriter::open(const std::string& path) {
+  std::FILE* file = std::fopen(path.c_str(), "w");
+  if (!file) return Status::error(path + ": cannot write");
+  std::fprintf(file, "%s\n", kTruthCsvHeader);
+  return std::unique_ptr<TruthCsvWriter>(new TruthCsvWriter(path, file));
+}
+
+TruthCsvWriter::~TruthCsvWriter() { close(); }
+
+void TruthCsvWriter::write(const TruthSample& s) {
+  if (!file_) return;
+  std::fprintf(file_, "%lld,%lld,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.6f", static_cast<long long>(s.frame),
+               static_cast<long long>(s.t_us), s.position.x(), s.position.y(), s.position.z(), s.attitude.roll_deg,
+               s.attitude.pitch_deg, s.attitude.yaw_deg, s.valid_fraction);
+  // 17 significant digits: the homography round-trips exactly.
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) std::fprintf(file_, ",%.17g", s.ground_from_cam(r, c));
   }
-  return std::fclose(out) == 0 ? Status() : Status::error(path + ": write failed");
+  std::fprintf(file_, "\n");
+}
+
+Status TruthCsvWriter::close() {
+  if (!file_) return Status();
+  const bool ok = std::ferror(file_) == 0 && std::fclose(file_) == 0;
+  file_ = nullptr;
+  return ok ? Status() : Status::error(path_ + ": write failed");
+}
+
+Status write_truth_csv(const std::string& path, const std::vector<TruthSample>& samples) {
+  auto writer = TruthCsvWriter::open(path);
+  if (!writer.ok()) return writer.status();
+  for (const TruthSample& s : samples) (*writer)->write(s);
+  return (*writer)->close();
 }
 
 Result<std::vector<TruthSample>> read_truth_csv(const std::string& path) {

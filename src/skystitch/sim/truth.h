@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdio>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,6 +28,23 @@ struct TruthSample {
 extern const char* const kTruthCsvHeader;
 
 Status write_truth_csv(const std::string& path, const std::vector<TruthSample>& samples);
+
+// Writes a truth CSV row by row.
+class TruthCsvWriter {
+ public:
+  ~TruthCsvWriter();
+  TruthCsvWriter(const TruthCsvWriter&) = delete;
+  TruthCsvWriter& operator=(const TruthCsvWriter&) = delete;
+
+  static Result<std::unique_ptr<TruthCsvWriter>> open(const std::string& path);
+  void write(const TruthSample& sample);
+  Status close();
+
+ private:
+  TruthCsvWriter(std::string path, std::FILE* file) : path_(std::move(path)), file_(file) {}
+  std::string path_;
+  std::FILE* file_;
+};
 Result<std::vector<TruthSample>> read_truth_csv(const std::string& path);
 
 struct ObjectTruth {
