@@ -3,12 +3,11 @@
 #pragma once
 
 #include <cstdint>
-#include <cstdio>
-#include <memory>
 #include <string>
 #include <vector>
 
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/util/csv.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -35,27 +34,7 @@ extern const char* const kTelemetryCsvHeader;
 Result<std::vector<TelemetrySample>> read_telemetry_csv(const std::string& path);
 Status write_telemetry_csv(const std::string& path, const std::vector<TelemetrySample>& samples);
 
-// Writes a telemetry CSV row by row, so that long recordings need no memory for their rows.
-class TelemetryCsvWriter {
- public:
-  ~TelemetryCsvWriter();
-  TelemetryCsvWriter(const TelemetryCsvWriter&) = delete;
-  TelemetryCsvWriter& operator=(const TelemetryCsvWriter&) = delete;
-
-  static Result<std::unique_ptr<TelemetryCsvWriter>> open(const std::string& path);
-  void write(const TelemetrySample& sample);
-  Status close();  // flushes; reports any write error of the whole file
-
- private:
-  TelemetryCsvWriter(std::string path, std::FILE* file) : path_(std::move(path)), file_(file) {}
-  std::string path_;
-  std::FILE* file_;
-};
-
-// Splits one CSV line on commas (no quoting: skystitch's CSVs hold only numbers).
-std::vector<std::string> split_csv_line(const std::string& line);
-// Parses a whole field as a double ("nan" and "inf" allowed); false on anything else.
-bool parse_double(const std::string& text, double* value);
-bool parse_int64(const std::string& text, int64_t* value);
+// Appends one telemetry row to a CSV opened with the telemetry header.
+void write_telemetry_row(CsvWriter& csv, const TelemetrySample& sample);
 
 }  // namespace skystitch

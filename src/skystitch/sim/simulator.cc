@@ -158,9 +158,9 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
       cancelled = true;
     };
     const std::string id = scenario.uav_id(uav);
-    auto telemetry_csv = TelemetryCsvWriter::open((fs::path(out_dir) / (id + ".csv")).string());
+    auto telemetry_csv = CsvWriter::open((fs::path(out_dir) / (id + ".csv")).string(), kTelemetryCsvHeader);
     if (!telemetry_csv.ok()) return fail(telemetry_csv.status());
-    auto truth_csv = TruthCsvWriter::open((fs::path(out_dir) / "truth" / (id + ".csv")).string());
+    auto truth_csv = CsvWriter::open((fs::path(out_dir) / "truth" / (id + ".csv")).string(), kTruthCsvHeader);
     if (!truth_csv.ok()) return fail(truth_csv.status());
     if (run.write_video) {
       auto w = VideoWriter::open((fs::path(out_dir) / (id + ".mp4")).string(), options.camera.width,
@@ -189,8 +189,8 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
         truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
       }
       out.min_valid = std::min(out.min_valid, truth.valid_fraction);
-      (*telemetry_csv)->write(sample.telemetry);
-      (*truth_csv)->write(truth);
+      write_telemetry_row(**telemetry_csv, sample.telemetry);
+      write_truth_row(**truth_csv, truth);
       progress.advance();
     }
     if (writer) {

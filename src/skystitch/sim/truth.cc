@@ -1,10 +1,8 @@
 #include "skystitch/sim/truth.h"
 
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
-#include "skystitch/sensor/telemetry.h"
 
 namespace skystitch {
 
@@ -42,39 +40,20 @@ Status read_numeric_csv(const std::string& path, const char* header, RowFn row) 
 
 }  // namespace
 
-Result<std::unique_ptr<TruthCsvWriter>> TruthCsvWriter::open(const std::string& path) {
-  std::FILE* file = std::fopen(path.c_str(), "w");
-  if (!file) return Status::error(path + ": cannot write");
-  std::fprintf(file, "%s\n", kTruthCsvHeader);
-  return std::unique_ptr<TruthCsvWriter>(new TruthCsvWriter(path, file));
-}
-
-TruthCsvWriter::~TruthCsvWriter() { close(); }
-
-void TruthCsvWriter::write(const TruthSample& s) {
-  if (!file_) return;
-  std::fprintf(file_, "%lld,%lld,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.6f", static_cast<long long>(s.frame),
-               static_cast<long long>(s.t_us), s.position.x(), s.position.y(), s.position.z(), s.attitude.roll_deg,
-               s.attitude.pitch_deg, s.attitude.yaw_deg, s.valid_fraction);
+void write_truth_row(CsvWriter& csv, const TruthSample& s) {
   // 17 significant digits: the homography round-trips exactly.
-  for (int r = 0; r < 3; ++r) {
-    for (int c = 0; c < 3; ++c) std::fprintf(file_, ",%.17g", s.ground_from_cam(r, c));
-  }
-  std::fprintf(file_, "\n");
-}
-
-Status TruthCsvWriter::close() {
-  if (!file_) return Status();
-  const bool ok = std::ferror(file_) == 0 && std::fclose(file_) == 0;
-  file_ = nullptr;
-  return ok ? Status() : Status::error(path_ + ": write failed");
+  const Eigen::Matrix3d& g = s.ground_from_cam;
+  csv.line("%lld,%lld,%.9f,%.9f,%.9f,%.9f,%.9f,%.9f,%.6f,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g,%.17g",
+           static_cast<long long>(s.frame), static_cast<long long>(s.t_us), s.position.x(), s.position.y(),
+           s.position.z(), s.attitude.roll_deg, s.attitude.pitch_deg, s.attitude.yaw_deg, s.valid_fraction, g(0, 0),
+           g(0, 1), g(0, 2), g(1, 0), g(1, 1), g(1, 2), g(2, 0), g(2, 1), g(2, 2));
 }
 
 Status write_truth_csv(const std::string& path, const std::vector<TruthSample>& samples) {
-  auto writer = TruthCsvWriter::open(path);
-  if (!writer.ok()) return writer.status();
-  for (const TruthSample& s : samples) (*writer)->write(s);
-  return (*writer)->close();
+  auto csv = CsvWriter::open(path, kTruthCsvHeader);
+  if (!csv.ok()) return csv.status();
+  for (const TruthSample& s : samples) write_truth_row(**csv, s);
+  return (*csv)->close();
 }
 
 Result<std::vector<TruthSample>> read_truth_csv(const std::string& path) {
@@ -95,14 +74,13 @@ Result<std::vector<TruthSample>> read_truth_csv(const std::string& path) {
 }
 
 Status write_objects_csv(const std::string& path, const std::vector<ObjectTruth>& rows) {
-  std::FILE* out = std::fopen(path.c_str(), "w");
-  if (!out) return Status::error(path + ": cannot write");
-  std::fprintf(out, "%s\n", kObjectsCsvHeader);
+  auto csv = CsvWriter::open(path, kObjectsCsvHeader);
+  if (!csv.ok()) return csv.status();
   for (const ObjectTruth& o : rows) {
-    std::fprintf(out, "%d,%lld,%.6f,%.6f,%.4f,%.3f,%.3f\n", o.object, static_cast<long long>(o.t_us), o.e_m, o.n_m,
+    (*csv)->line("%d,%lld,%.6f,%.6f,%.4f,%.3f,%.3f", o.object, static_cast<long long>(o.t_us), o.e_m, o.n_m,
                  o.heading_deg, o.length_m, o.width_m);
   }
-  return std::fclose(out) == 0 ? Status() : Status::error(path + ": write failed");
+  return (*csv)->close();
 }
 
 Result<std::vector<ObjectTruth>> read_objects_csv(const std::string& path) {

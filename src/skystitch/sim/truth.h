@@ -3,8 +3,6 @@
 #pragma once
 
 #include <cstdint>
-#include <cstdio>
-#include <memory>
 #include <string>
 #include <vector>
 
@@ -12,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/util/csv.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -29,22 +28,8 @@ extern const char* const kTruthCsvHeader;
 
 Status write_truth_csv(const std::string& path, const std::vector<TruthSample>& samples);
 
-// Writes a truth CSV row by row.
-class TruthCsvWriter {
- public:
-  ~TruthCsvWriter();
-  TruthCsvWriter(const TruthCsvWriter&) = delete;
-  TruthCsvWriter& operator=(const TruthCsvWriter&) = delete;
-
-  static Result<std::unique_ptr<TruthCsvWriter>> open(const std::string& path);
-  void write(const TruthSample& sample);
-  Status close();
-
- private:
-  TruthCsvWriter(std::string path, std::FILE* file) : path_(std::move(path)), file_(file) {}
-  std::string path_;
-  std::FILE* file_;
-};
+// Appends one truth row to a CSV opened with the truth header.
+void write_truth_row(CsvWriter& csv, const TruthSample& sample);
 Result<std::vector<TruthSample>> read_truth_csv(const std::string& path);
 
 struct ObjectTruth {
