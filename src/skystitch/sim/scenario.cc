@@ -40,6 +40,15 @@ void require(std::vector<std::string>* out, bool ok, const char* text) {
   if (!ok) out->emplace_back(text);
 }
 
+// Requires a finite value in [lo, hi]; the message names the option and its unit.
+void require_in(std::vector<std::string>* out, double value, double lo, double hi, const char* option,
+                const char* unit) {
+  if (std::isfinite(value) && value >= lo && value <= hi) return;
+  char text[160];
+  std::snprintf(text, sizeof(text), "%s must be in [%g, %g]%s%s", option, lo, hi, *unit ? " " : "", unit);
+  out->emplace_back(text);
+}
+
 }  // namespace
 
 std::vector<std::string> SimulatorOptions::problems() const {
@@ -47,53 +56,45 @@ std::vector<std::string> SimulatorOptions::problems() const {
   auto finite = [](double v) { return std::isfinite(v); };
   require(&p, finite(seconds) && seconds > 0 && seconds <= 3600, "--seconds must be in (0, 3600]");
   require(&p, finite(fps) && fps > 0 && fps <= 240, "--fps must be in (0, 240]");
-  require(&p, finite(reference.lat_deg) && std::abs(reference.lat_deg) <= 89.0, "--ref-lat must be in [-89, 89] degrees");
-  require(&p, finite(reference.lon_deg) && std::abs(reference.lon_deg) <= 180.0, "--ref-lon must be in [-180, 180] degrees");
+  require_in(&p, reference.lat_deg, -89.0, 89.0, "--ref-lat", "degrees");
+  require_in(&p, reference.lon_deg, -180.0, 180.0, "--ref-lon", "degrees");
   require(&p, finite(reference.alt_m), "--ref-alt must be finite");
   const FormationOptions& f = formation;
   require(&p, f.rows >= 1 && f.rows <= 16, "--rows must be in [1, 16]");
   require(&p, f.cols >= 1 && f.cols <= 16, "--cols must be in [1, 16]");
   require(&p, finite(f.overlap) && f.overlap >= 0.0 && f.overlap < 1.0, "--overlap must be in [0, 1)");
-  require(&p, finite(f.altitude_m) && f.altitude_m >= 1.0 && f.altitude_m <= 2000.0, "--altitude must be in [1, 2000] m");
+  require_in(&p, f.altitude_m, 1.0, 2000.0, "--altitude", "m");
   require(&p, finite(f.heading_deg), "--heading must be finite");
-  require(&p, finite(f.speed_mps) && f.speed_mps >= 0.0 && f.speed_mps <= 100.0, "--speed must be in [0, 100] m/s");
+  require_in(&p, f.speed_mps, 0.0, 100.0, "--speed", "m/s");
   require(&p, finite(f.path_heading_deg), "--path-heading must be finite");
   const CameraSimOptions& c = camera;
   require(&p, c.width >= 16 && c.width <= 8192 && c.width % 2 == 0, "--width must be even and in [16, 8192]");
   require(&p, c.height >= 16 && c.height <= 8192 && c.height % 2 == 0, "--height must be even and in [16, 8192]");
-  require(&p, finite(c.diagonal_fov_deg) && c.diagonal_fov_deg >= 5.0 && c.diagonal_fov_deg <= 150.0,
-          "--fov must be in [5, 150] degrees");
+  require_in(&p, c.diagonal_fov_deg, 5.0, 150.0, "--fov", "degrees");
   require(&p, c.supersample >= 1 && c.supersample <= 8, "--supersample must be in [1, 8]");
   const MotionOptions& m = motion;
-  require(&p, finite(m.wind_deg) && m.wind_deg >= 0 && m.wind_deg <= 20, "--wind must be in [0, 20] degrees");
-  require(&p, finite(m.wind_tau_s) && m.wind_tau_s >= 0.05 && m.wind_tau_s <= 600, "--wind-tau must be in [0.05, 600] s");
-  require(&p, finite(m.yaw_wander_deg) && m.yaw_wander_deg >= 0 && m.yaw_wander_deg <= 45, "--yaw-wander must be in [0, 45] degrees");
-  require(&p, finite(m.position_wander_m) && m.position_wander_m >= 0 && m.position_wander_m <= 50,
-          "--position-wander must be in [0, 50] m");
-  require(&p, finite(m.altitude_wander_m) && m.altitude_wander_m >= 0 && m.altitude_wander_m <= 0.25 * f.altitude_m,
-          "--altitude-wander must be in [0, altitude / 4] m");
-  require(&p, finite(m.lateral_drift_m) && m.lateral_drift_m >= 0 && m.lateral_drift_m <= 50, "--lateral-drift must be in [0, 50] m");
+  require_in(&p, m.wind_deg, 0, 20, "--wind", "degrees");
+  require_in(&p, m.wind_tau_s, 0.05, 600, "--wind-tau", "s");
+  require_in(&p, m.yaw_wander_deg, 0, 45, "--yaw-wander", "degrees");
+  require_in(&p, m.position_wander_m, 0, 50, "--position-wander", "m");
+  require_in(&p, m.altitude_wander_m, 0, 0.25 * f.altitude_m, "--altitude-wander", "m");
+  require_in(&p, m.lateral_drift_m, 0, 50, "--lateral-drift", "m");
   const SensorErrorOptions& e = errors;
-  require(&p, finite(e.gps_error_m) && e.gps_error_m >= 0 && e.gps_error_m <= 100, "--gps-error must be in [0, 100] m");
-  require(&p, finite(e.gps_tau_s) && e.gps_tau_s >= 0.1 && e.gps_tau_s <= 3600, "--gps-tau must be in [0.1, 3600] s");
-  require(&p, finite(e.altitude_noise_m) && e.altitude_noise_m >= 0 && e.altitude_noise_m <= 50, "--altitude-noise must be in [0, 50] m");
-  require(&p, finite(e.attitude_noise_deg) && e.attitude_noise_deg >= 0 && e.attitude_noise_deg <= 20,
-          "--attitude-noise must be in [0, 20] degrees");
-  require(&p, finite(e.yaw_noise_deg) && e.yaw_noise_deg >= 0 && e.yaw_noise_deg <= 90, "--yaw-noise must be in [0, 90] degrees");
-  require(&p, finite(e.time_offset_ms) && e.time_offset_ms >= 0 && e.time_offset_ms <= 10000,
-          "--time-offset must be in [0, 10000] ms");
+  require_in(&p, e.gps_error_m, 0, 100, "--gps-error", "m");
+  require_in(&p, e.gps_tau_s, 0.1, 3600, "--gps-tau", "s");
+  require_in(&p, e.altitude_noise_m, 0, 50, "--altitude-noise", "m");
+  require_in(&p, e.attitude_noise_deg, 0, 20, "--attitude-noise", "degrees");
+  require_in(&p, e.yaw_noise_deg, 0, 90, "--yaw-noise", "degrees");
+  require_in(&p, e.time_offset_ms, 0, 10000, "--time-offset", "ms");
   const PhotometricOptions& ph = photometric;
-  require(&p, finite(ph.exposure_spread) && ph.exposure_spread >= 0 && ph.exposure_spread <= 0.5,
-          "--exposure-spread must be in [0, 0.5]");
-  require(&p, finite(ph.white_balance_spread) && ph.white_balance_spread >= 0 && ph.white_balance_spread <= 0.5,
-          "--wb-spread must be in [0, 0.5]");
-  require(&p, finite(ph.noise_sigma) && ph.noise_sigma >= 0 && ph.noise_sigma <= 50, "--noise must be in [0, 50] grey levels");
+  require_in(&p, ph.exposure_spread, 0, 0.5, "--exposure-spread", "");
+  require_in(&p, ph.white_balance_spread, 0, 0.5, "--wb-spread", "");
+  require_in(&p, ph.noise_sigma, 0, 50, "--noise", "grey levels");
   const GroundOptions& g = ground;
   require(&p, finite(g.texture_gsd_m) && g.texture_gsd_m > 1e-4 && g.texture_gsd_m <= 10.0,
           "--texture-gsd must be in (0.0001, 10] m per pixel");
   require(&p, g.objects >= 0 && g.objects <= 100, "--objects must be in [0, 100]");
-  require(&p, finite(g.object_speed_mps) && g.object_speed_mps >= 0 && g.object_speed_mps <= 50,
-          "--object-speed must be in [0, 50] m/s");
+  require_in(&p, g.object_speed_mps, 0, 50, "--object-speed", "m/s");
   return p;
 }
 

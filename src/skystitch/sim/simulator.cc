@@ -81,10 +81,6 @@ nlohmann::json matrix_json(const M& m) {
   return j;
 }
 
-struct UavOutput {
-  double min_valid = 1.0;
-};
-
 // Restores OpenCV's thread count when the simulation ends (workers render in parallel themselves).
 class OpenCvThreads {
  public:
@@ -142,7 +138,8 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   spdlog::info("simulating {} UAV{} x {} frames ({}x{} px, {:.0f} fps, {:.1f} s) into {}", uavs, uavs == 1 ? "" : "s",
                frames, options.camera.width, options.camera.height, options.fps, options.seconds, out_dir);
 
-  std::vector<UavOutput> outputs(static_cast<size_t>(uavs));
+  // The worst valid fraction of each UAV's frames.
+  std::vector<double> min_valid(static_cast<size_t>(uavs), 1.0);
   ProgressBar progress("simulate", static_cast<int64_t>(uavs) * frames, "frames", run.progress);
   std::atomic<bool> cancelled{false};
   ThreadPool pool(workers);
@@ -150,7 +147,6 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   Status first_error;
   pool.parallel_for(static_cast<size_t>(uavs), [&](size_t index) {
     const int uav = static_cast<int>(index);
-    UavOutput& out = outputs[index];
     std::unique_ptr<VideoWriter> writer;
     auto fail = [&](const Status& s) {
       std::lock_guard<std::mutex> lock(error_mutex);
@@ -188,7 +184,7 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
       } else {
         truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
       }
-      out.min_valid = std::min(out.min_valid, truth.valid_fraction);
+      min_valid[index] = std::min(min_valid[index], truth.valid_fraction);
       write_telemetry_row(**telemetry_csv, sample.telemetry);
       write_truth_row(**truth_csv, truth);
       progress.advance();
@@ -218,9 +214,8 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   nlohmann::json truth_uavs = nlohmann::json::array();
   for (int uav = 0; uav < uavs; ++uav) {
     const std::string id = scenario.uav_id(uav);
-    const UavOutput& out = outputs[static_cast<size_t>(uav)];
     scene.uavs.push_back({id, run.write_video ? id + ".mp4" : "", id + ".csv", "camera.yaml"});
-    report.min_valid_fraction = std::min(report.min_valid_fraction, out.min_valid);
+    report.min_valid_fraction = std::min(report.min_valid_fraction, min_valid[static_cast<size_t>(uav)]);
     const auto gain = scenario.gain_bgr(uav);
     truth_uavs.push_back({{"id", id}, {"truth", "truth/" + id + ".csv"},
                           {"slot_enu_m", {scenario.slot(uav).x(), scenario.slot(uav).y()}},
