@@ -1,0 +1,6 @@
+skystitch_add_module(NAME feature
+  SOURCES feature_set.cc orb.cc
+  PUBLIC_LIBS skystitch_util opencv_core
+  PRIVATE_LIBS opencv_imgproc opencv_features2d)
+
+skystitch_add_test(NAME feature_test SOURCES feature_test.cc LIBS skystitch_feature opencv_imgproc)

@@ -1,0 +1,158 @@
+#include "skystitch/feature/feature_set.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <string>
+
+namespace skystitch {
+
+namespace {
+
+constexpr char kMagic[4] = {'S', 'K', 'F', 'T'};
+constexpr size_t kHeaderBytes = 4 + 2 + 2 + 4 + 2 + 2;
+constexpr size_t kKeypointBytes = 4 + 4 + 2 + 2 + 4 + 1;
+
+uint32_t fnv1a(const uint8_t* data, size_t size) {
+  uint32_t h = 2166136261u;
+  for (size_t i = 0; i < size; ++i) {
+    h ^= data[i];
+    h *= 16777619u;
+  }
+  return h;
+}
+
+class Writer {
+ public:
+  explicit Writer(std::vector<uint8_t>* out) : out_(out) {}
+  void u8(uint8_t v) { out_->push_back(v); }
+  void u16(uint16_t v) {
+    u8(static_cast<uint8_t>(v));
+    u8(static_cast<uint8_t>(v >> 8));
+  }
+  void u32(uint32_t v) {
+    u16(static_cast<uint16_t>(v));
+    u16(static_cast<uint16_t>(v >> 16));
+  }
+  void f32(float v) {
+    uint32_t bits;
+    std::memcpy(&bits, &v, 4);
+    u32(bits);
+  }
+
+ private:
+  std::vector<uint8_t>* out_;
+};
+
+class Reader {
+ public:
+  Reader(const uint8_t* data, size_t size) : data_(data), size_(size) {}
+  size_t remaining() const { return size_ - pos_; }
+  uint8_t u8() { return data_[pos_++]; }
+  uint16_t u16() {
+    const uint16_t lo = u8();
+    return static_cast<uint16_t>(lo | (static_cast<uint16_t>(u8()) << 8));
+  }
+  uint32_t u32() {
+    const uint32_t lo = u16();
+    return lo | (static_cast<uint32_t>(u16()) << 16);
+  }
+  float f32() {
+    const uint32_t bits = u32();
+    float v;
+    std::memcpy(&v, &bits, 4);
+    return v;
+  }
+  const uint8_t* here() const { return data_ + pos_; }
+  void skip(size_t n) { pos_ += n; }
+
+ private:
+  const uint8_t* data_;
+  size_t size_;
+  size_t pos_ = 0;
+};
+
+uint16_t quantize(float value, float scale) {
+  const float q = std::round(value * scale);
+  return static_cast<uint16_t>(std::clamp(q, 0.0f, 65535.0f));
+}
+
+}  // namespace
+
+bool FeatureSet::check() const {
+  if (image_width <= 0 || image_height <= 0) return false;
+  if (keypoints.empty()) return descriptors.empty() || descriptors.rows == 0;
+  return descriptors.type() == CV_8U && descriptors.isContinuous() &&
+         descriptors.rows == static_cast<int>(keypoints.size()) && descriptors.cols > 0;
+}
+
+std::vector<uint8_t> serialize_features(const FeatureSet& f) {
+  if (!f.check()) throw std::logic_error("serialize_features: inconsistent FeatureSet");
+  if (f.image_width > 65535 || f.image_height > 65535 || f.size() > 0xFFFFFFFFu)
+    throw std::logic_error("serialize_features: image or feature count too large for the wire form");
+  const size_t desc = static_cast<size_t>(f.descriptor_bytes());
+  std::vector<uint8_t> out;
+  out.reserve(kHeaderBytes + f.size() * (kKeypointBytes + desc) + 4);
+  Writer w(&out);
+  for (char c : kMagic) w.u8(static_cast<uint8_t>(c));
+  w.u16(kFeatureWireVersion);
+  w.u16(static_cast<uint16_t>(desc));
+  w.u32(static_cast<uint32_t>(f.size()));
+  w.u16(static_cast<uint16_t>(f.image_width));
+  w.u16(static_cast<uint16_t>(f.image_height));
+  for (const Keypoint& k : f.keypoints) {
+    w.f32(k.x);
+    w.f32(k.y);
+    w.u16(quantize(k.size, 16.0f));
+    float angle = std::fmod(k.angle_deg, 360.0f);
+    if (angle < 0) angle += 360.0f;
+    w.u16(quantize(angle, 100.0f));
+    w.f32(k.response);
+    w.u8(static_cast<uint8_t>(std::clamp(k.octave, 0, 255)));
+  }
+  if (desc > 0) out.insert(out.end(), f.descriptors.data, f.descriptors.data + f.size() * desc);
+  w.u32(fnv1a(out.data(), out.size()));
+  return out;
+}
+
+Result<FeatureSet> deserialize_features(const uint8_t* data, size_t size) {
+  if (data == nullptr || size < kHeaderBytes + 4) return Status::error("feature packet: truncated header");
+  if (std::memcmp(data, kMagic, 4) != 0) return Status::error("feature packet: bad magic (not a feature set)");
+  Reader r(data, size);
+  r.skip(4);
+  const uint16_t version = r.u16();
+  if (version != kFeatureWireVersion)
+    return Status::error("feature packet: version " + std::to_string(version) + " is not supported (this build reads " +
+                         std::to_string(kFeatureWireVersion) + ")");
+  const size_t desc = r.u16();
+  const size_t count = r.u32();
+  FeatureSet f;
+  f.image_width = r.u16();
+  f.image_height = r.u16();
+  const size_t body = count * (kKeypointBytes + desc);
+  if (count > (size / (kKeypointBytes + 1)) || r.remaining() != body + 4)
+    return Status::error("feature packet: length " + std::to_string(size) + " does not match its " +
+                         std::to_string(count) + " features");
+  const uint32_t expected = fnv1a(data, size - 4);
+  Reader tail(data + size - 4, 4);
+  if (tail.u32() != expected) return Status::error("feature packet: checksum mismatch (corrupted)");
+  if (f.image_width == 0 || f.image_height == 0) return Status::error("feature packet: zero image size");
+  if (count > 0 && desc == 0) return Status::error("feature packet: features without descriptors");
+  f.keypoints.resize(count);
+  for (Keypoint& k : f.keypoints) {
+    k.x = r.f32();
+    k.y = r.f32();
+    k.size = r.u16() / 16.0f;
+    k.angle_deg = r.u16() / 100.0f;
+    k.response = r.f32();
+    k.octave = r.u8();
+    if (!std::isfinite(k.x) || !std::isfinite(k.y)) return Status::error("feature packet: non-finite keypoint");
+  }
+  if (count > 0) {
+    f.descriptors.create(static_cast<int>(count), static_cast<int>(desc), CV_8U);
+    std::memcpy(f.descriptors.data, r.here(), count * desc);
+  }
+  return f;
+}
+
+}  // namespace skystitch

@@ -1,0 +1,49 @@
+// A frame's features as a UAV sends them: keypoints (pixel coordinates, conventions.h) and their
+// binary descriptors, with a compact, versioned, checksummed wire form.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "skystitch/util/status.h"
+
+namespace skystitch {
+
+struct Keypoint {
+  float x = 0.0f;         // pixel column, pixel centres on integers
+  float y = 0.0f;         // pixel row
+  float size = 0.0f;      // diameter of the described patch, pixels of the full image
+  float angle_deg = 0.0f; // orientation of the patch, [0, 360)
+  float response = 0.0f;  // detector score; larger is stronger
+  int octave = 0;         // pyramid level the keypoint was found on
+};
+
+struct FeatureSet {
+  int image_width = 0;
+  int image_height = 0;
+  std::vector<Keypoint> keypoints;
+  cv::Mat descriptors;  // keypoints.size() rows of CV_8U bytes (32 per row for ORB)
+
+  size_t size() const { return keypoints.size(); }
+  int descriptor_bytes() const { return descriptors.empty() ? 0 : descriptors.cols; }
+  // Sizes agree, descriptors are CV_8U and continuous.
+  bool check() const;
+};
+
+// Wire form, version 1 (little-endian):
+//   "SKFT" | u16 version | u16 descriptor_bytes | u32 count | u16 width | u16 height
+//   count x { f32 x | f32 y | u16 size*16 | u16 angle*100 | f32 response | u8 octave }   (17 bytes)
+//   count x descriptor_bytes
+//   u32 FNV-1a checksum of every byte before it
+// A newer version is refused, never misread.
+inline constexpr uint16_t kFeatureWireVersion = 1;
+std::vector<uint8_t> serialize_features(const FeatureSet& features);
+Result<FeatureSet> deserialize_features(const uint8_t* data, size_t size);
+inline Result<FeatureSet> deserialize_features(const std::vector<uint8_t>& bytes) {
+  return deserialize_features(bytes.data(), bytes.size());
+}
+
+}  // namespace skystitch

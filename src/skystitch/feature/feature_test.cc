@@ -1,0 +1,89 @@
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+
+#include "skystitch/feature/feature_set.h"
+#include "skystitch/feature/orb.h"
+
+namespace skystitch {
+namespace {
+
+cv::Mat textured(int w, int h, uint64_t seed) {
+  cv::Mat noise(h, w, CV_8U);
+  cv::RNG rng(seed);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(noise, noise, cv::Size(0, 0), 1.5);
+  cv::normalize(noise, noise, 0, 255, cv::NORM_MINMAX);
+  return noise;
+}
+
+TEST(Orb, KeepsTheRequestedNumberSpreadOverTheImage) {
+  const cv::Mat img = textured(640, 480, 1);
+  OrbOptions o;
+  o.max_features = 500;
+  const FeatureSet f = extract_orb(img, o);
+  ASSERT_TRUE(f.check());
+  EXPECT_EQ(f.size(), 500u);
+  EXPECT_EQ(f.descriptor_bytes(), 32);
+  // Every cell of a 4 x 4 split holds at least a quarter of its fair share.
+  int cells[16] = {0};
+  for (const Keypoint& k : f.keypoints) cells[std::min(3, int(k.y * 4 / 480)) * 4 + std::min(3, int(k.x * 4 / 640))]++;
+  for (int c : cells) EXPECT_GE(c, 500 / 16 / 4);
+}
+
+TEST(Orb, TexturelessImageGivesFewFeaturesWithoutFailing) {
+  cv::Mat flat(256, 320, CV_8UC3, cv::Scalar(90, 120, 100));
+  const FeatureSet f = extract_orb(flat, OrbOptions{});
+  EXPECT_TRUE(f.check());
+  EXPECT_LT(f.size(), 20u);
+}
+
+TEST(FeatureWire, RoundTripsWithinTheQuantisation) {
+  const FeatureSet f = extract_orb(textured(320, 240, 2), OrbOptions{});
+  ASSERT_GT(f.size(), 100u);
+  const std::vector<uint8_t> bytes = serialize_features(f);
+  EXPECT_EQ(bytes.size(), 16 + f.size() * (17 + 32) + 4);
+  auto g = deserialize_features(bytes);
+  ASSERT_TRUE(g.ok()) << g.status().message();
+  ASSERT_EQ(g->size(), f.size());
+  EXPECT_EQ(g->image_width, 320);
+  EXPECT_EQ(g->image_height, 240);
+  for (size_t i = 0; i < f.size(); ++i) {
+    EXPECT_EQ(g->keypoints[i].x, f.keypoints[i].x);
+    EXPECT_EQ(g->keypoints[i].y, f.keypoints[i].y);
+    EXPECT_NEAR(g->keypoints[i].size, f.keypoints[i].size, 1.0 / 32);
+    EXPECT_NEAR(g->keypoints[i].angle_deg, f.keypoints[i].angle_deg, 0.006);
+    EXPECT_EQ(g->keypoints[i].octave, f.keypoints[i].octave);
+  }
+  EXPECT_EQ(cv::norm(g->descriptors, f.descriptors, cv::NORM_HAMMING), 0.0);
+}
+
+TEST(FeatureWire, RefusesDamagedPackets) {
+  const FeatureSet f = extract_orb(textured(320, 240, 3), OrbOptions{});
+  const std::vector<uint8_t> bytes = serialize_features(f);
+  std::vector<uint8_t> flipped = bytes;
+  flipped[100] ^= 0x10;
+  EXPECT_NE(deserialize_features(flipped).status().message().find("checksum"), std::string::npos);
+  std::vector<uint8_t> truncated(bytes.begin(), bytes.end() - 7);
+  EXPECT_NE(deserialize_features(truncated).status().message().find("length"), std::string::npos);
+  std::vector<uint8_t> future = bytes;
+  future[4] = 9;
+  EXPECT_NE(deserialize_features(future).status().message().find("version 9"), std::string::npos);
+  std::vector<uint8_t> other = bytes;
+  other[0] = 'X';
+  EXPECT_FALSE(deserialize_features(other).ok());
+  EXPECT_FALSE(deserialize_features(nullptr, 0).ok());
+  EXPECT_FALSE(deserialize_features(std::vector<uint8_t>(10, 0)).ok());
+}
+
+TEST(FeatureWire, EmptySetRoundTrips) {
+  FeatureSet f;
+  f.image_width = 64;
+  f.image_height = 48;
+  auto g = deserialize_features(serialize_features(f));
+  ASSERT_TRUE(g.ok());
+  EXPECT_EQ(g->size(), 0u);
+}
+
+}  // namespace
+}  // namespace skystitch
