@@ -314,7 +314,7 @@ void render_frame(const Scenario& scenario, const GroundTexture& ground, const s
       const Eigen::Matrix3d img_from_tex = cam_from_ground * o.tex_from_ground(t).inverse();
       const cv::Size t0 = o.texture.levels[0].size() - cv::Size(2 * o.texture.border, 2 * o.texture.border);
       double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
-      for (const Eigen::Vector2d corner : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(t0.width - 0.5, -0.5),
+      for (const Eigen::Vector2d& corner : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(t0.width - 0.5, -0.5),
                                            Eigen::Vector2d(-0.5, t0.height - 0.5),
                                            Eigen::Vector2d(t0.width - 0.5, t0.height - 0.5)}) {
         const Eigen::Vector2d p = apply_homography(img_from_tex, corner).cwiseMax(-1e6).cwiseMin(1e6);

@@ -1,0 +1,173 @@
+#include "skystitch/estimate/subpixel.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "skystitch/estimate/homography_solver.h"
+#include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/polygon.h"
+
+namespace skystitch {
+
+bool SubpixelOptions::check() const {
+  return every_k_frames >= 1 && max_points >= 4 && min_spacing_px >= 0 && window_px >= 5 && window_px % 2 == 1 &&
+         pyramid_levels >= 0 && pyramid_levels <= 6 && margin_px >= 0 && max_forward_backward_px > 0 &&
+         max_shift_px > 0 && min_points >= 4 && iterations >= 1;
+}
+
+namespace {
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  const size_t mid = v.size() / 2;
+  std::nth_element(v.begin(), v.begin() + mid, v.end());
+  return v[mid];
+}
+
+// Points spread over the overlap: greedy in the given order, at least `spacing` apart.
+std::vector<Eigen::Vector2d> spread_points(const std::vector<Eigen::Vector2d>& pts, const Polygon& overlap,
+                                           double spacing, int max_points) {
+  std::vector<Eigen::Vector2d> out;
+  const double s2 = spacing * spacing;
+  for (const Eigen::Vector2d& p : pts) {
+    if (static_cast<int>(out.size()) >= max_points) break;
+    if (!convex_contains(overlap, p)) continue;
+    bool far = true;
+    for (const Eigen::Vector2d& q : out) far = far && (p - q).squaredNorm() >= s2;
+    if (far) out.push_back(p);
+  }
+  return out;
+}
+
+}  // namespace
+
+SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, const Eigen::Matrix3d& h_in,
+                               const std::vector<Eigen::Vector2d>& points_i, const SubpixelOptions& o) {
+  SubpixelReport report;
+  report.cam_j_from_cam_i = h_in;
+  if (!o.check()) throw std::invalid_argument("refine_subpixel: invalid SubpixelOptions");
+  if (gray_i.type() != CV_8UC1 || gray_j.type() != CV_8UC1) throw std::invalid_argument("refine_subpixel: expects CV_8UC1");
+
+  Eigen::Matrix3d h = h_in;
+  const double m = o.margin_px;
+  for (int round = 0; round < o.iterations; ++round) {
+    // The overlap in image i: image i's rectangle and image j's, pulled back through h, both shrunk.
+    const Polygon rect_i = rectangle(m, m, gray_i.cols - 1 - m, gray_i.rows - 1 - m);
+    const Polygon rect_j_in_i =
+        transform_polygon(h.inverse(), rectangle(m, m, gray_j.cols - 1 - m, gray_j.rows - 1 - m));
+    const Polygon overlap = clip_convex(rect_i, rect_j_in_i);
+    if (overlap.empty() || polygon_area(overlap) < 16.0 * o.window_px * o.window_px) {
+      report.reason = "overlap too small to refine";
+      return report;
+    }
+    std::vector<Eigen::Vector2d> chosen = spread_points(points_i, overlap, o.min_spacing_px, o.max_points);
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const Eigen::Vector2d& p : overlap) {
+      x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+    }
+    const int pad = o.window_px << o.pyramid_levels;
+    cv::Rect roi(static_cast<int>(std::floor(x0)) - pad, static_cast<int>(std::floor(y0)) - pad, 0, 0);
+    roi.width = static_cast<int>(std::ceil(x1)) + pad - roi.x + 1;
+    roi.height = static_cast<int>(std::ceil(y1)) + pad - roi.y + 1;
+    roi &= cv::Rect(0, 0, gray_i.cols, gray_i.rows);
+    const cv::Mat patch_i = gray_i(roi);
+    if (static_cast<int>(chosen.size()) < o.min_points) {
+      // Too few offered points: detect corners inside the overlap.
+      cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8U);
+      std::vector<cv::Point> poly;
+      for (const Eigen::Vector2d& p : overlap) poly.emplace_back(cvRound(p.x() - roi.x), cvRound(p.y() - roi.y));
+      cv::fillConvexPoly(mask, poly, cv::Scalar(255));
+      std::vector<cv::Point2f> corners;
+      cv::goodFeaturesToTrack(patch_i, corners, o.max_points, 0.01, o.min_spacing_px, mask, 7);
+      chosen.clear();
+      for (const cv::Point2f& c : corners) chosen.emplace_back(c.x + roi.x, c.y + roi.y);
+    }
+    if (round == 0) report.candidates = static_cast<int>(chosen.size());
+    if (static_cast<int>(chosen.size()) < o.min_points) {
+      report.reason = "too few textured points in the overlap";
+      return report;
+    }
+    // Image j resampled into image i's ROI through h: warped(x) = j(h * (x + roi origin)).
+    Eigen::Matrix3d j_from_roi = h * (Eigen::Matrix3d() << 1, 0, roi.x, 0, 1, roi.y, 0, 0, 1).finished();
+    cv::Mat map(3, 3, CV_64F);
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c) map.at<double>(r, c) = j_from_roi(r, c);
+    cv::Mat warped;
+    cv::warpPerspective(gray_j, warped, map, roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+    // Equalise exposure between the two cameras over the patch (LK assumes constant brightness).
+    const cv::Scalar mean_i = cv::mean(patch_i), mean_w = cv::mean(warped);
+    if (mean_w[0] > 1.0 && mean_i[0] > 1.0) warped.convertTo(warped, CV_8U, mean_i[0] / mean_w[0]);
+
+    std::vector<cv::Point2f> start, forward, backward;
+    for (const Eigen::Vector2d& p : chosen)
+      start.emplace_back(static_cast<float>(p.x() - roi.x), static_cast<float>(p.y() - roi.y));
+    forward = start;
+    std::vector<uchar> ok_f, ok_b;
+    std::vector<float> err;
+    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.005);
+    const cv::Size win(o.window_px, o.window_px);
+    cv::calcOpticalFlowPyrLK(patch_i, warped, start, forward, ok_f, err, win, o.pyramid_levels, term,
+                             cv::OPTFLOW_USE_INITIAL_FLOW);
+    backward = forward;
+    cv::calcOpticalFlowPyrLK(warped, patch_i, forward, backward, ok_b, err, win, o.pyramid_levels, term,
+                             cv::OPTFLOW_USE_INITIAL_FLOW);
+
+    std::vector<Eigen::Vector2d> src, dst;
+    std::vector<double> shifts;
+    for (size_t k = 0; k < start.size(); ++k) {
+      if (!ok_f[k] || !ok_b[k]) continue;
+      const Eigen::Vector2d s(start[k].x, start[k].y), f(forward[k].x, forward[k].y), b(backward[k].x, backward[k].y);
+      if ((b - s).norm() > o.max_forward_backward_px || (f - s).norm() > o.max_shift_px) continue;
+      const Eigen::Vector2d origin(roi.x, roi.y);
+      src.push_back(s + origin);
+      dst.push_back(apply_homography(h, f + origin));
+      shifts.push_back((f - s).norm());
+    }
+    if (round == 0) {
+      report.tracked = static_cast<int>(src.size());
+      report.median_shift_px = median_of(shifts);
+    }
+    if (static_cast<int>(src.size()) < o.min_points) {
+      report.reason = "too few points tracked consistently";
+      return report;
+    }
+    // Robust least squares: solve, drop points beyond 3 robust sigmas (never below 0.3 px), solve again.
+    auto solved = solve_homography_least_squares(src, dst, 3);
+    if (!solved) {
+      report.reason = "degenerate refined correspondences";
+      return report;
+    }
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<double> res(src.size());
+      for (size_t k = 0; k < src.size(); ++k) res[k] = (apply_homography(*solved, src[k]) - dst[k]).norm();
+      const double cut = std::max(0.3, 3.0 * 1.4826 * median_of(res));
+      std::vector<Eigen::Vector2d> s2, d2;
+      for (size_t k = 0; k < src.size(); ++k) {
+        if (res[k] <= cut) {
+          s2.push_back(src[k]);
+          d2.push_back(dst[k]);
+        }
+      }
+      if (static_cast<int>(s2.size()) < o.min_points) break;
+      auto again = solve_homography_least_squares(s2, d2, 3);
+      if (!again) break;
+      src = std::move(s2);
+      dst = std::move(d2);
+      solved = again;
+    }
+    h = *solved;
+    std::vector<double> res(src.size());
+    for (size_t k = 0; k < src.size(); ++k) res[k] = (apply_homography(h, src[k]) - dst[k]).norm();
+    report.used = static_cast<int>(src.size());
+    report.median_residual_px = median_of(res);
+  }
+  report.success = true;
+  report.cam_j_from_cam_i = h;
+  return report;
+}
+
+}  // namespace skystitch
