@@ -1,0 +1,164 @@
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+
+#include <random>
+
+#include "skystitch/align/global_alignment.h"
+#include "skystitch/align/overlap_graph.h"
+#include "skystitch/geometry/homography.h"
+
+namespace skystitch {
+namespace {
+
+constexpr int kW = 640, kH = 512;
+
+// A rows x cols grid of cameras, each a similarity into the panorama; neighbours overlap by half.
+std::vector<Eigen::Matrix3d> grid_truth(int rows, int cols, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> jitter(0, 1);
+  std::vector<Eigen::Matrix3d> t;
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      const double a = 0.02 * jitter(rng), s = 1.0 + 0.01 * jitter(rng);
+      Eigen::Matrix3d m;
+      m << s * std::cos(a), -s * std::sin(a), 100 + c * kW * 0.5 + 3 * jitter(rng), s * std::sin(a), s * std::cos(a),
+          100 + r * kH * 0.5 + 3 * jitter(rng), 1e-6 * jitter(rng), 1e-6 * jitter(rng), 1;
+      t.push_back(m);
+    }
+  }
+  return t;
+}
+
+std::vector<Eigen::Vector2d> samples() {
+  std::vector<Eigen::Vector2d> p;
+  for (int y = 0; y < 5; ++y)
+    for (int x = 0; x < 5; ++x) p.emplace_back(kW * (x + 0.5) / 5, kH * (y + 0.5) / 5);
+  return p;
+}
+
+// Pairs from the truth (with a small error each), priors off by tens of pixels.
+void make_problem(const std::vector<Eigen::Matrix3d>& truth, double pair_noise, uint64_t seed,
+                  std::vector<SourcePrior>* priors, std::vector<PairConstraint>* pairs) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> n01(0, 1);
+  std::vector<SourceFootprint> fps;
+  for (const Eigen::Matrix3d& t : truth) {
+    Eigen::Matrix3d off = Eigen::Matrix3d::Identity();
+    off(0, 2) = 60 * n01(rng), off(1, 2) = 60 * n01(rng);
+    priors->push_back({true, off * t, kW, kH});
+    fps.push_back({true, t, kW, kH});
+  }
+  for (const CandidatePair& c : candidate_pairs(fps, 0.1)) {
+    PairConstraint p;
+    p.a = c.a, p.b = c.b;
+    Eigen::Matrix3d e = Eigen::Matrix3d::Identity();
+    e(0, 2) = pair_noise * n01(rng), e(1, 2) = pair_noise * n01(rng);
+    p.b_from_a = e * truth[c.b].inverse() * truth[c.a];
+    for (const Eigen::Vector2d& x : samples()) {
+      const Eigen::Vector2d y = apply_homography(p.b_from_a, x);
+      if (y.x() >= 0 && y.y() >= 0 && y.x() < kW && y.y() < kH) p.points_a.push_back(x);
+    }
+    pairs->push_back(p);
+  }
+}
+
+// Worst relative error over all overlapping pairs, pixels of b, at the sample points.
+double worst_relative(const std::vector<Eigen::Matrix3d>& truth, const std::vector<Eigen::Matrix3d>& est,
+                      const std::vector<PairConstraint>& pairs) {
+  double worst = 0;
+  for (const PairConstraint& p : pairs) {
+    const Eigen::Matrix3d t = truth[p.b].inverse() * truth[p.a];
+    const Eigen::Matrix3d e = est[p.b].inverse() * est[p.a];
+    for (const Eigen::Vector2d& x : p.points_a)
+      worst = std::max(worst, (apply_homography(t, x) - apply_homography(e, x)).norm());
+  }
+  return worst;
+}
+
+TEST(CandidatePairs, FromFootprintOverlapOnly) {
+  const auto truth = grid_truth(2, 3, 1);
+  std::vector<SourceFootprint> fps;
+  for (const auto& t : truth) fps.push_back({true, t, kW, kH});
+  const auto pairs = candidate_pairs(fps, 0.2);
+  // Half-overlapping grid: 3 + 4 neighbour pairs at ~50 %, the 4 diagonals at ~25 %, none further.
+  EXPECT_EQ(pairs.size(), 11u);
+  for (const CandidatePair& p : pairs) {
+    EXPECT_LT(p.a, p.b);
+    EXPECT_GT(p.overlap, 0.2);
+    EXPECT_LT(p.overlap, 0.6);
+  }
+  fps[0].valid = false;
+  EXPECT_LT(candidate_pairs(fps, 0.2).size(), 11u);
+}
+
+class AlignBoth : public ::testing::TestWithParam<AlignMethod> {};
+
+TEST_P(AlignBoth, MakesPairsAgreeDespiteBadPriors) {
+  const auto truth = grid_truth(2, 4, 2);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.05, 3, &priors, &pairs);
+  std::vector<Eigen::Matrix3d> prior_h;
+  for (const auto& p : priors) prior_h.push_back(p.pano_from_cam);
+  ASSERT_GT(worst_relative(truth, prior_h, pairs), 50.0);
+  AlignOptions o;
+  o.method = GetParam();
+  const AlignReport r = align_sources(priors, pairs, o);
+  for (SourceState s : r.state) EXPECT_EQ(s, SourceState::kStitched);
+  EXPECT_LT(worst_relative(truth, r.pano_from_cam, pairs), GetParam() == AlignMethod::kJointLeastSquares ? 0.3 : 0.6);
+}
+
+INSTANTIATE_TEST_SUITE_P(Methods, AlignBoth, ::testing::Values(AlignMethod::kJointLeastSquares, AlignMethod::kLoopClosing));
+
+TEST(Align, JointLeastSquaresCentresTheFormationOnThePriors) {
+  const auto truth = grid_truth(2, 3, 4);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.0, 5, &priors, &pairs);
+  const AlignReport r = align_sources(priors, pairs, AlignOptions{});
+  // Exact pairs: the formation moves as one, to the mean of the priors' offsets.
+  Eigen::Vector2d mean_prior = Eigen::Vector2d::Zero(), mean_est = Eigen::Vector2d::Zero();
+  const Eigen::Vector2d c(kW / 2.0, kH / 2.0);
+  for (size_t s = 0; s < truth.size(); ++s) {
+    mean_prior += apply_homography(priors[s].pano_from_cam, c) - apply_homography(truth[s], c);
+    mean_est += apply_homography(r.pano_from_cam[s], c) - apply_homography(truth[s], c);
+  }
+  EXPECT_LT((mean_prior - mean_est).norm() / truth.size(), 2.0) << "steps " << r.steps;
+  EXPECT_LT(r.pair_rms_px, 0.01);
+}
+
+TEST(Align, SourcesWithoutPairsKeepTheirPriorOrGoMissing) {
+  const auto truth = grid_truth(1, 3, 6);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.0, 7, &priors, &pairs);
+  // Keep only the pair 0-1; source 2 has a prior; then take source 2's prior away too.
+  pairs.erase(std::remove_if(pairs.begin(), pairs.end(), [](const PairConstraint& p) { return p.b == 2; }), pairs.end());
+  for (AlignMethod m : {AlignMethod::kJointLeastSquares, AlignMethod::kLoopClosing}) {
+    AlignOptions o;
+    o.method = m;
+    AlignReport r = align_sources(priors, pairs, o);
+    EXPECT_EQ(r.state[0], SourceState::kStitched);
+    EXPECT_EQ(r.state[2], SourceState::kPrior);
+    EXPECT_LT((r.pano_from_cam[2] - priors[2].pano_from_cam).norm(), 1e-6);
+    priors[2].valid = false;
+    r = align_sources(priors, pairs, o);
+    EXPECT_EQ(r.state[2], SourceState::kMissing);
+    priors[2].valid = true;
+  }
+}
+
+TEST(Align, FractionalCorrectionInterpolatesFromIdentity) {
+  Eigen::Matrix3d e;
+  e << 1.01 * std::cos(0.03), -std::sin(0.03), 4.0, std::sin(0.03), 0.99 * std::cos(0.03), -2.0, 1e-6, 2e-6, 1;
+  EXPECT_LT((fractional_correction(e, 0.0) - Eigen::Matrix3d::Identity()).norm(), 1e-12);
+  EXPECT_LT((fractional_correction(e, 1.0) - e).norm(), 1e-9);
+  const Eigen::Matrix3d half = fractional_correction(e, 0.5);
+  EXPECT_NEAR(half(0, 2), 2.0, 1e-12);
+  // Two halves compose to nearly the whole (small corrections commute to first order).
+  EXPECT_LT((apply_homography(half * half, {300, 200}) - apply_homography(e, {300, 200})).norm(), 0.05);
+}
+
+}  // namespace
+}  // namespace skystitch

@@ -1,0 +1,303 @@
+#include "skystitch/align/global_alignment.h"
+
+#include <algorithm>
+#include <cmath>
+#include <queue>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+
+#include "skystitch/geometry/homography.h"
+
+namespace skystitch {
+
+const char* align_method_name(AlignMethod m) {
+  return m == AlignMethod::kJointLeastSquares ? "joint-ls" : "loop-closing";
+}
+
+const char* source_state_name(SourceState s) {
+  switch (s) {
+    case SourceState::kStitched: return "stitched";
+    case SourceState::kPrior: return "prior";
+    case SourceState::kMissing: return "missing";
+  }
+  return "missing";
+}
+
+namespace {
+
+struct Edge {
+  int pair;   // index into pairs
+  int other;  // the neighbour
+};
+
+// cam_to_from_cam_from for the pair constraint seen from `from`.
+Eigen::Matrix3d neighbour_from(const PairConstraint& p, int from) {
+  return from == p.a ? Eigen::Matrix3d(p.b_from_a) : Eigen::Matrix3d(p.b_from_a.inverse());
+}
+
+// Spanning-tree placement; fills pano, state, parent edge; returns the per-source tree depth order.
+struct Tree {
+  std::vector<int> parent, parent_pair, depth;
+};
+
+Tree chain(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
+           const std::vector<std::vector<Edge>>& adj, std::vector<Eigen::Matrix3d>* pano,
+           std::vector<SourceState>* state) {
+  const int n = static_cast<int>(priors.size());
+  Tree t{std::vector<int>(n, -1), std::vector<int>(n, -1), std::vector<int>(n, -1)};
+  std::vector<int> component(n, -1);
+  // Components of the accepted-pair graph.
+  int comps = 0;
+  for (int s = 0; s < n; ++s) {
+    if (component[s] >= 0) continue;
+    std::vector<int> stack{s};
+    component[s] = comps;
+    while (!stack.empty()) {
+      const int u = stack.back();
+      stack.pop_back();
+      for (const Edge& e : adj[u]) {
+        if (component[e.other] < 0) {
+          component[e.other] = comps;
+          stack.push_back(e.other);
+        }
+      }
+    }
+    ++comps;
+  }
+  for (int c = 0; c < comps; ++c) {
+    // Root: the source with a prior and the most pair weight.
+    int root = -1;
+    double best = -1;
+    for (int s = 0; s < n; ++s) {
+      if (component[s] != c || !priors[s].valid) continue;
+      double w = 0;
+      for (const Edge& e : adj[s]) w += pairs[e.pair].weight;
+      if (w > best) best = w, root = s;
+    }
+    if (root < 0) continue;  // no source of this component knows where it is: all missing
+    // Prim: maximum spanning tree by pair weight.
+    using Item = std::tuple<double, int, int, int>;  // weight, node, parent, pair
+    std::priority_queue<Item> heap;
+    heap.emplace(0.0, root, -1, -1);
+    while (!heap.empty()) {
+      auto [w, u, par, pr] = heap.top();
+      heap.pop();
+      if (t.depth[u] >= 0) continue;
+      if (par < 0) {
+        (*pano)[u] = priors[u].pano_from_cam;
+        t.depth[u] = 0;
+      } else {
+        // pano_from_cam_u = pano_from_cam_par * cam_par_from_cam_u
+        (*pano)[u] = normalize_homography((*pano)[par] * neighbour_from(pairs[pr], u));
+        t.depth[u] = t.depth[par] + 1;
+      }
+      t.parent[u] = par;
+      t.parent_pair[u] = pr;
+      (*state)[u] = adj[u].empty() ? SourceState::kPrior : SourceState::kStitched;
+      for (const Edge& e : adj[u])
+        if (t.depth[e.other] < 0) heap.emplace(pairs[e.pair].weight, e.other, u, e.pair);
+    }
+  }
+  return t;
+}
+
+Eigen::Matrix<double, 2, 8> jacobian(const Eigen::Matrix3d& h, const Eigen::Vector2d& p, Eigen::Vector2d* value) {
+  const double x = p.x(), y = p.y();
+  const Eigen::Vector3d q = h * Eigen::Vector3d(x, y, 1);
+  const double w = 1.0 / q.z();
+  const double u = q.x() * w, v = q.y() * w;
+  *value = Eigen::Vector2d(u, v);
+  Eigen::Matrix<double, 2, 8> j;
+  j << x * w, y * w, w, 0, 0, 0, -u * x * w, -u * y * w, 0, 0, 0, x * w, y * w, w, -v * x * w, -v * y * w;
+  return j;
+}
+
+std::vector<Eigen::Vector2d> prior_points(const SourcePrior& p) {
+  const double w = p.width - 1, h = p.height - 1;
+  return {{0, 0}, {w, 0}, {w, h}, {0, h}, {w / 2, h / 2}};
+}
+
+}  // namespace
+
+Eigen::Matrix3d fractional_correction(const Eigen::Matrix3d& correction, double f) {
+  const Eigen::Matrix3d e = normalize_homography(correction);
+  const Eigen::Matrix2d a = e.block<2, 2>(0, 0);
+  const double theta = std::atan2(a(1, 0), a(0, 0));
+  const Eigen::Matrix2d rot = Eigen::Rotation2Dd(theta).toRotationMatrix();
+  const Eigen::Matrix2d upper = rot.transpose() * a;  // A = R(theta) * U, U upper triangular
+  const Eigen::Matrix2d uf = Eigen::Matrix2d::Identity() + f * (upper - Eigen::Matrix2d::Identity());
+  Eigen::Matrix3d out = Eigen::Matrix3d::Identity();
+  out.block<2, 2>(0, 0) = Eigen::Rotation2Dd(f * theta).toRotationMatrix() * uf;
+  out(0, 2) = f * e(0, 2);
+  out(1, 2) = f * e(1, 2);
+  out(2, 0) = f * e(2, 0);
+  out(2, 1) = f * e(2, 1);
+  return out;
+}
+
+double pair_disagreement_px(const std::vector<Eigen::Matrix3d>& pano, const std::vector<SourceState>& state,
+                            const std::vector<PairConstraint>& pairs) {
+  double sum = 0;
+  size_t n = 0;
+  for (const PairConstraint& p : pairs) {
+    if (state[p.a] == SourceState::kMissing || state[p.b] == SourceState::kMissing) continue;
+    for (const Eigen::Vector2d& x : p.points_a) {
+      const Eigen::Vector2d via_a = apply_homography(pano[p.a], x);
+      const Eigen::Vector2d via_b = apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
+      sum += (via_a - via_b).squaredNorm();
+      ++n;
+    }
+  }
+  return n > 0 ? std::sqrt(sum / n) : 0.0;
+}
+
+AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
+                          const AlignOptions& o) {
+  if (!o.check()) throw std::invalid_argument("align_sources: invalid AlignOptions");
+  const int n = static_cast<int>(priors.size());
+  AlignReport r;
+  r.pano_from_cam.assign(n, Eigen::Matrix3d::Identity());
+  r.state.assign(n, SourceState::kMissing);
+  std::vector<std::vector<Edge>> adj(n);
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    const PairConstraint& p = pairs[k];
+    if (p.a < 0 || p.b < 0 || p.a >= n || p.b >= n || p.a == p.b) throw std::invalid_argument("align_sources: bad pair");
+    adj[p.a].push_back({static_cast<int>(k), p.b});
+    adj[p.b].push_back({static_cast<int>(k), p.a});
+  }
+  const Tree tree = chain(priors, pairs, adj, &r.pano_from_cam, &r.state);
+
+  if (o.method == AlignMethod::kLoopClosing) {
+    // Loops: every accepted pair that is not a tree edge, strongest first.
+    std::vector<int> loops;
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      const PairConstraint& p = pairs[k];
+      if (r.state[p.a] == SourceState::kMissing || r.state[p.b] == SourceState::kMissing) continue;
+      if (tree.parent_pair[p.a] == static_cast<int>(k) || tree.parent_pair[p.b] == static_cast<int>(k)) continue;
+      loops.push_back(static_cast<int>(k));
+    }
+    std::sort(loops.begin(), loops.end(), [&](int x, int y) { return pairs[x].weight > pairs[y].weight; });
+    for (int k : loops) {
+      const PairConstraint& p = pairs[k];
+      // Tree path a -> ... -> b through their lowest common ancestor.
+      std::vector<int> up_a{p.a}, up_b{p.b};
+      int u = p.a, v = p.b;
+      while (u != v) {
+        if (tree.depth[u] >= tree.depth[v]) {
+          u = tree.parent[u];
+          up_a.push_back(u);
+        } else {
+          v = tree.parent[v];
+          up_b.push_back(v);
+        }
+      }
+      std::vector<int> path = up_a;  // a .. lca
+      for (int q = static_cast<int>(up_b.size()) - 2; q >= 0; --q) path.push_back(up_b[q]);  // .. b
+      const int len = static_cast<int>(path.size()) - 1;
+      if (len < 1) continue;
+      // E maps a's panorama placement to where the b-side chain puts it; should be the identity.
+      const Eigen::Matrix3d e = normalize_homography(r.pano_from_cam[p.b] * p.b_from_a * r.pano_from_cam[p.a].inverse());
+      for (int q = 1; q <= len; ++q) {
+        const int node = path[q];
+        const Eigen::Matrix3d c = fractional_correction(e, static_cast<double>(q) / len).inverse();
+        r.pano_from_cam[node] = normalize_homography(c * r.pano_from_cam[node]);
+      }
+      ++r.loops_closed;
+    }
+    r.pair_rms_px = pair_disagreement_px(r.pano_from_cam, r.state, pairs);
+    return r;
+  }
+
+  // Joint least squares over the placed sources.
+  std::vector<int> var(n, -1);
+  int nv = 0;
+  for (int s = 0; s < n; ++s)
+    if (r.state[s] != SourceState::kMissing) var[s] = nv++;
+  if (nv == 0) return r;
+  const double wp = 1.0 / o.pair_sigma_px, wq = 1.0 / o.prior_sigma_px;
+  auto cost = [&](const std::vector<Eigen::Matrix3d>& pano) {
+    double c = 0;
+    for (const PairConstraint& p : pairs) {
+      if (var[p.a] < 0 || var[p.b] < 0) continue;
+      for (const Eigen::Vector2d& x : p.points_a) {
+        const Eigen::Vector2d d =
+            apply_homography(pano[p.a], x) - apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
+        c += p.weight * wp * wp * d.squaredNorm();
+      }
+    }
+    for (int s = 0; s < n; ++s) {
+      if (var[s] < 0 || !priors[s].valid) continue;
+      for (const Eigen::Vector2d& x : prior_points(priors[s]))
+        c += wq * wq * (apply_homography(pano[s], x) - apply_homography(priors[s].pano_from_cam, x)).squaredNorm();
+    }
+    return c;
+  };
+  double current = cost(r.pano_from_cam);
+  const int dim = 8 * nv;
+  // Levenberg-Marquardt: the common (gauge) motion of the formation is only weakly held by the
+  // priors and is curved in these parameters, so plain Gauss-Newton overshoots along it.
+  double lambda = 1e-6;
+  for (int attempt = 0; attempt < 4 * o.gauss_newton_steps && r.steps < o.gauss_newton_steps; ++attempt) {
+    Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(dim, dim);
+    Eigen::VectorXd jtr = Eigen::VectorXd::Zero(dim);
+    for (const PairConstraint& p : pairs) {
+      const int va = var[p.a], vb = var[p.b];
+      if (va < 0 || vb < 0) continue;
+      const double w2 = p.weight * wp * wp;
+      for (const Eigen::Vector2d& x : p.points_a) {
+        Eigen::Vector2d ua, ub;
+        const Eigen::Matrix<double, 2, 8> ja = jacobian(r.pano_from_cam[p.a], x, &ua);
+        const Eigen::Matrix<double, 2, 8> jb = -jacobian(r.pano_from_cam[p.b], apply_homography(p.b_from_a, x), &ub);
+        const Eigen::Vector2d res = ua - ub;
+        jtj.block<8, 8>(8 * va, 8 * va) += w2 * ja.transpose() * ja;
+        jtj.block<8, 8>(8 * vb, 8 * vb) += w2 * jb.transpose() * jb;
+        jtj.block<8, 8>(8 * va, 8 * vb) += w2 * ja.transpose() * jb;
+        jtj.block<8, 8>(8 * vb, 8 * va) += w2 * jb.transpose() * ja;
+        jtr.segment<8>(8 * va) += w2 * ja.transpose() * res;
+        jtr.segment<8>(8 * vb) += w2 * jb.transpose() * res;
+      }
+    }
+    for (int s = 0; s < n; ++s) {
+      const int v = var[s];
+      if (v < 0 || !priors[s].valid) continue;
+      for (const Eigen::Vector2d& x : prior_points(priors[s])) {
+        Eigen::Vector2d u;
+        const Eigen::Matrix<double, 2, 8> j = jacobian(r.pano_from_cam[s], x, &u);
+        const Eigen::Vector2d res = u - apply_homography(priors[s].pano_from_cam, x);
+        jtj.block<8, 8>(8 * v, 8 * v) += wq * wq * j.transpose() * j;
+        jtr.segment<8>(8 * v) += wq * wq * j.transpose() * res;
+      }
+    }
+    // Jacobi scaling: the 8 entries of a homography differ by orders of magnitude in scale.
+    const Eigen::VectorXd scale = jtj.diagonal().cwiseMax(1e-30).cwiseSqrt().cwiseInverse();
+    const Eigen::MatrixXd scaled = scale.asDiagonal() * jtj * scale.asDiagonal();
+    const Eigen::VectorXd rhs = -(scale.asDiagonal() * jtr);
+    bool improved = false;
+    for (; lambda < 1e6; lambda *= 10) {
+      const Eigen::MatrixXd a = scaled + lambda * Eigen::MatrixXd::Identity(dim, dim);
+      const Eigen::VectorXd delta = scale.asDiagonal() * a.ldlt().solve(rhs);
+      if (!delta.allFinite()) continue;
+      std::vector<Eigen::Matrix3d> next = r.pano_from_cam;
+      for (int s = 0; s < n; ++s) {
+        if (var[s] < 0) continue;
+        for (int k = 0; k < 8; ++k) next[s](k / 3, k % 3) += delta(8 * var[s] + k);
+      }
+      const double c = cost(next);
+      if (c < current) {
+        const bool converged = current - c < 1e-9 * (1 + current);
+        r.pano_from_cam = std::move(next);
+        current = c;
+        ++r.steps;
+        lambda = std::max(1e-9, lambda * 0.1);
+        improved = !converged;
+        break;
+      }
+    }
+    if (!improved) break;
+  }
+  r.pair_rms_px = pair_disagreement_px(r.pano_from_cam, r.state, pairs);
+  return r;
+}
+
+}  // namespace skystitch

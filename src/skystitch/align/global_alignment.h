@@ -1,0 +1,66 @@
+// Global alignment of a frame set: every source's pano_from_cam from the accepted pairwise
+// homographies and the telemetry priors. Two methods:
+//  - kLoopClosing (SkyStitch): a maximum spanning tree of the overlap graph (by inliers) chains
+//    homographies from a root placed by its prior; each remaining edge closes a loop whose error is
+//    split evenly along the loop's tree path (rotation, scale/shear from a QR split of the affine
+//    part, translation and perspective, each by the same fraction).
+//  - kJointLeastSquares: Gauss-Newton over all sources' homographies at once, minimising the
+//    panorama-space disagreement of every accepted pair at sample points of its overlap, with the
+//    priors as weak constraints; started from the spanning-tree chain.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace skystitch {
+
+enum class AlignMethod { kJointLeastSquares, kLoopClosing };
+const char* align_method_name(AlignMethod method);
+
+struct AlignOptions {
+  AlignMethod method = AlignMethod::kJointLeastSquares;
+  double prior_sigma_px = 100.0;  // how far (pano px) a prior may be off; sets its weak weight
+  double pair_sigma_px = 0.3;     // how far an accepted pair's homography may be off in its overlap
+  int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
+  bool check() const { return prior_sigma_px > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1; }
+};
+
+struct SourcePrior {
+  bool valid = false;  // false: no usable telemetry for this frame
+  Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
+  int width = 0;
+  int height = 0;
+};
+
+struct PairConstraint {
+  int a = 0;
+  int b = 0;
+  Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a
+  std::vector<Eigen::Vector2d> points_a;                   // sample points of the overlap, pixels of a
+  double weight = 1.0;                                     // relative confidence
+};
+
+enum class SourceState { kStitched, kPrior, kMissing };
+const char* source_state_name(SourceState state);
+
+struct AlignReport {
+  std::vector<Eigen::Matrix3d> pano_from_cam;
+  std::vector<SourceState> state;
+  double pair_rms_px = 0.0;  // panorama-space disagreement of the pairs at their sample points
+  int steps = 0;             // Gauss-Newton steps taken (joint least squares)
+  int loops_closed = 0;      // loop-closing corrections applied (loop closing)
+};
+
+AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
+                          const AlignOptions& options);
+
+// The RMS panorama-space disagreement of `pairs` under `pano_from_cam` (sources marked missing skipped).
+double pair_disagreement_px(const std::vector<Eigen::Matrix3d>& pano_from_cam, const std::vector<SourceState>& state,
+                            const std::vector<PairConstraint>& pairs);
+
+// E^f for a pano-to-pano correction E near the identity, f in [0, 1]: E^0 = I, E^1 = E.
+Eigen::Matrix3d fractional_correction(const Eigen::Matrix3d& correction, double fraction);
+
+}  // namespace skystitch

@@ -1,0 +1,32 @@
+// Candidate pairs of a frame set: the sources whose predicted footprints overlap, from the
+// telemetry priors, instead of all N^2 pairs.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "skystitch/geometry/polygon.h"
+
+namespace skystitch {
+
+struct SourceFootprint {
+  bool valid = false;
+  Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();  // the prior
+  int width = 0;                                                // image size, pixels
+  int height = 0;
+};
+
+struct CandidatePair {
+  int a = 0;  // a < b, indices into the sources
+  int b = 0;
+  double overlap = 0.0;  // predicted shared area / the smaller footprint's area
+};
+
+// The image rectangle of a footprint in panorama pixels (empty when part of it is beyond the horizon).
+Polygon footprint_polygon(const SourceFootprint& source);
+
+// Pairs whose predicted overlap is at least `min_overlap`, in order of (a, b).
+std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& sources, double min_overlap);
+
+}  // namespace skystitch

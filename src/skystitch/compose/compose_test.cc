@@ -1,0 +1,125 @@
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "skystitch/compose/canvas.h"
+#include "skystitch/compose/compositor.h"
+#include "skystitch/geometry/homography.h"
+#include "skystitch/util/testing.h"
+
+namespace skystitch {
+namespace {
+
+Eigen::Matrix3d shift(double dx, double dy) {
+  Eigen::Matrix3d m = Eigen::Matrix3d::Identity();
+  m(0, 2) = dx, m(1, 2) = dy;
+  return m;
+}
+
+// Two 400 x 300 crops of the bundled photo, 200 px apart, the second with another exposure.
+struct Pair {
+  cv::Mat a, b;
+  Canvas canvas;
+  std::vector<ComposeSource> sources;
+};
+
+Pair make_pair(double gain_b) {
+  Pair p;
+  cv::Mat photo = cv::imread(testing::source_data_dir() + "/brighton_DJI_0018.jpg");
+  EXPECT_FALSE(photo.empty());
+  cv::resize(photo, photo, cv::Size(), 0.3, 0.3, cv::INTER_AREA);
+  p.a = photo(cv::Rect(100, 100, 400, 300)).clone();
+  p.b = photo(cv::Rect(300, 100, 400, 300)).clone();
+  p.b.convertTo(p.b, CV_8U, gain_b);
+  p.canvas.gsd_m = 1.0;
+  p.canvas.width = 620;
+  p.canvas.height = 320;
+  p.sources = {{&p.a, shift(10, 10)}, {&p.b, shift(210, 10)}};
+  return p;
+}
+
+double mean_abs_diff(const cv::Mat& x, const cv::Mat& y) { return cv::norm(x, y, cv::NORM_L1) / (x.total() * 3.0); }
+
+TEST(Canvas, CoversTheFootprintsWithEvenSizes) {
+  CanvasOptions o;
+  o.margin_m = 1.0;
+  const Canvas c = make_canvas({rectangle(-10, -5, 12, 7.3)}, 0.05, o);
+  EXPECT_EQ(c.width % 2, 0);
+  EXPECT_EQ(c.height % 2, 0);
+  EXPECT_NEAR(c.gsd_m, 0.05, 1e-12);
+  EXPECT_GE(c.width * c.gsd_m, 24.0);
+  const Eigen::Vector2d tl = apply_homography(c.pano_from_ground(), {-11, 8.3});
+  EXPECT_NEAR(tl.x(), -0.5, 1e-9);
+  EXPECT_NEAR(tl.y(), -0.5, 1e-9);
+  // North up: a point further north has a smaller v.
+  EXPECT_LT(apply_homography(c.pano_from_ground(), {0, 5}).y(), apply_homography(c.pano_from_ground(), {0, 0}).y());
+  o.max_side_px = 100;
+  EXPECT_LE(make_canvas({rectangle(-10, -5, 12, 7.3)}, 0.05, o).width, 100);
+}
+
+TEST(Compositor, PlacesEachPixelFromTheNearestFrameCentre) {
+  Pair p = make_pair(1.0);
+  ComposeOptions o;
+  o.blend = BlendMode::kNone;
+  o.gain_compensation = false;
+  cv::Mat pano;
+  const ComposeReport r = compose_panorama(p.canvas, p.sources, o, nullptr, &pano);
+  ASSERT_EQ(pano.size(), cv::Size(620, 320));
+  // Frame centres at x = 209.5 and 409.5: the seam is at x = 309.5.
+  EXPECT_EQ(mean_abs_diff(pano(cv::Rect(20, 20, 280, 280)), p.a(cv::Rect(10, 10, 280, 280))), 0.0);
+  EXPECT_EQ(mean_abs_diff(pano(cv::Rect(320, 20, 280, 280)), p.b(cv::Rect(110, 10, 280, 280))), 0.0);
+  EXPECT_NEAR(r.pixels[0], r.pixels[1], 2 * 300);
+  EXPECT_EQ(cv::norm(pano(cv::Rect(0, 0, 620, 8)), cv::NORM_L1), 0.0);  // uncovered stays black
+}
+
+TEST(Compositor, GainCompensationEqualisesExposure) {
+  Pair p = make_pair(1.3);
+  ComposeOptions o;
+  o.blend = BlendMode::kNone;
+  cv::Mat with, without;
+  o.gain_compensation = false;
+  compose_panorama(p.canvas, p.sources, o, nullptr, &without);
+  o.gain_compensation = true;
+  const ComposeReport r = compose_panorama(p.canvas, p.sources, o, nullptr, &with);
+  EXPECT_GT(r.gains[0][1] / r.gains[1][1], 1.2);
+  EXPECT_LT(r.gains[0][1] / r.gains[1][1], 1.4);
+  // Brightness step across the seam (columns 305 and 314).
+  auto step = [](const cv::Mat& m) {
+    return std::abs(cv::mean(m(cv::Rect(300, 20, 6, 280)))[1] - cv::mean(m(cv::Rect(314, 20, 6, 280)))[1]);
+  };
+  EXPECT_GT(step(without), 15.0);
+  EXPECT_LT(step(with), 0.25 * step(without));
+}
+
+TEST(Compositor, BlendingSmoothsTheSeamAndLeavesTheRestAlone) {
+  Pair p = make_pair(1.25);
+  ComposeOptions o;
+  o.gain_compensation = false;
+  cv::Mat hard, band, feather;
+  o.blend = BlendMode::kNone;
+  compose_panorama(p.canvas, p.sources, o, nullptr, &hard);
+  o.blend = BlendMode::kMultiBand;
+  ThreadPool pool(2);
+  const ComposeReport r = compose_panorama(p.canvas, p.sources, o, &pool, &band);
+  o.blend = BlendMode::kFeather;
+  compose_panorama(p.canvas, p.sources, o, nullptr, &feather);
+  EXPECT_GT(r.seam_tiles, 0);
+  EXPECT_LT(r.seam_tiles, 20);  // only the tiles along the seam, of 50
+  // The largest jump between adjacent column means across the seam shrinks.
+  auto max_jump = [](const cv::Mat& m) {
+    double worst = 0;
+    for (int x = 290; x < 330; ++x)
+      worst = std::max(worst, std::abs(cv::mean(m(cv::Rect(x, 20, 1, 280)))[1] - cv::mean(m(cv::Rect(x + 1, 20, 1, 280)))[1]));
+    return worst;
+  };
+  EXPECT_LT(max_jump(band), 0.5 * max_jump(hard));
+  EXPECT_LT(max_jump(feather), 0.5 * max_jump(hard));
+  // Far from the seam nothing changes.
+  EXPECT_LT(mean_abs_diff(band(cv::Rect(20, 20, 150, 280)), hard(cv::Rect(20, 20, 150, 280))), 0.5);
+}
+
+}  // namespace
+}  // namespace skystitch

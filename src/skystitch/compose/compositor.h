@@ -1,0 +1,52 @@
+// Composing a frame set into the panorama: each frame warped once into its part of the canvas,
+// Voronoi seams (each canvas pixel from the source whose frame centre is nearest, in panorama
+// space), per-source per-channel gain compensation, and blending across the seams.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "skystitch/compose/canvas.h"
+#include "skystitch/util/thread_pool.h"
+
+namespace skystitch {
+
+enum class BlendMode {
+  kMultiBand,  // Laplacian-pyramid blending (Burt & Adelson), computed only in tiles a seam crosses
+  kFeather,    // linear cross-fade over feather_px on each side of a seam
+  kNone,       // hard seams
+};
+const char* blend_mode_name(BlendMode mode);
+
+struct ComposeOptions {
+  BlendMode blend = BlendMode::kMultiBand;
+  int bands = 4;                 // multi-band: pyramid levels below full resolution
+  int feather_px = 16;           // feather: half-width of the cross-fade
+  bool gain_compensation = true; // per-source B, G, R gains that equalise the overlaps
+  double gain_noise_sigma = 10.0; // grey levels: how well overlap means agree once gains are right
+  double gain_prior_sigma = 0.1;  // how far a gain may stray from 1
+  int tile_px = 64;              // multi-band tile side
+  bool check() const;
+};
+
+struct ComposeSource {
+  const cv::Mat* image = nullptr;                               // CV_8UC3 BGR frame
+  Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();  // where it goes
+};
+
+struct ComposeReport {
+  std::vector<cv::Vec3d> gains;  // per source, B, G, R (1 without compensation)
+  std::vector<int> pixels;       // canvas pixels each source supplies
+  int seam_tiles = 0;            // multi-band tiles computed
+  int covered_pixels = 0;        // canvas pixels with any source
+  double warp_ms = 0, seam_ms = 0, gain_ms = 0, blend_ms = 0;
+};
+
+// Composes into *pano (resized to the canvas, CV_8UC3; uncovered pixels black).
+ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSource>& sources,
+                               const ComposeOptions& options, ThreadPool* pool, cv::Mat* pano);
+
+}  // namespace skystitch
