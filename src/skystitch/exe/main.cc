@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include "skystitch/exe/simulate_command.h"
+#include "skystitch/exe/stitch_command.h"
 #include "skystitch/util/log.h"
 
 int main(int argc, char** argv) {
@@ -16,6 +17,10 @@ int main(int argc, char** argv) {
 
   skystitch::SimulateCommandArgs simulate;
   CLI::App* simulate_cmd = skystitch::add_simulate_command(app, simulate);
+  skystitch::StitchCommandArgs stitch;
+  CLI::App* stitch_cmd = skystitch::add_stitch_command(app, stitch);
+  skystitch::EvalCommandArgs eval;
+  CLI::App* eval_cmd = skystitch::add_eval_command(app, eval);
 
   try {
     app.parse(argc, argv);
@@ -27,5 +32,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (simulate_cmd->parsed()) return skystitch::run_simulate_command(simulate);
+  if (stitch_cmd->parsed()) return skystitch::run_stitch_command(stitch);
+  if (eval_cmd->parsed()) return skystitch::run_eval_command(eval);
   return 0;
 }

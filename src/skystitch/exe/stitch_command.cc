@@ -1,0 +1,152 @@
+#include "skystitch/exe/stitch_command.h"
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+
+#include <spdlog/spdlog.h>
+
+namespace skystitch {
+
+namespace {
+std::atomic<bool> g_cancel{false};
+void on_signal(int) { g_cancel = true; }
+
+int print_eval(const std::string& scene_dir, const std::string& out_dir, const std::string& json_path,
+               const EvalOptions& options) {
+  auto report = evaluate_stitch(scene_dir, out_dir, options);
+  if (!report.ok()) {
+    std::fprintf(stderr, "skystitch eval: error: %s\n", report.status().message().c_str());
+    return 1;
+  }
+  std::fputs(format_eval_table(*report, options.success_px).c_str(), stdout);
+  const std::string path = json_path.empty() ? out_dir + "/eval.json" : json_path;
+  std::ofstream f(path);
+  f << report->to_json().dump(2) << '\n';
+  if (!f) {
+    std::fprintf(stderr, "skystitch eval: error: %s: cannot write\n", path.c_str());
+    return 1;
+  }
+  std::printf("wrote %s\n", path.c_str());
+  return 0;
+}
+}  // namespace
+
+CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
+  CLI::App* sub = app.add_subcommand(
+      "stitch", "Stitch a recorded scene (docs/FORMATS.md) into OUT_DIR/panorama.mp4 and OUT_DIR/frames.jsonl.");
+  StitchRunOptions& o = a.options;
+  GroundStationOptions& g = o.station;
+  sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
+  sub->add_option("--out", a.out_dir, "Output directory; its panorama.mp4 and frames.jsonl are replaced (path)")
+      ->required();
+  sub->add_option("--frames", o.max_frames, "Output frames to write, 0 = all (count)")->capture_default_str();
+  sub->add_option("--threads", o.threads, "Worker threads, 0 = one per core (count)")->capture_default_str();
+  sub->add_flag("--quiet", a.quiet, "No progress bar (flag)");
+  sub->add_flag("--eval", a.eval, "Afterwards evaluate against the scene's truth, as `skystitch eval` (flag)");
+
+  auto* f = sub->add_option_group("Features (UAV side)");
+  f->add_option("--features", o.uav.orb.max_features, "ORB features per frame (count)")->capture_default_str();
+  f->add_option("--fast-threshold", o.uav.orb.fast_threshold, "FAST corner threshold (grey levels)")->capture_default_str();
+
+  auto* m = sub->add_option_group("Matching");
+  m->add_option("--matcher", a.matcher, "search (telemetry-guided search region) or brute (all pairs of features) (name)")
+      ->check(CLI::IsMember({"search", "brute"}))
+      ->capture_default_str();
+  m->add_option("--radius", g.match.radius_px, "Search radius around the predicted position (px)")->capture_default_str();
+  m->add_option("--ratio", g.match.ratio, "Ratio test: best < ratio x second best (fraction)")->capture_default_str();
+  m->add_option("--min-overlap", g.min_pair_overlap,
+                "Predicted footprint overlap that makes a candidate pair, share of the smaller (fraction)")
+      ->capture_default_str();
+
+  auto* r = sub->add_option_group("Estimation");
+  r->add_option("--ransac-iterations", g.ransac.iterations, "RANSAC hypotheses per pair (count)")->capture_default_str();
+  r->add_option("--inlier-threshold", g.ransac.inlier_threshold_px, "RANSAC inlier residual (px)")->capture_default_str();
+  r->add_option("--score", a.score, "spread (inliers x sigma_x x sigma_y) or count (name)")
+      ->check(CLI::IsMember({"spread", "count"}))
+      ->capture_default_str();
+  r->add_option("--seed", g.ransac.random_seed, "RANSAC random seed (integer)")->capture_default_str();
+  r->add_flag("--no-subpixel", a.no_subpixel, "Skip the sub-pixel refinement (flag)");
+  r->add_option("--subpixel-every", g.subpixel.every_k_frames, "Refine every k-th frame set only (count)")
+      ->capture_default_str();
+  r->add_option("--min-inliers", g.checks.min_inliers, "Fewer inliers: the pair is ill-formed (count)")
+      ->capture_default_str();
+  r->add_option("--max-tilt", g.checks.max_tilt_deg, "Plane tilt after orthorectification above this: ill-formed (deg)")
+      ->capture_default_str();
+  r->add_option("--align", a.align, "joint-ls (joint least squares) or loop-closing (SkyStitch) (name)")
+      ->check(CLI::IsMember({"joint-ls", "loop-closing"}))
+      ->capture_default_str();
+  r->add_option("--prior-sigma", g.prior_sigma_m, "Expected horizontal error of a telemetry prior (m)")
+      ->capture_default_str();
+
+  auto* c = sub->add_option_group("Compositing");
+  c->add_option("--blend", a.blend, "multiband, feather or none (name)")
+      ->check(CLI::IsMember({"multiband", "feather", "none"}))
+      ->capture_default_str();
+  c->add_option("--bands", g.compose.bands, "Multi-band levels (count)")->capture_default_str();
+  c->add_option("--feather", g.compose.feather_px, "Feather half-width (px)")->capture_default_str();
+  c->add_flag("--no-gain", a.no_gain, "No exposure / white-balance compensation (flag)");
+  c->add_option("--gsd", o.canvas.gsd_m, "Panorama ground resolution, 0 = the cameras' median (m/px)")
+      ->capture_default_str();
+  c->add_option("--max-side", o.canvas.max_side_px, "Longest panorama side; the resolution coarsens to fit (px)")
+      ->capture_default_str();
+  c->add_option("--crf", o.crf, "Panorama x264 quality, 0 lossless .. 51 worst (CRF)")->capture_default_str();
+  return sub;
+}
+
+int run_stitch_command(StitchCommandArgs& a) {
+  StitchRunOptions& o = a.options;
+  GroundStationOptions& g = o.station;
+  g.matcher = a.matcher == "brute" ? MatcherKind::kBruteForce : MatcherKind::kSearchRegion;
+  g.ransac.score = a.score == "count" ? RansacScore::kInlierCount : RansacScore::kInlierSpread;
+  g.align.method = a.align == "loop-closing" ? AlignMethod::kLoopClosing : AlignMethod::kJointLeastSquares;
+  g.compose.blend = a.blend == "feather" ? BlendMode::kFeather : a.blend == "none" ? BlendMode::kNone
+                                                                                    : BlendMode::kMultiBand;
+  g.subpixel.enabled = !a.no_subpixel;
+  g.compose.gain_compensation = !a.no_gain;
+  o.progress = !a.quiet;
+  if (!o.check()) {
+    std::fprintf(stderr, "skystitch stitch: error: an option is out of range (see --help)\n");
+    return 2;
+  }
+  g_cancel = false;
+  o.cancel = &g_cancel;
+  auto previous = std::signal(SIGINT, on_signal);
+  auto summary = stitch_scene(a.scene_dir, a.out_dir, o);
+  std::signal(SIGINT, previous);
+  if (!summary.ok()) {
+    std::fprintf(stderr, "skystitch stitch: error: %s\n", summary.status().message().c_str());
+    return 1;
+  }
+  if (summary->cancelled) {
+    std::fprintf(stderr, "skystitch stitch: interrupted after %lld frames; the outputs hold them\n",
+                 static_cast<long long>(summary->frames));
+    return 130;
+  }
+  if (a.eval) return print_eval(a.scene_dir, a.out_dir, "", EvalOptions{});
+  return 0;
+}
+
+CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
+  CLI::App* sub = app.add_subcommand(
+      "eval", "Measure a stitched output against the simulator's truth: pair alignment errors, success rate, "
+              "and the same for the telemetry priors alone. Prints a table and writes JSON.");
+  sub->add_option("SCENE_DIR", a.scene_dir, "Simulated scene directory (with truth/) (path)")->required();
+  sub->add_option("OUT_DIR", a.out_dir, "Output directory of `skystitch stitch` (path)")->required();
+  sub->add_option("--json", a.json_path, "Where to write the JSON report; default OUT_DIR/eval.json (path)");
+  sub->add_option("--success-px", a.options.success_px, "A frame succeeds when its worst pair is under this (px)")
+      ->capture_default_str();
+  sub->add_option("--grid", a.options.grid, "Grid points per side over each image (count)")->capture_default_str();
+  return sub;
+}
+
+int run_eval_command(EvalCommandArgs& a) {
+  if (!(a.options.success_px > 0) || a.options.grid < 2 || a.options.grid > 256) {
+    std::fprintf(stderr, "skystitch eval: error: --success-px must be > 0 and --grid in 2..256\n");
+    return 2;
+  }
+  return print_eval(a.scene_dir, a.out_dir, a.json_path, a.options);
+}
+
+}  // namespace skystitch

@@ -1,0 +1,270 @@
+#include "skystitch/pipeline/ground_station.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <stdexcept>
+
+#include <Eigen/Dense>
+#include <opencv2/imgproc.hpp>
+
+#include "skystitch/align/overlap_graph.h"
+#include "skystitch/estimate/homography_estimator.h"
+#include "skystitch/geometry/camera.h"
+#include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/orthorectify.h"
+#include "skystitch/geometry/polygon.h"
+#include "skystitch/geometry/rotation.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+
+bool GroundStationOptions::check() const {
+  return min_pair_overlap > 0 && min_pair_overlap <= 1 && match.check() && ransac.check() && subpixel.check() &&
+         checks.check() && align.check() && prior_sigma_m > 0 && compose.check();
+}
+
+GroundStation::GroundStation(std::vector<SourceSetup> sources, const Geodetic& reference, const Canvas& canvas,
+                             GroundStationOptions options, ThreadPool* pool)
+    : sources_(std::move(sources)), enu_(reference), canvas_(canvas), options_(std::move(options)), pool_(pool) {
+  if (!options_.check()) throw std::invalid_argument("GroundStation: invalid options");
+  if (!canvas_.check()) throw std::invalid_argument("GroundStation: empty canvas");
+}
+
+bool GroundStation::prior(int s, const TelemetrySample& t, Eigen::Matrix3d* pano_from_cam,
+                          Eigen::Matrix3d* enu_from_cam) const {
+  if (!t.is_finite() || !(t.alt_agl_m > 0.1)) return false;
+  const Geodetic& ref = enu_.reference();
+  const Eigen::Vector3d e = enu_.enu_from_geodetic({t.lat_deg, t.lon_deg, ref.alt_m + t.alt_agl_m});
+  CameraPose pose;
+  pose.position = Eigen::Vector3d(e.x(), e.y(), t.alt_agl_m);
+  pose.enu_from_cam = enu_from_camera(t.attitude, sources_[s].calibration.body_from_camera);
+  const Eigen::Matrix3d g = ground_from_cam(sources_[s].calibration.intrinsics.camera_matrix, pose);
+  if (!g.allFinite()) return false;
+  *pano_from_cam = normalize_homography(canvas_.pano_from_ground() * g);
+  if (enu_from_cam != nullptr) *enu_from_cam = pose.enu_from_cam;
+  return pano_from_cam->allFinite();
+}
+
+namespace {
+
+void run(ThreadPool* pool, size_t n, const std::function<void(size_t)>& fn) {
+  if (pool != nullptr && n > 1) {
+    pool->parallel_for(n, fn);
+  } else {
+    for (size_t i = 0; i < n; ++i) fn(i);
+  }
+}
+
+// Sample points of the overlap of a with b (pixels of a) under b_from_a: a 5 x 5 grid over it.
+std::vector<Eigen::Vector2d> overlap_samples(const Eigen::Matrix3d& b_from_a, int wa, int ha, int wb, int hb) {
+  const Polygon overlap =
+      clip_convex(rectangle(0, 0, wa - 1, ha - 1), transform_polygon(b_from_a.inverse(), rectangle(0, 0, wb - 1, hb - 1)));
+  std::vector<Eigen::Vector2d> pts;
+  if (overlap.empty()) return pts;
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (const Eigen::Vector2d& p : overlap) {
+    x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+  }
+  constexpr int kGrid = 5;
+  for (int r = 0; r < kGrid; ++r) {
+    for (int c = 0; c < kGrid; ++c) {
+      const Eigen::Vector2d p(x0 + (x1 - x0) * (c + 0.5) / kGrid, y0 + (y1 - y0) * (r + 0.5) / kGrid);
+      if (convex_contains(overlap, p)) pts.push_back(p);
+    }
+  }
+  if (pts.size() < 4) pts = overlap;
+  return pts;
+}
+
+}  // namespace
+
+FrameAlignment GroundStation::estimate(const FrameSet& set) const {
+  const GroundStationOptions& o = options_;
+  const int n = static_cast<int>(sources_.size());
+  if (static_cast<int>(set.packets.size()) != n) throw std::invalid_argument("GroundStation: frame set size");
+  FrameAlignment out;
+  out.t_us = set.t_us;
+  out.sources.resize(n);
+  std::vector<FeatureSet> features(n);
+  std::vector<cv::Mat> gray(n);
+  std::vector<Eigen::Matrix3d> enu_from_cam(n, Eigen::Matrix3d::Identity());
+  auto& tm = out.timings_ms;
+  for (const char* k : {"features", "priors", "match", "ransac", "subpixel", "align"}) tm[k] = 0.0;
+
+  {
+    ScopedTimer t(&tm["features"]);
+    run(pool_, n, [&](size_t s) {
+      const FramePacket* p = set.packets[s];
+      if (p == nullptr) return;
+      auto f = deserialize_features(p->features);
+      if (f.ok()) features[s] = std::move(*f);
+      if (o.subpixel.enabled) cv::cvtColor(p->image, gray[s], cv::COLOR_BGR2GRAY);
+    });
+  }
+  std::vector<SourceFootprint> footprints(n);
+  {
+    ScopedTimer t(&tm["priors"]);
+    for (int s = 0; s < n; ++s) {
+      SourceResult& r = out.sources[s];
+      const FramePacket* p = set.packets[s];
+      if (p == nullptr) continue;
+      r.frame = p->frame;
+      r.features = static_cast<int>(features[s].size());
+      r.telemetry_held = p->telemetry_held;
+      r.prior_valid = prior(s, p->telemetry, &r.prior_pano_from_cam, &enu_from_cam[s]);
+      footprints[s] = {r.prior_valid, r.prior_pano_from_cam, p->image.cols, p->image.rows};
+    }
+  }
+  const std::vector<CandidatePair> candidates = candidate_pairs(footprints, o.min_pair_overlap);
+  out.pairs.resize(candidates.size());
+  std::vector<std::vector<Eigen::Vector2d>> src(candidates.size()), dst(candidates.size());
+  std::vector<std::vector<int>> src_keypoint(candidates.size());
+  {
+    ScopedTimer t(&tm["match"]);
+    std::vector<FeatureGrid> grids(n);
+    for (int s = 0; s < n; ++s)
+      if (features[s].size() > 0) grids[s] = FeatureGrid(features[s], o.match.grid_cols, o.match.grid_rows);
+    run(pool_, candidates.size(), [&](size_t k) {
+      const CandidatePair& c = candidates[k];
+      PairResult& pr = out.pairs[k];
+      pr.a = c.a;
+      pr.b = c.b;
+      pr.predicted_overlap = c.overlap;
+      pr.b_from_a_prior = normalize_homography(out.sources[c.b].prior_pano_from_cam.inverse() *
+                                               out.sources[c.a].prior_pano_from_cam);
+      pr.b_from_a = pr.b_from_a_prior;
+      if (features[c.a].size() == 0 || features[c.b].size() == 0) return;
+      const MatchReport m = o.matcher == MatcherKind::kSearchRegion
+                                ? match_search_region(features[c.a], grids[c.b], pr.b_from_a_prior, o.match)
+                                : match_brute_force(features[c.a], features[c.b], o.match);
+      pr.matches = static_cast<int>(m.matches.size());
+      for (const FeatureMatch& fm : m.matches) {
+        const Keypoint& ka = features[c.a].keypoints[fm.a];
+        const Keypoint& kb = features[c.b].keypoints[fm.b];
+        src[k].emplace_back(ka.x, ka.y);
+        dst[k].emplace_back(kb.x, kb.y);
+        src_keypoint[k].push_back(fm.a);
+      }
+    });
+  }
+  std::vector<RansacReport<Eigen::Matrix3d>> ransac(candidates.size());
+  {
+    ScopedTimer t(&tm["ransac"]);
+    std::vector<HomographyEstimator> problems;
+    std::vector<size_t> which;
+    for (size_t k = 0; k < candidates.size(); ++k) {
+      if (src[k].size() < 4) continue;
+      problems.emplace_back(&src[k], &dst[k]);
+      which.push_back(k);
+    }
+    RansacOptions ro = o.ransac;
+    ro.random_seed = ransac_detail::mix(o.ransac.random_seed, static_cast<uint64_t>(set.index));
+    auto reports = ransac_batch(problems, ro, pool_);
+    for (size_t q = 0; q < which.size(); ++q) ransac[which[q]] = std::move(reports[q]);
+  }
+  const bool refine_now = o.subpixel.enabled && set.index % o.subpixel.every_k_frames == 0;
+  {
+    ScopedTimer t(&tm["subpixel"]);
+    run(pool_, candidates.size(), [&](size_t k) {
+      PairResult& pr = out.pairs[k];
+      const auto& rr = ransac[k];
+      if (!rr.success) {
+        pr.reason = pr.matches < 4 ? "few_matches" : "ransac_failed";
+        return;
+      }
+      pr.inliers = rr.inliers;
+      pr.rms_px = rr.rms_px;
+      pr.b_from_a = rr.model;
+      if (rr.inliers < o.checks.min_inliers) {
+        pr.reason = "few_inliers";
+        return;
+      }
+      if (!refine_now) return;
+      // Points to re-measure: the inlier keypoints of a, finest pyramid levels first.
+      std::vector<std::pair<std::pair<int, float>, Eigen::Vector2d>> order;
+      const FeatureSet& fa = features[pr.a];
+      for (size_t q = 0; q < src[k].size(); ++q) {
+        if (!rr.inlier_mask[q]) continue;
+        const Keypoint& kp = fa.keypoints[src_keypoint[k][q]];
+        order.push_back({{kp.octave, -kp.response}, src[k][q]});
+      }
+      std::sort(order.begin(), order.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+      std::vector<Eigen::Vector2d> pts;
+      for (const auto& e : order) pts.push_back(e.second);
+      const SubpixelReport sr = refine_subpixel(gray[pr.a], gray[pr.b], rr.model, pts, o.subpixel);
+      if (sr.success) {
+        pr.b_from_a = sr.cam_j_from_cam_i;
+        pr.refined = true;
+        pr.refined_points = sr.used;
+        pr.rms_px = sr.median_residual_px;
+      }
+    });
+  }
+  // Checks: inliers, then the plane tilt after orthorectification.
+  std::vector<PairConstraint> constraints;
+  for (PairResult& pr : out.pairs) {
+    if (!pr.reason.empty()) continue;
+    const Eigen::Matrix3d& ka = sources_[pr.a].calibration.intrinsics.camera_matrix;
+    const Eigen::Matrix3d& kb = sources_[pr.b].calibration.intrinsics.camera_matrix;
+    pr.tilt_deg = orthorectified_tilt_deg(pr.b_from_a, ka, enu_from_cam[pr.a], kb, enu_from_cam[pr.b]);
+    if (pr.tilt_deg > o.checks.max_tilt_deg) {
+      pr.reason = "tilt";
+      continue;
+    }
+    pr.accepted = true;
+    pr.reason = "ok";
+    const FramePacket* pa = set.packets[pr.a];
+    const FramePacket* pb = set.packets[pr.b];
+    PairConstraint c;
+    c.a = pr.a;
+    c.b = pr.b;
+    c.b_from_a = pr.b_from_a;
+    c.points_a = overlap_samples(pr.b_from_a, pa->image.cols, pa->image.rows, pb->image.cols, pb->image.rows);
+    c.weight = std::min(1.0, pr.inliers / 100.0);
+    if (c.points_a.size() >= 3) constraints.push_back(std::move(c));
+  }
+  {
+    ScopedTimer t(&tm["align"]);
+    std::vector<SourcePrior> priors(n);
+    for (int s = 0; s < n; ++s) {
+      const FramePacket* p = set.packets[s];
+      if (p == nullptr) continue;
+      priors[s] = {out.sources[s].prior_valid, out.sources[s].prior_pano_from_cam, p->image.cols, p->image.rows};
+    }
+    AlignOptions ao = o.align;
+    ao.prior_sigma_px = o.prior_sigma_m / canvas_.gsd_m;
+    const AlignReport ar = align_sources(priors, constraints, ao);
+    for (int s = 0; s < n; ++s) {
+      out.sources[s].state = ar.state[s];
+      out.sources[s].pano_from_cam = ar.pano_from_cam[s];
+    }
+    out.loops_closed = ar.loops_closed;
+    out.align_rms_px = ar.pair_rms_px;
+  }
+  return out;
+}
+
+cv::Mat GroundStation::compose(const FrameSet& set, FrameAlignment* a) const {
+  std::vector<ComposeSource> inputs;
+  for (size_t s = 0; s < sources_.size(); ++s) {
+    if (a->sources[s].state == SourceState::kMissing || set.packets[s] == nullptr) continue;
+    inputs.push_back({&set.packets[s]->image, a->sources[s].pano_from_cam});
+  }
+  cv::Mat pano;
+  if (inputs.empty()) {
+    pano = cv::Mat::zeros(canvas_.height, canvas_.width, CV_8UC3);
+    a->timings_ms["compose"] = 0.0;
+    return pano;
+  }
+  Stopwatch watch;
+  const ComposeReport r = compose_panorama(canvas_, inputs, options_.compose, pool_, &pano);
+  a->timings_ms["compose"] = watch.elapsed_ms();
+  a->timings_ms["compose_warp"] = r.warp_ms;
+  a->timings_ms["compose_gain"] = r.gain_ms;
+  a->timings_ms["compose_seam"] = r.seam_ms;
+  a->timings_ms["compose_blend"] = r.blend_ms;
+  return pano;
+}
+
+}  // namespace skystitch

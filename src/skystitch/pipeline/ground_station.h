@@ -1,0 +1,119 @@
+// The ground station's per-frame-set pipeline: telemetry priors, candidate pairs, search-region
+// matching, batched RANSAC, sub-pixel refinement, ill-formed checks, global alignment, then
+// compositing. Estimating an alignment and composing a panorama are separate calls, so that a
+// fixed rig (or the last good alignment) can be reused.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "skystitch/align/global_alignment.h"
+#include "skystitch/compose/canvas.h"
+#include "skystitch/compose/compositor.h"
+#include "skystitch/estimate/ransac.h"
+#include "skystitch/estimate/subpixel.h"
+#include "skystitch/geo/wgs84.h"
+#include "skystitch/match/matcher.h"
+#include "skystitch/pipeline/uav_node.h"
+#include "skystitch/sensor/calibration.h"
+#include "skystitch/util/thread_pool.h"
+
+namespace skystitch {
+
+enum class MatcherKind { kSearchRegion, kBruteForce };
+
+struct PairCheckOptions {
+  int min_inliers = 30;       // fewer: ill-formed (SkyStitch)
+  double max_tilt_deg = 5.0;  // plane tilt after orthorectification above this: ill-formed (paper eq. 8-9)
+  bool check() const { return min_inliers >= 4 && max_tilt_deg > 0; }
+};
+
+struct GroundStationOptions {
+  double min_pair_overlap = 0.1;     // predicted footprint overlap that makes a candidate pair (share of the smaller)
+  MatcherKind matcher = MatcherKind::kSearchRegion;
+  MatchOptions match;
+  RansacOptions ransac;
+  SubpixelOptions subpixel;
+  PairCheckOptions checks;
+  AlignOptions align;
+  double prior_sigma_m = 2.0;        // expected horizontal error of a telemetry prior; weights the priors
+  ComposeOptions compose;
+  bool check() const;
+};
+
+struct SourceSetup {
+  std::string id;
+  CameraCalibration calibration;
+};
+
+struct PairResult {
+  int a = 0, b = 0;                // source indices, a < b
+  double predicted_overlap = 0.0;  // from the priors
+  int matches = 0;
+  int inliers = 0;                 // RANSAC inliers
+  double rms_px = 0.0;             // residual RMS: of the sub-pixel points when refined, else of the inliers
+  double tilt_deg = 0.0;
+  bool refined = false;            // the sub-pixel stage ran and succeeded
+  int refined_points = 0;
+  bool accepted = false;
+  std::string reason;              // "ok" or why it was dropped
+  Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated
+  Eigen::Matrix3d b_from_a_prior = Eigen::Matrix3d::Identity();
+};
+
+struct SourceResult {
+  SourceState state = SourceState::kMissing;
+  int64_t frame = -1;
+  bool prior_valid = false;
+  bool telemetry_held = false;
+  int features = 0;
+  Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
+  Eigen::Matrix3d prior_pano_from_cam = Eigen::Matrix3d::Identity();
+};
+
+struct FrameAlignment {
+  int64_t t_us = 0;
+  std::vector<SourceResult> sources;
+  std::vector<PairResult> pairs;
+  std::map<std::string, double> timings_ms;
+  int loops_closed = 0;
+  double align_rms_px = 0.0;
+};
+
+// One frame set: per source, the packet it sent for this capture time, or nothing.
+struct FrameSet {
+  int64_t t_us = 0;
+  int64_t index = 0;                      // running number of the frame set (sub-pixel every k-th)
+  std::vector<const FramePacket*> packets;  // per source; nullptr: missing
+};
+
+class GroundStation {
+ public:
+  // `reference`: origin of the world frame (the scene's). `canvas`: the panorama's placement.
+  GroundStation(std::vector<SourceSetup> sources, const Geodetic& reference, const Canvas& canvas,
+                GroundStationOptions options, ThreadPool* pool);
+
+  FrameAlignment estimate(const FrameSet& set) const;
+  // Composes the frame set with a (possibly reused) alignment; adds "compose" timings to it.
+  cv::Mat compose(const FrameSet& set, FrameAlignment* alignment) const;
+
+  const Canvas& canvas() const { return canvas_; }
+  const std::vector<SourceSetup>& sources() const { return sources_; }
+  const GroundStationOptions& options() const { return options_; }
+  // The telemetry prior pano_from_cam of a source, or false when the sample is unusable.
+  bool prior(int source, const TelemetrySample& t, Eigen::Matrix3d* pano_from_cam, Eigen::Matrix3d* enu_from_cam) const;
+
+ private:
+  std::vector<SourceSetup> sources_;
+  LocalEnu enu_;
+  Canvas canvas_;
+  GroundStationOptions options_;
+  ThreadPool* pool_;
+};
+
+}  // namespace skystitch

@@ -1,0 +1,374 @@
+#include "skystitch/pipeline/offline_stitch.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <set>
+
+#include <spdlog/spdlog.h>
+
+#include "skystitch/geometry/camera.h"
+#include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/polygon.h"
+#include "skystitch/io/scene.h"
+#include "skystitch/io/video.h"
+#include "skystitch/util/progress.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+
+namespace fs = std::filesystem;
+
+bool StitchRunOptions::check() const {
+  return uav.check() && station.check() && canvas.check() && threads >= 0 && max_frames >= 0 && crf >= 0 &&
+         crf <= 51 && telemetry_hold_s >= 0;
+}
+
+namespace {
+
+nlohmann::json matrix_json(const Eigen::Matrix3d& m) {
+  nlohmann::json a = nlohmann::json::array();
+  const Eigen::Matrix3d n = normalize_homography(m);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) a.push_back(n(r, c));
+  return a;
+}
+
+// One UAV's recording: video, telemetry and where the reader stands.
+struct Source {
+  SceneUav uav;
+  std::string video_path, telemetry_path;
+  std::vector<TelemetrySample> telemetry;
+  std::unique_ptr<VideoReader> reader;
+  int64_t next_frame = 0;     // index of the next frame the reader returns
+  bool ended = false;
+  size_t cursor = 0;          // telemetry row of the next candidate frame
+  int64_t last_good = -1;     // last telemetry row with finite values
+  bool warned_hold = false, warned_unusable = false, warned_short = false;
+};
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& station, const LocalEnu& enu) {
+  const Canvas& c = station.canvas();
+  nlohmann::json j;
+  j["t_us"] = a.t_us;
+  nlohmann::json corners = nlohmann::json::array();
+  const Eigen::Matrix3d g = c.ground_from_pano();
+  const double w = c.width - 0.5, h = c.height - 0.5;
+  for (const Eigen::Vector2d& p : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(w, -0.5), Eigen::Vector2d(w, h),
+                                   Eigen::Vector2d(-0.5, h)}) {
+    const Eigen::Vector2d en = apply_homography(g, p);
+    const Geodetic geo = enu.geodetic_from_enu({en.x(), en.y(), 0.0});
+    corners.push_back({{"lat_deg", geo.lat_deg}, {"lon_deg", geo.lon_deg}});
+  }
+  j["georef"] = {{"E0_m", c.e0_m},       {"N0_m", c.n0_m},       {"gsd_m", c.gsd_m},
+                 {"width_px", c.width},  {"height_px", c.height},
+                 {"corners", corners},   {"corner_order", "top-left, top-right, bottom-right, bottom-left (outer pixel edges)"}};
+  nlohmann::json sources = nlohmann::json::array();
+  for (size_t s = 0; s < a.sources.size(); ++s) {
+    const SourceResult& r = a.sources[s];
+    nlohmann::json o = {{"id", station.sources()[s].id}, {"status", source_state_name(r.state)}, {"frame", r.frame}};
+    o["pano_from_cam"] = r.state == SourceState::kMissing ? nlohmann::json(nullptr) : matrix_json(r.pano_from_cam);
+    o["prior_pano_from_cam"] = r.prior_valid ? matrix_json(r.prior_pano_from_cam) : nlohmann::json(nullptr);
+    o["features"] = r.features;
+    if (r.telemetry_held) o["telemetry_held"] = true;
+    sources.push_back(o);
+  }
+  j["sources"] = sources;
+  nlohmann::json pairs = nlohmann::json::array();
+  for (const PairResult& p : a.pairs) {
+    nlohmann::json o = {{"a", station.sources()[p.a].id},
+                        {"b", station.sources()[p.b].id},
+                        {"inliers", p.inliers},
+                        {"rms_px", p.rms_px},
+                        {"accepted", p.accepted},
+                        {"reason", p.reason},
+                        {"matches", p.matches},
+                        {"predicted_overlap", p.predicted_overlap},
+                        {"tilt_deg", p.tilt_deg},
+                        {"refined", p.refined},
+                        {"refined_points", p.refined_points}};
+    o["cam_b_from_cam_a"] = p.inliers > 0 ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
+    pairs.push_back(o);
+  }
+  j["pairs"] = pairs;
+  j["align"] = {{"method", align_method_name(station.options().align.method)},
+                {"rms_px", a.align_rms_px},
+                {"loops_closed", a.loops_closed}};
+  nlohmann::json t = nlohmann::json::object();
+  for (const auto& [k, v] : a.timings_ms) t[k] = v;
+  j["timings_ms"] = t;
+  return j;
+}
+
+Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::string& out_dir,
+                                   const StitchRunOptions& o) {
+  if (!o.check()) return Status::error("stitch: invalid options");
+  auto scene = read_scene(scene_dir);
+  if (!scene.ok()) return scene.status();
+  if (scene->uavs.empty()) return Status::error(scene_dir + "/scene.json: no UAVs");
+  if (scene->uavs.size() > 250) return Status::error(scene_dir + "/scene.json: more than 250 UAVs");
+
+  // Open everything first: a missing or unreadable file stops the run before any output.
+  std::vector<Source> sources(scene->uavs.size());
+  std::vector<SourceSetup> setups;
+  for (size_t s = 0; s < sources.size(); ++s) {
+    Source& src = sources[s];
+    src.uav = scene->uavs[s];
+    src.video_path = SceneInfo::resolve(scene_dir, src.uav.video);
+    src.telemetry_path = SceneInfo::resolve(scene_dir, src.uav.telemetry);
+    auto calibration = read_calibration(SceneInfo::resolve(scene_dir, src.uav.calibration));
+    if (!calibration.ok()) return calibration.status();
+    auto telemetry = read_telemetry_csv(src.telemetry_path);
+    if (!telemetry.ok()) return telemetry.status();
+    src.telemetry = std::move(*telemetry);
+    if (src.telemetry.empty()) return Status::error(src.telemetry_path + ": no telemetry rows");
+    for (size_t k = 1; k < src.telemetry.size(); ++k) {
+      if (src.telemetry[k].t_us <= src.telemetry[k - 1].t_us)
+        return Status::error(src.telemetry_path + ": row " + std::to_string(k + 2) +
+                             ": t_us does not increase (capture times must be strictly increasing)");
+    }
+    auto reader = VideoReader::open(src.video_path);
+    if (!reader.ok()) return reader.status();
+    src.reader = std::move(*reader);
+    if (src.reader->width() != calibration->intrinsics.width || src.reader->height() != calibration->intrinsics.height)
+      return Status::error(src.video_path + ": frames are " + std::to_string(src.reader->width()) + "x" +
+                           std::to_string(src.reader->height()) + " but the calibration says " +
+                           std::to_string(calibration->intrinsics.width) + "x" +
+                           std::to_string(calibration->intrinsics.height));
+    if (calibration->intrinsics.has_distortion())
+      spdlog::warn("{}: lens distortion is not corrected yet; alignment assumes a pinhole", src.uav.id);
+    setups.push_back({src.uav.id, *calibration});
+  }
+
+  // Canvas: the ground every source's footprint covers over the whole recording.
+  const LocalEnu enu(scene->reference);
+  std::vector<Polygon> footprints;
+  std::vector<double> gsds;
+  {
+    Canvas unit;
+    unit.gsd_m = 1.0, unit.width = 1, unit.height = 1;  // pano == ground, flipped north
+    GroundStation probe(setups, scene->reference, unit, o.station, nullptr);
+    for (size_t s = 0; s < sources.size(); ++s) {
+      const auto& tel = sources[s].telemetry;
+      const size_t step = std::max<size_t>(1, tel.size() / 50);
+      const CameraIntrinsics& in = setups[s].calibration.intrinsics;
+      for (size_t k = 0; k < tel.size(); k += step) {
+        Eigen::Matrix3d p;
+        if (!probe.prior(static_cast<int>(s), tel[k], &p, nullptr)) continue;
+        // probe's pano is (E, -N); the footprint, limited to 3 altitudes from the nadir (near-horizon corners).
+        Polygon poly = transform_polygon(unit.ground_from_pano() * p,
+                                         rectangle(0, 0, in.width - 1, in.height - 1));
+        if (poly.empty()) continue;
+        const Eigen::Vector2d centre = apply_homography(unit.ground_from_pano() * p,
+                                                        {(in.width - 1) / 2.0, (in.height - 1) / 2.0});
+        const double limit = 3.0 * tel[k].alt_agl_m;
+        for (Eigen::Vector2d& q : poly) {
+          const Eigen::Vector2d d = q - centre;
+          if (d.norm() > limit) q = centre + d * (limit / d.norm());
+        }
+        footprints.push_back(poly);
+        gsds.push_back(tel[k].alt_agl_m / in.camera_matrix(0, 0));
+      }
+    }
+  }
+  if (footprints.empty())
+    return Status::error(scene_dir + ": no telemetry row of any UAV is usable (all NaN?): nothing to place");
+  const Canvas canvas = make_canvas(footprints, median(gsds), o.canvas);
+  if (!canvas.check()) return Status::error(scene_dir + ": the footprints give an empty canvas");
+
+  // Timeline: one output frame per nominal period from the earliest capture time.
+  const double fps = scene->fps > 0 ? scene->fps : 20.0;
+  const int64_t period_us = static_cast<int64_t>(std::llround(1e6 / fps));
+  int64_t t_first = INT64_MAX, t_last = INT64_MIN;
+  for (const Source& s : sources) {
+    t_first = std::min(t_first, s.telemetry.front().t_us);
+    t_last = std::max(t_last, s.telemetry.back().t_us);
+  }
+  int64_t ticks = (t_last - t_first + period_us / 2) / period_us + 1;
+  if (o.max_frames > 0) ticks = std::min(ticks, o.max_frames);
+
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Status::error(out_dir + ": cannot create the output directory: " + ec.message());
+  const std::string video_path = (fs::path(out_dir) / "panorama.mp4").string();
+  const std::string jsonl_path = (fs::path(out_dir) / "frames.jsonl").string();
+  VideoWriterOptions vo;
+  vo.fps = std::max(1, static_cast<int>(std::lround(fps)));
+  vo.crf = o.crf;
+  vo.preset = o.preset;
+  vo.gop = vo.fps;
+  vo.threads = 0;
+  auto writer = VideoWriter::open(video_path, canvas.width, canvas.height, vo);
+  if (!writer.ok()) return writer.status();
+  std::ofstream jsonl(jsonl_path, std::ios::trunc);
+  if (!jsonl) return Status::error(jsonl_path + ": cannot write");
+
+  ThreadPool pool(o.threads > 0 ? static_cast<size_t>(o.threads) : 0);
+  const GroundStation station(setups, scene->reference, canvas, o.station, &pool);
+  const UavNode node(o.uav);
+  spdlog::info("stitching {} UAVs, {} frames onto a {}x{} canvas at {:.2f} cm/px (E0 {:.1f} m, N0 {:.1f} m)",
+               sources.size(), ticks, canvas.width, canvas.height, canvas.gsd_m * 100, canvas.e0_m, canvas.n0_m);
+
+  StitchSummary summary;
+  Stopwatch watch;
+  ProgressBar bar("stitch", ticks, "frames", o.progress);
+  std::vector<FramePacket> packets(sources.size());
+  std::map<std::string, int64_t> rejections;   // reason -> count
+  std::set<std::string> logged;                // "once" messages already printed
+  std::vector<int64_t> prior_frames(sources.size(), 0);
+  std::vector<std::vector<double>> stage_ms;   // for the summary
+  std::map<std::string, std::vector<double>> timings;
+  const int64_t hold_us = static_cast<int64_t>(o.telemetry_hold_s * 1e6);
+
+  for (int64_t tick = 0; tick < ticks; ++tick) {
+    if (o.cancel != nullptr && o.cancel->load()) {
+      summary.cancelled = true;
+      break;
+    }
+    const int64_t t = t_first + tick * period_us;
+    FrameSet set;
+    set.t_us = t;
+    set.index = tick;
+    set.packets.assign(sources.size(), nullptr);
+    std::vector<char> present(sources.size(), 0);
+    double decode_ms = 0;
+    {
+      ScopedTimer timer(&decode_ms);
+      pool.parallel_for(sources.size(), [&](size_t s) {
+        Source& src = sources[s];
+        // The telemetry row whose capture time is nearest t, within half a period.
+        while (src.cursor + 1 < src.telemetry.size() &&
+               std::llabs(src.telemetry[src.cursor + 1].t_us - t) <= std::llabs(src.telemetry[src.cursor].t_us - t))
+          ++src.cursor;
+        const TelemetrySample& row = src.telemetry[src.cursor];
+        if (std::llabs(row.t_us - t) > period_us / 2) return;
+        const int64_t frame = row.frame;
+        // Advance the decoder to that frame (frames are decoded in order, skipped ones dropped).
+        cv::Mat image;
+        while (!src.ended && src.next_frame <= frame) {
+          cv::Mat next;
+          if (!src.reader->read(&next)) {
+            src.ended = true;
+            break;
+          }
+          if (src.next_frame == frame) image = next;
+          ++src.next_frame;
+        }
+        if (image.empty()) return;
+        TelemetrySample tel = row;
+        bool held = false;
+        if (tel.is_finite()) {
+          src.last_good = static_cast<int64_t>(src.cursor);
+        } else if (src.last_good >= 0 && row.t_us - src.telemetry[src.last_good].t_us <= hold_us) {
+          const TelemetrySample& good = src.telemetry[src.last_good];
+          tel.lat_deg = good.lat_deg, tel.lon_deg = good.lon_deg, tel.alt_agl_m = good.alt_agl_m;
+          tel.attitude = good.attitude;
+          held = true;
+        }
+        packets[s] = node.process(frame, image, tel);
+        packets[s].telemetry_held = held;
+        present[s] = 1;
+      });
+    }
+    for (size_t s = 0; s < sources.size(); ++s) {
+      Source& src = sources[s];
+      if (present[s]) {
+        set.packets[s] = &packets[s];
+        ++summary.source_frames;
+        if (packets[s].telemetry_held && !src.warned_hold) {
+          spdlog::warn("{}: {} row {}: telemetry not finite; holding the row of {:.0f} ms before (logged once)",
+                       src.uav.id, src.telemetry_path, src.cursor + 2,
+                       (src.telemetry[src.cursor].t_us - src.telemetry[src.last_good].t_us) / 1000.0);
+          src.warned_hold = true;
+        }
+        if (!packets[s].telemetry.is_finite() && !src.warned_unusable) {
+          spdlog::warn("{}: {} row {}: telemetry not finite and no recent good row: frame placed by its pairs only, "
+                       "or skipped (logged once)",
+                       src.uav.id, src.telemetry_path, src.cursor + 2);
+          src.warned_unusable = true;
+        }
+      } else if (src.ended && !src.warned_short && src.next_frame < static_cast<int64_t>(src.telemetry.size())) {
+        spdlog::warn("{}: {} ended after {} frames but its telemetry has {} rows: later frames are missing",
+                     src.uav.id, src.video_path, src.next_frame, src.telemetry.size());
+        src.warned_short = true;
+      } else if (!src.ended && !src.warned_short && t > src.telemetry.back().t_us + period_us / 2) {
+        spdlog::warn("{}: {} has {} rows; video frames after frame {} have no capture time and are skipped",
+                     src.uav.id, src.telemetry_path, src.telemetry.size(), src.telemetry.back().frame);
+        src.warned_short = true;
+      }
+    }
+
+    FrameAlignment alignment = station.estimate(set);
+    alignment.timings_ms["decode_and_features"] = decode_ms;
+    const cv::Mat pano = station.compose(set, &alignment);
+    double encode_ms = 0;
+    {
+      ScopedTimer timer(&encode_ms);
+      if (Status st = (*writer)->write(pano); !st) return st;
+    }
+    alignment.timings_ms["encode"] = encode_ms;
+    jsonl << frame_record(alignment, station, enu).dump() << '\n';
+    jsonl.flush();
+    if (!jsonl) return Status::error(jsonl_path + ": write failed (disk full?)");
+
+    for (size_t s = 0; s < sources.size(); ++s) {
+      const SourceState st = alignment.sources[s].state;
+      if (st == SourceState::kStitched) ++summary.stitched;
+      if (st == SourceState::kPrior) {
+        ++summary.prior;
+        if (logged.insert("prior:" + sources[s].uav.id).second)
+          spdlog::info("{}: no accepted pair at t={} us: composited from its telemetry prior (logged once per source)",
+                       sources[s].uav.id, t);
+      }
+      if (st == SourceState::kMissing) ++summary.missing;
+    }
+    for (const PairResult& p : alignment.pairs) {
+      ++summary.pairs;
+      if (p.accepted) {
+        ++summary.accepted;
+        continue;
+      }
+      ++rejections[p.reason];
+      if (logged.insert("reason:" + p.reason).second)
+        spdlog::info("pair {}-{} dropped: {} ({} matches, {} inliers, tilt {:.1f} deg); later drops are counted in the "
+                     "summary",
+                     sources[p.a].uav.id, sources[p.b].uav.id, p.reason, p.matches, p.inliers, p.tilt_deg);
+    }
+    if (alignment.pairs.empty() && logged.insert("no-pairs").second)
+      spdlog::info("t={} us: no two sources' footprints overlap by {:.0f}%: every source is prior-only", t,
+                   o.station.min_pair_overlap * 100);
+    for (const auto& [k, v] : alignment.timings_ms) timings[k].push_back(v);
+    ++summary.frames;
+    bar.advance();
+  }
+  bar.finish();
+  if (Status st = (*writer)->close(); !st) return st;
+  summary.seconds = watch.elapsed_s();
+  spdlog::info("wrote {} frames to {} in {:.1f} s ({:.2f} frames/s): sources stitched {}, prior-only {}, missing {}; "
+               "pairs accepted {}/{}",
+               summary.frames, out_dir, summary.seconds, summary.frames / std::max(1e-9, summary.seconds),
+               summary.stitched, summary.prior, summary.missing, summary.accepted, summary.pairs);
+  for (const auto& [reason, count] : rejections) spdlog::info("  pairs dropped for {}: {}", reason, count);
+  std::string line;
+  for (const auto& [k, v] : timings) {
+    char buf[96];
+    std::snprintf(buf, sizeof(buf), " %s %.1f", k.c_str(), median(v));
+    line += buf;
+  }
+  spdlog::info("median stage times (ms):{}", line);
+  return summary;
+}
+
+}  // namespace skystitch

@@ -1,0 +1,45 @@
+// `skystitch stitch`: a recorded scene (docs/FORMATS.md) through the UAV-side and ground-station
+// pipelines into OUT_DIR/panorama.mp4 and OUT_DIR/frames.jsonl.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "skystitch/pipeline/ground_station.h"
+#include "skystitch/util/status.h"
+
+namespace skystitch {
+
+struct StitchRunOptions {
+  UavNodeOptions uav;
+  GroundStationOptions station;
+  CanvasOptions canvas;
+  int threads = 0;               // worker threads, 0: one per core
+  int64_t max_frames = 0;        // output frames to write, 0: all
+  int crf = 20;                  // panorama video quality (x264 CRF)
+  std::string preset = "veryfast";
+  bool progress = true;
+  double telemetry_hold_s = 1.0; // a NaN telemetry row reuses the last good one up to this old
+  const std::atomic<bool>* cancel = nullptr;
+  bool check() const;
+};
+
+struct StitchSummary {
+  int64_t frames = 0;               // written
+  int64_t source_frames = 0;        // source frames that were present
+  int64_t stitched = 0, prior = 0, missing = 0;  // source states over all frames
+  int64_t pairs = 0, accepted = 0;
+  double seconds = 0.0;
+  bool cancelled = false;
+};
+
+// Per output frame, one JSON object (frames.jsonl, docs/FORMATS.md).
+nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& station, const LocalEnu& enu);
+
+Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::string& out_dir,
+                                   const StitchRunOptions& options);
+
+}  // namespace skystitch

@@ -1,0 +1,228 @@
+// End-to-end checks of the stitching pipeline on simulated scenes (issue 3's acceptance bounds).
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+
+#include "skystitch/eval/stitch_eval.h"
+#include "skystitch/io/video.h"
+#include "skystitch/pipeline/offline_stitch.h"
+#include "skystitch/sim/simulator.h"
+#include "skystitch/sim/testing.h"
+
+namespace skystitch {
+namespace {
+
+SimulatorOptions grid_scene(int rows, int cols, double overlap, double seconds) {
+  SimulatorOptions o = testing::one_uav_options(1280, 1024, false);
+  o.formation.rows = rows;
+  o.formation.cols = cols;
+  o.formation.overlap = overlap;
+  o.seconds = seconds;
+  // The issue's conditions: 2 degrees of tilt noise, 1.5 m GPS error (also the defaults).
+  o.motion.wind_deg = 2.0;
+  o.errors.gps_error_m = 1.5;
+  return o;
+}
+
+void simulate(const SimulatorOptions& o, const std::string& dir) {
+  SimulateRunOptions run;
+  run.progress = false;
+  auto r = simulate_scene(o, dir, run);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+}
+
+StitchRunOptions quiet_run() {
+  StitchRunOptions o;
+  o.progress = false;
+  return o;
+}
+
+std::vector<nlohmann::json> read_jsonl(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+int64_t video_frames(const std::string& path) {
+  auto r = VideoReader::open(path);
+  if (!r.ok()) return -1;
+  cv::Mat f;
+  int64_t n = 0;
+  while ((*r)->read(&f)) ++n;
+  return n;
+}
+
+void expect_issue_bounds(const EvalReport& r, const std::string& what) {
+  SCOPED_TRACE(what);
+  for (const ErrorStats* s : {&r.accepted, &r.composited}) {
+    EXPECT_GT(s->count, 0);
+    EXPECT_LT(s->median, 0.3);
+    EXPECT_LT(s->p95, 1.0);
+  }
+  EXPECT_GE(r.success_rate, 0.99);
+  EXPECT_GE(r.priors.median, 20 * r.composited.median);
+  EXPECT_GE(r.priors.p95, 20 * r.composited.p95);
+  EXPECT_GE(r.worst_prior.median, 20 * r.worst_composited.median);
+  EXPECT_EQ(r.sources_missing, 0);
+  std::printf("[ %s ] accepted median %.3f p95 %.3f | composited median %.3f p95 %.3f | priors median %.1f p95 %.1f | "
+              "success %.1f %% (priors %.1f %%)\n",
+              what.c_str(), r.accepted.median, r.accepted.p95, r.composited.median, r.composited.p95, r.priors.median,
+              r.priors.p95, 100 * r.success_rate, 100 * r.prior_success_rate);
+}
+
+class StitchGrid : public ::testing::TestWithParam<std::tuple<int, int, double, double>> {};
+
+TEST_P(StitchGrid, MeetsTheAlignmentBounds) {
+  const auto [rows, cols, overlap, seconds] = GetParam();
+  testing::TempDir dir("stitch");
+  const std::string scene = (dir.path() / "scene").string(), out = (dir.path() / "out").string();
+  simulate(grid_scene(rows, cols, overlap, seconds), scene);
+  auto summary = stitch_scene(scene, out, quiet_run());
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  const int64_t frames = static_cast<int64_t>(seconds * 20 + 0.5);
+  EXPECT_EQ(summary->frames, frames);
+  EXPECT_EQ(video_frames(out + "/panorama.mp4"), frames);
+  auto report = evaluate_stitch(scene, out, EvalOptions{});
+  ASSERT_TRUE(report.ok()) << report.status().message();
+  EXPECT_EQ(report->frames, frames);
+  expect_issue_bounds(*report, std::to_string(rows) + "x" + std::to_string(cols) + " at " +
+                                   std::to_string(static_cast<int>(overlap * 100)) + "% overlap");
+  // frames.jsonl carries the keys other tools read.
+  const auto lines = read_jsonl(out + "/frames.jsonl");
+  ASSERT_EQ(static_cast<int64_t>(lines.size()), frames);
+  const nlohmann::json& j = lines.front();
+  for (const char* key : {"t_us", "georef", "sources", "pairs", "timings_ms"}) EXPECT_TRUE(j.contains(key)) << key;
+  EXPECT_EQ(j["sources"].size(), static_cast<size_t>(rows * cols));
+  EXPECT_EQ(j["sources"][0]["pano_from_cam"].size(), 9u);
+  EXPECT_EQ(j["georef"]["corners"].size(), 4u);
+  for (const char* key : {"a", "b", "inliers", "rms_px", "accepted", "reason"}) EXPECT_TRUE(j["pairs"][0].contains(key));
+  EXPECT_GT(lines[1]["t_us"].get<int64_t>(), j["t_us"].get<int64_t>());
+}
+
+INSTANTIATE_TEST_SUITE_P(Scenes, StitchGrid,
+                         ::testing::Values(std::make_tuple(2, 3, 0.8, 1.0), std::make_tuple(2, 3, 0.4, 1.0),
+                                           std::make_tuple(2, 6, 0.8, 0.5)));
+
+TEST(Stitch, TexturelessGroundGivesEveryFramePriorOnly) {
+  testing::TempDir dir("uniform");
+  SimulatorOptions o = grid_scene(1, 2, 0.6, 0.5);
+  o.camera.width = 320, o.camera.height = 256;
+  o.ground.uniform = true;
+  simulate(o, (dir.path() / "scene").string());
+  auto summary = stitch_scene((dir.path() / "scene").string(), (dir.path() / "out").string(), quiet_run());
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_EQ(summary->frames, 10);
+  EXPECT_EQ(summary->stitched, 0);
+  EXPECT_EQ(summary->prior, 20);
+  EXPECT_EQ(summary->accepted, 0);
+  for (const auto& j : read_jsonl((dir.path() / "out/frames.jsonl").string()))
+    for (const auto& s : j["sources"]) EXPECT_EQ(s["status"], "prior");
+}
+
+TEST(Stitch, NoOverlapGivesPriorOnlyFrames) {
+  testing::TempDir dir("apart");
+  SimulatorOptions o = grid_scene(1, 3, 0.0, 0.5);
+  o.camera.width = 320, o.camera.height = 256;
+  o.errors.gps_error_m = 0.3;
+  simulate(o, (dir.path() / "scene").string());
+  StitchRunOptions run = quiet_run();
+  run.station.min_pair_overlap = 0.15;
+  auto summary = stitch_scene((dir.path() / "scene").string(), (dir.path() / "out").string(), run);
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_EQ(summary->frames, 10);
+  EXPECT_EQ(summary->prior, 30);
+  EXPECT_EQ(summary->pairs, 0);
+}
+
+class StitchBadInput : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    SimulatorOptions o = grid_scene(1, 2, 0.7, 0.5);
+    o.camera.width = 320, o.camera.height = 256;
+    scene_ = (dir_.path() / "scene").string();
+    out_ = (dir_.path() / "out").string();
+    simulate(o, scene_);
+  }
+  std::vector<std::string> telemetry_lines() {
+    std::ifstream in(scene_ + "/uav01.csv");
+    std::vector<std::string> lines;
+    std::string l;
+    while (std::getline(in, l)) lines.push_back(l);
+    return lines;
+  }
+  void write_telemetry(const std::vector<std::string>& lines) {
+    std::ofstream f(scene_ + "/uav01.csv", std::ios::trunc);
+    for (const auto& l : lines) f << l << '\n';
+  }
+  testing::TempDir dir_{"badinput"};
+  std::string scene_, out_;
+};
+
+TEST_F(StitchBadInput, MissingVideoIsAnErrorNamingTheFile) {
+  std::filesystem::remove(scene_ + "/uav01.mp4");
+  auto r = stitch_scene(scene_, out_, quiet_run());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("uav01.mp4"), std::string::npos) << r.status().message();
+}
+
+TEST_F(StitchBadInput, UnreadableVideoIsAnErrorNamingTheFile) {
+  std::ofstream(scene_ + "/uav00.mp4", std::ios::trunc) << "this is not a video";
+  auto r = stitch_scene(scene_, out_, quiet_run());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("uav00.mp4"), std::string::npos) << r.status().message();
+}
+
+TEST_F(StitchBadInput, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
+  auto lines = telemetry_lines();
+  lines.resize(1 + 6);  // header + 6 of 10 rows
+  write_telemetry(lines);
+  auto r = stitch_scene(scene_, out_, quiet_run());
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->frames, 10);
+  EXPECT_EQ(r->missing, 4);
+  const auto frames = read_jsonl(out_ + "/frames.jsonl");
+  EXPECT_EQ(frames[9]["sources"][1]["status"], "missing");
+  EXPECT_EQ(frames[9]["sources"][0]["status"], "prior");
+}
+
+TEST_F(StitchBadInput, NanAttitudeHoldsTheLastGoodRow) {
+  auto lines = telemetry_lines();
+  for (int row : {4, 5}) {
+    std::string& l = lines[row + 1];
+    const size_t roll = l.find(',', l.find(',', l.find(',', l.find(',', l.find(',') + 1) + 1) + 1) + 1);
+    l = l.substr(0, roll + 1) + "nan,nan,nan";
+  }
+  write_telemetry(lines);
+  auto r = stitch_scene(scene_, out_, quiet_run());
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->frames, 10);
+  EXPECT_EQ(r->missing, 0);
+  const auto frames = read_jsonl(out_ + "/frames.jsonl");
+  EXPECT_TRUE(frames[4]["sources"][1].value("telemetry_held", false));
+  EXPECT_EQ(frames[4]["sources"][1]["status"], "stitched");
+}
+
+TEST_F(StitchBadInput, MalformedTelemetryIsAnErrorNamingFileAndLine) {
+  auto lines = telemetry_lines();
+  lines[3] = "2,abc";
+  write_telemetry(lines);
+  auto r = stitch_scene(scene_, out_, quiet_run());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("uav01.csv:4"), std::string::npos) << r.status().message();
+}
+
+TEST_F(StitchBadInput, MissingSceneIsAnError) {
+  auto r = stitch_scene(scene_ + "/nope", out_, quiet_run());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("scene.json"), std::string::npos) << r.status().message();
+}
+
+}  // namespace
+}  // namespace skystitch
