@@ -1,6 +1,7 @@
 #include "skystitch/align/overlap_graph.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace skystitch {
 
@@ -9,11 +10,28 @@ Polygon footprint_polygon(const SourceFootprint& s) {
   return transform_polygon(s.pano_from_cam, rectangle(-0.5, -0.5, s.width - 0.5, s.height - 0.5));
 }
 
-std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& sources, double min_overlap) {
+Polygon grow_polygon(const Polygon& p, double margin) {
+  if (p.empty() || margin <= 0) return p;
+  Eigen::Vector2d c = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& q : p) c += q;
+  c /= static_cast<double>(p.size());
+  Polygon out;
+  out.reserve(p.size());
+  for (const Eigen::Vector2d& q : p) {
+    const Eigen::Vector2d d = q - c;
+    const double n = d.norm();
+    // sqrt(2): a rectangle's corner moves out diagonally, so each side moves by about `margin`.
+    out.push_back(n > 1e-12 ? Eigen::Vector2d(q + d / n * margin * std::sqrt(2.0)) : q);
+  }
+  return out;
+}
+
+std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& sources, double min_overlap,
+                                           double margin_px) {
   std::vector<Polygon> polys(sources.size());
   std::vector<double> areas(sources.size(), 0.0);
   for (size_t i = 0; i < sources.size(); ++i) {
-    polys[i] = footprint_polygon(sources[i]);
+    polys[i] = grow_polygon(footprint_polygon(sources[i]), margin_px);
     areas[i] = polygon_area(polys[i]);
   }
   std::vector<CandidatePair> out;

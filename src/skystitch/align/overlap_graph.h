@@ -26,7 +26,14 @@ struct CandidatePair {
 // The image rectangle of a footprint in panorama pixels (empty when part of it is beyond the horizon).
 Polygon footprint_polygon(const SourceFootprint& source);
 
-// Pairs whose predicted overlap is at least `min_overlap`, in order of (a, b).
-std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& sources, double min_overlap);
+// Pairs whose predicted overlap is at least `min_overlap`, in order of (a, b). `margin_px` grows
+// every footprint outward by that much first (the priors' expected error, in panorama pixels), so
+// that neighbours the priors place too far apart are still tried; `overlap` is then measured on the
+// grown footprints.
+std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& sources, double min_overlap,
+                                           double margin_px = 0.0);
+
+// A convex polygon moved outward by `margin` along each vertex's direction from the centroid.
+Polygon grow_polygon(const Polygon& convex, double margin);
 
 }  // namespace skystitch

@@ -59,7 +59,8 @@ nlohmann::json EvalReport::to_json() const {
           {"true_pairs", true_pairs},
           {"accepted_true_pairs", accepted_pairs},
           {"sources", {{"stitched", sources_stitched}, {"prior", sources_prior}, {"missing", sources_missing}}},
-          {"inliers_by_true_overlap", bins}};
+          {"inliers_by_true_overlap", bins},
+          {"worst_accepted_pairs", worst_pairs}};
 }
 
 namespace {
@@ -74,14 +75,29 @@ Result<Eigen::Matrix3d> matrix_of(const nlohmann::json& j, const std::string& wh
   return m;
 }
 
+// The ground the texture covers (E, N metres): points outside it show the fill colour, which no
+// method can align, so the true overlap is restricted to the textured ground.
+struct Extent {
+  bool valid = false;
+  double e0 = 0, n0 = 0, e1 = 0, n1 = 0;
+  bool contains(const Eigen::Matrix3d& ground_from_cam, const Eigen::Vector2d& x) const {
+    if (!valid) return true;
+    const Eigen::Vector3d g = ground_from_cam * Eigen::Vector3d(x.x(), x.y(), 1);
+    const double e = g.x() / g.z(), n = g.y() / g.z();
+    return e >= e0 && e <= e1 && n >= n0 && n <= n1;
+  }
+};
+
 // RMS transfer error over the true-overlap grid; negative when the true overlap is too small.
 double pair_error(const Eigen::Matrix3d& est_b_from_a, const Eigen::Matrix3d& true_b_from_a, int wa, int ha, int wb,
-                  int hb, const EvalOptions& o, double* overlap_share) {
+                  int hb, const EvalOptions& o, double* overlap_share, const Extent& extent,
+                  const Eigen::Matrix3d& ground_from_a) {
   double sum = 0;
   int n = 0;
   for (int r = 0; r < o.grid; ++r) {
     for (int c = 0; c < o.grid; ++c) {
       const Eigen::Vector2d x((wa - 1) * (c + 0.5) / o.grid, (ha - 1) * (r + 0.5) / o.grid);
+      if (!extent.contains(ground_from_a, x)) continue;
       const Eigen::Vector3d t = true_b_from_a * Eigen::Vector3d(x.x(), x.y(), 1);
       if (!(t.z() > 0)) continue;
       const Eigen::Vector2d xt = t.head<2>() / t.z();
@@ -120,6 +136,12 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
     if (!cal.ok()) return cal.status();
     size[u.id] = {cal->intrinsics.width, cal->intrinsics.height};
   }
+  Extent extent;
+  if (truth_json->contains("ground") && (*truth_json)["ground"].contains("extent_enu_m")) {
+    const auto& e = (*truth_json)["ground"]["extent_enu_m"];
+    if (e.is_object() && e.contains("e_min") && e.contains("n_min") && e.contains("e_max") && e.contains("n_max"))
+      extent = {true, e["e_min"].get<double>(), e["n_min"].get<double>(), e["e_max"].get<double>(), e["n_max"].get<double>()};
+  }
   const std::string jsonl_path = out_dir + "/frames.jsonl";
   std::ifstream in(jsonl_path);
   if (!in) return Status::error(jsonl_path + ": cannot open (run skystitch stitch first)");
@@ -129,6 +151,7 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
   rep.overlap_bin_accepted.assign(5, 0);
   rep.overlap_bin_mean_inliers.assign(5, 0.0);
   std::vector<double> acc_err, comp_err, prior_err, worst_comp, worst_prior;
+  std::vector<std::pair<double, nlohmann::json>> worst;
   std::string line;
   int line_no = 0;
   while (std::getline(in, line)) {
@@ -197,8 +220,14 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
         double share;
         const auto [wa, ha] = size[a.id];
         const auto [wb, hb] = size[b.id];
-        const double e = pair_error(*h, b.g.inverse() * a.g, wa, ha, wb, hb, o, &share);
-        if (e >= 0) acc_err.push_back(e);
+        const double e = pair_error(*h, b.g.inverse() * a.g, wa, ha, wb, hb, o, &share, extent, a.g);
+        if (e >= 0) {
+          acc_err.push_back(e);
+          worst.push_back({e, {{"t_us", j.value("t_us", int64_t{0})}, {"a", a.id}, {"b", b.id}, {"error_px", e},
+                               {"true_overlap", share}, {"inliers", p.value("inliers", 0)},
+                               {"refined", p.value("refined", false)},
+                               {"predicted_overlap", p.value("predicted_overlap", 0.0)}}});
+        }
       }
     }
     double worst_c = -1, worst_p = -1;
@@ -211,7 +240,7 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
         const auto [wa, ha] = size[a.id];
         const auto [wb, hb] = size[b.id];
         double share = 0;
-        if (pair_error(t, t, wa, ha, wb, hb, o, &share) < 0) continue;
+        if (pair_error(t, t, wa, ha, wb, hb, o, &share, extent, a.g) < 0) continue;
         ++rep.true_pairs;
         const int bin = std::min(4, static_cast<int>(share * 5));
         ++rep.overlap_bin_pairs[bin];
@@ -222,12 +251,12 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
           rep.overlap_bin_mean_inliers[bin] += info->second.second;
         }
         if (a.has_pano && b.has_pano) {
-          const double e = pair_error(b.pano.inverse() * a.pano, t, wa, ha, wb, hb, o, &share);
+          const double e = pair_error(b.pano.inverse() * a.pano, t, wa, ha, wb, hb, o, &share, extent, a.g);
           comp_err.push_back(e);
           worst_c = std::max(worst_c, e);
         }
         if (a.has_prior && b.has_prior) {
-          const double e = pair_error(b.prior.inverse() * a.prior, t, wa, ha, wb, hb, o, &share);
+          const double e = pair_error(b.prior.inverse() * a.prior, t, wa, ha, wb, hb, o, &share, extent, a.g);
           prior_err.push_back(e);
           worst_p = std::max(worst_p, e);
         }
@@ -250,6 +279,8 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
   };
   rep.success_rate = rate(worst_comp);
   rep.prior_success_rate = rate(worst_prior);
+  std::sort(worst.begin(), worst.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
+  for (size_t k = 0; k < worst.size() && k < 20; ++k) rep.worst_pairs.push_back(worst[k].second);
   rep.accepted = error_stats(acc_err);
   rep.composited = error_stats(comp_err);
   rep.priors = error_stats(prior_err);

@@ -45,6 +45,7 @@ struct EvalReport {
   // Inliers against true overlap: per 20 % overlap bin, pairs and mean inliers of the accepted.
   std::vector<int> overlap_bin_pairs, overlap_bin_accepted;
   std::vector<double> overlap_bin_mean_inliers;
+  nlohmann::json worst_pairs = nlohmann::json::array();  // the accepted pairs with the largest errors (up to 20)
   nlohmann::json to_json() const;
 };
 

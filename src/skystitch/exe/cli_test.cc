@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "skystitch/exe/simulate_command.h"
+#include "skystitch/exe/stitch_command.h"
 #include "skystitch/util/testing.h"
 
 namespace skystitch {
@@ -51,6 +52,25 @@ TEST(Cli, EverySimulateOptionStatesItsUnitAndDefault) {
   ASSERT_GT(options.size(), 40u);
   // The unit closes the description in parentheses.
   const std::regex unit(R"(\((m|m/s|m/px|deg|s|ms|us|Hz|px|grey levels|fraction|fraction, 0\.\.1|count|integer|path|name|flag|CRF)\)$)");
+  for (const CLI::Option* o : options) {
+    const std::string name = o->get_name();
+    if (name == "--help") continue;
+    EXPECT_TRUE(std::regex_search(o->get_description(), unit)) << name << ": '" << o->get_description() << "'";
+    if (o->get_expected_min() > 0 && !o->get_required()) {
+      EXPECT_FALSE(o->get_default_str().empty()) << name << " has no default";
+    }
+  }
+}
+
+TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
+  CLI::App app;
+  StitchCommandArgs stitch;
+  EvalCommandArgs eval;
+  std::vector<const CLI::Option*> options;
+  collect_options(add_stitch_command(app, stitch), &options);
+  collect_options(add_eval_command(app, eval), &options);
+  ASSERT_GT(options.size(), 30u);
+  const std::regex unit(R"(\((m|deg|px|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
   for (const CLI::Option* o : options) {
     const std::string name = o->get_name();
     if (name == "--help") continue;
@@ -111,6 +131,49 @@ TEST(Cli, SimulatesATinySceneEndToEnd) {
                                dir.file("scene"));
   EXPECT_NE(again.exit_code, 0);
   EXPECT_NE(again.output.find("--force"), std::string::npos);
+}
+
+TEST(Cli, StitchAndEvalRefuseBadInputWithAClearMessage) {
+  skystitch::testing::TempDir dir("cli_stitch_bad");
+  struct Case {
+    std::string args, expect;
+  };
+  for (const Case& c : std::vector<Case>{
+           {"stitch " + dir.file("nothing") + " --out " + dir.file("out"), "scene.json"},
+           {"stitch " + dir.file("nothing") + " --out " + dir.file("out") + " --blend sharp", "sharp"},
+           {"stitch " + dir.file("nothing") + " --out " + dir.file("out") + " --min-overlap 0", "out of range"},
+           {"stitch --out " + dir.file("out"), "SCENE_DIR"},
+           {"eval " + dir.file("nothing") + " " + dir.file("out"), "scene.json"},
+       }) {
+    const CommandResult r = run_binary(c.args);
+    EXPECT_NE(r.exit_code, 0) << c.args;
+    EXPECT_NE(r.output.find(c.expect), std::string::npos) << c.args << "\n" << r.output;
+  }
+}
+
+// Textureless ground: every frame written, prior-only, each reason logged once, progress in frames/s.
+TEST(Cli, StitchesATexturelessSceneLoggingEachReasonOnce) {
+  skystitch::testing::TempDir dir("cli_stitch");
+  const std::string scene = dir.file("scene"), out = dir.file("out");
+  ASSERT_EQ(run_binary("simulate --rows 1 --cols 3 --overlap 0.6 --width 320 --height 256 --seconds 1 --terrain uniform "
+                       "--quiet --out " + scene).exit_code, 0);
+  const CommandResult r = run_binary("stitch " + scene + " --out " + out + " --eval");
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("frames/s"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("wrote 20 frames"), std::string::npos) << r.output;
+  auto count = [&](const std::string& needle) {
+    size_t n = 0;
+    for (size_t at = r.output.find(needle); at != std::string::npos; at = r.output.find(needle, at + 1)) ++n;
+    return n;
+  };
+  // 20 frames x 2 or 3 candidate pairs, 3 prior-only sources: a handful of lines, not one per frame.
+  EXPECT_GE(count("dropped:"), 1u);
+  EXPECT_LE(count("dropped:"), 4u);
+  EXPECT_EQ(count("composited from its telemetry prior"), 3u);
+  EXPECT_NE(r.output.find("sources stitched 0, prior-only 60, missing 0"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("success rate"), std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(out + "/eval.json"));
+  EXPECT_GT(std::filesystem::file_size(out + "/panorama.mp4"), 1000u);
 }
 
 }  // namespace

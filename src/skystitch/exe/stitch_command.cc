@@ -134,7 +134,7 @@ CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
               "and the same for the telemetry priors alone. Prints a table and writes JSON.");
   sub->add_option("SCENE_DIR", a.scene_dir, "Simulated scene directory (with truth/) (path)")->required();
   sub->add_option("OUT_DIR", a.out_dir, "Output directory of `skystitch stitch` (path)")->required();
-  sub->add_option("--json", a.json_path, "Where to write the JSON report; default OUT_DIR/eval.json (path)");
+  sub->add_option("--json", a.json_path, "Where to write the JSON report (path)")->default_str("OUT_DIR/eval.json");
   sub->add_option("--success-px", a.options.success_px, "A frame succeeds when its worst pair is under this (px)")
       ->capture_default_str();
   sub->add_option("--grid", a.options.grid, "Grid points per side over each image (count)")->capture_default_str();

@@ -116,7 +116,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
       footprints[s] = {r.prior_valid, r.prior_pano_from_cam, p->image.cols, p->image.rows};
     }
   }
-  const std::vector<CandidatePair> candidates = candidate_pairs(footprints, o.min_pair_overlap);
+  const std::vector<CandidatePair> candidates = candidate_pairs(footprints, o.min_pair_overlap, o.prior_sigma_m / canvas_.gsd_m);
   out.pairs.resize(candidates.size());
   std::vector<std::vector<Eigen::Vector2d>> src(candidates.size()), dst(candidates.size());
   std::vector<std::vector<int>> src_keypoint(candidates.size());
@@ -169,6 +169,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
     run(pool_, candidates.size(), [&](size_t k) {
       PairResult& pr = out.pairs[k];
       const auto& rr = ransac[k];
+      pr.inliers = rr.inliers;
       if (!rr.success) {
         pr.reason = pr.matches < 4 ? "few_matches" : "ransac_failed";
         return;
@@ -198,6 +199,8 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
         pr.refined = true;
         pr.refined_points = sr.used;
         pr.rms_px = sr.median_residual_px;
+      } else {
+        pr.refine_note = sr.reason;
       }
     });
   }

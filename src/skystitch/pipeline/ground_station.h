@@ -34,7 +34,8 @@ struct PairCheckOptions {
 };
 
 struct GroundStationOptions {
-  double min_pair_overlap = 0.1;     // predicted footprint overlap that makes a candidate pair (share of the smaller)
+  double min_pair_overlap = 0.1;     // predicted footprint overlap that makes a candidate pair (share of the
+                                     //   smaller), measured on footprints grown by prior_sigma_m on every side
   MatcherKind matcher = MatcherKind::kSearchRegion;
   MatchOptions match;
   RansacOptions ransac;
@@ -60,6 +61,7 @@ struct PairResult {
   double tilt_deg = 0.0;
   bool refined = false;            // the sub-pixel stage ran and succeeded
   int refined_points = 0;
+  std::string refine_note;         // why the sub-pixel stage did not refine (empty when it did or did not run)
   bool accepted = false;
   std::string reason;              // "ok" or why it was dropped
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated

@@ -99,6 +99,7 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
                         {"tilt_deg", p.tilt_deg},
                         {"refined", p.refined},
                         {"refined_points", p.refined_points}};
+    if (!p.refine_note.empty()) o["refine_note"] = p.refine_note;
     o["cam_b_from_cam_a"] = p.inliers > 0 ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
     pairs.push_back(o);
   }
@@ -188,15 +189,18 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
   const Canvas canvas = make_canvas(footprints, median(gsds), o.canvas);
   if (!canvas.check()) return Status::error(scene_dir + ": the footprints give an empty canvas");
 
-  // Timeline: one output frame per nominal period from the earliest capture time.
+  // Timeline: one output frame per nominal period, from the median first capture time to the median
+  // last (UAV clocks differ by milliseconds; the median keeps every source within half a period).
   const double fps = scene->fps > 0 ? scene->fps : 20.0;
   const int64_t period_us = static_cast<int64_t>(std::llround(1e6 / fps));
-  int64_t t_first = INT64_MAX, t_last = INT64_MIN;
+  std::vector<double> firsts, lasts;
   for (const Source& s : sources) {
-    t_first = std::min(t_first, s.telemetry.front().t_us);
-    t_last = std::max(t_last, s.telemetry.back().t_us);
+    firsts.push_back(static_cast<double>(s.telemetry.front().t_us));
+    lasts.push_back(static_cast<double>(s.telemetry.back().t_us));
   }
-  int64_t ticks = (t_last - t_first + period_us / 2) / period_us + 1;
+  const int64_t t_first = static_cast<int64_t>(median(firsts));
+  const int64_t t_last = static_cast<int64_t>(median(lasts));
+  int64_t ticks = std::max<int64_t>(1, (t_last - t_first + period_us / 2) / period_us + 1);
   if (o.max_frames > 0) ticks = std::min(ticks, o.max_frames);
 
   std::error_code ec;
@@ -342,9 +346,10 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
       }
       ++rejections[p.reason];
       if (logged.insert("reason:" + p.reason).second)
-        spdlog::info("pair {}-{} dropped: {} ({} matches, {} inliers, tilt {:.1f} deg); later drops are counted in the "
-                     "summary",
-                     sources[p.a].uav.id, sources[p.b].uav.id, p.reason, p.matches, p.inliers, p.tilt_deg);
+        spdlog::info("pair {}-{} dropped: {} ({} matches, {} inliers{}); later drops for this reason are counted in "
+                     "the summary",
+                     sources[p.a].uav.id, sources[p.b].uav.id, p.reason, p.matches, p.inliers,
+                     p.reason == "tilt" ? fmt::format(", tilt {:.1f} deg", p.tilt_deg) : std::string());
     }
     if (alignment.pairs.empty() && logged.insert("no-pairs").second)
       spdlog::info("t={} us: no two sources' footprints overlap by {:.0f}%: every source is prior-only", t,

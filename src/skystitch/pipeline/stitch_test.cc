@@ -138,7 +138,7 @@ TEST(Stitch, NoOverlapGivesPriorOnlyFrames) {
   ASSERT_TRUE(summary.ok()) << summary.status().message();
   EXPECT_EQ(summary->frames, 10);
   EXPECT_EQ(summary->prior, 30);
-  EXPECT_EQ(summary->pairs, 0);
+  EXPECT_EQ(summary->accepted, 0);  // candidates grown by the prior error may be tried, never accepted
 }
 
 class StitchBadInput : public ::testing::Test {
