@@ -1,5 +1,8 @@
 #include "skystitch/io/video.h"
 
+#include <algorithm>
+#include <cmath>
+
 extern "C" {
 #include <libavcodec/avcodec.h>
 #include <libavformat/avformat.h>
@@ -197,6 +200,8 @@ struct VideoReader::Impl {
   bool finished = false;
   int64_t corrupt = 0;
   int64_t frames = 0;
+  int64_t last_index = -1;
+  bool damaged_until_key = false;  // an error was concealed since the last clean key frame
   int consecutive_errors = 0;
 
   ~Impl() {
@@ -247,7 +252,7 @@ int64_t VideoReader::frame_count() const { return impl_->format->streams[impl_->
 int64_t VideoReader::corrupt_packets() const { return impl_->corrupt; }
 int64_t VideoReader::frames_read() const { return impl_->frames; }
 
-bool VideoReader::read(cv::Mat* bgr) {
+bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged) {
   Impl& m = *impl_;
   while (!m.finished) {
     int ret = avcodec_receive_frame(m.codec, m.frame);
@@ -270,6 +275,22 @@ bool VideoReader::read(cv::Mat* bgr) {
       uint8_t* dst[1] = {bgr->data};
       const int dst_stride[1] = {static_cast<int>(bgr->step[0])};
       sws_scale(m.sws, m.frame->data, m.frame->linesize, 0, h, dst, dst_stride);
+      if (index != nullptr) {
+        const AVStream* st = m.format->streams[m.stream_index];
+        const int64_t ts = m.frame->best_effort_timestamp;
+        const AVRational rate = st->avg_frame_rate.num > 0 ? st->avg_frame_rate : st->r_frame_rate;
+        if (ts != AV_NOPTS_VALUE && rate.num > 0 && st->time_base.den > 0) {
+          const int64_t start = st->start_time != AV_NOPTS_VALUE ? st->start_time : 0;
+          *index = static_cast<int64_t>(std::llround(static_cast<double>(ts - start) * av_q2d(st->time_base) * av_q2d(rate)));
+          *index = std::max(*index, m.last_index + 1);  // never backwards
+        } else {
+          *index = m.last_index + 1;
+        }
+        m.last_index = *index;
+      }
+      if (m.frame->key_frame && m.frame->decode_error_flags == 0) m.damaged_until_key = false;
+      if (m.frame->decode_error_flags != 0 || (m.frame->flags & AV_FRAME_FLAG_CORRUPT)) m.damaged_until_key = true;
+      if (damaged != nullptr) *damaged = m.damaged_until_key;
       av_frame_unref(m.frame);
       ++m.frames;
       return true;
@@ -281,6 +302,7 @@ bool VideoReader::read(cv::Mat* bgr) {
     if (ret != AVERROR(EAGAIN)) {
       // A decoding error on the frame: count it and keep going, unless the decoder is stuck.
       ++m.corrupt;
+      m.damaged_until_key = true;
       if (++m.consecutive_errors > 1000) {
         spdlog::error("{}: decoder keeps failing, giving up: {}", m.path, av_error_text(ret));
         m.finished = true;
@@ -305,6 +327,7 @@ bool VideoReader::read(cv::Mat* bgr) {
       ret = avcodec_send_packet(m.codec, m.packet);
       if (ret < 0 && ret != AVERROR(EAGAIN)) {
         if (m.corrupt++ == 0) spdlog::warn("{}: skipping corrupt video data: {}", m.path, av_error_text(ret));
+        m.damaged_until_key = true;
       }
     }
     av_packet_unref(m.packet);

@@ -58,7 +58,12 @@ class VideoReader {
 
   // Decodes the next frame into a CV_8UC3 BGR image. Returns false at the end of the stream.
   // Corrupt packets are skipped and counted (corrupt_packets()), never fatal.
-  bool read(cv::Mat* bgr);
+  // `index`, when given, receives the frame's index in the stream from its timestamp (frame 0 first),
+  // so that a frame lost to corruption does not shift the frames after it; without timestamps it
+  // is the count of frames returned before this one.
+  // `damaged`, when given, is set for a frame the decoder had to conceal errors in, or that predicts
+  // from such a frame (until the next key frame): its pixels may be displaced.
+  bool read(cv::Mat* bgr, int64_t* index = nullptr, bool* damaged = nullptr);
   int64_t corrupt_packets() const;
   int64_t frames_read() const;
 

@@ -44,7 +44,11 @@ struct Source {
   std::string video_path, telemetry_path;
   std::vector<TelemetrySample> telemetry;
   std::unique_ptr<VideoReader> reader;
-  int64_t next_frame = 0;     // index of the next frame the reader returns
+  int64_t next_frame = 0;     // index of the next frame the reader returns (from its timestamp)
+  cv::Mat pending;            // a decoded frame whose index is still ahead of the timeline
+  int64_t pending_index = -1;
+  bool pending_damaged = false;
+  int64_t damaged_frames = 0;  // skipped because the decoder concealed errors in them
   bool ended = false;
   size_t cursor = 0;          // telemetry row of the next candidate frame
   int64_t last_good = -1;     // last telemetry row with finite values
@@ -259,16 +263,34 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
         const TelemetrySample& row = src.telemetry[src.cursor];
         if (std::llabs(row.t_us - t) > period_us / 2) return;
         const int64_t frame = row.frame;
-        // Advance the decoder to that frame (frames are decoded in order, skipped ones dropped).
+        // Advance the decoder to that frame. Frames are identified by their timestamps, so a frame lost
+        // to corruption leaves this one missing instead of shifting every later frame.
         cv::Mat image;
-        while (!src.ended && src.next_frame <= frame) {
-          cv::Mat next;
-          if (!src.reader->read(&next)) {
-            src.ended = true;
+        while (true) {
+          if (src.pending_index < 0) {
+            if (src.ended) break;
+            int64_t index = -1;
+            if (!src.reader->read(&src.pending, &index, &src.pending_damaged)) {
+              src.ended = true;
+              break;
+            }
+            src.pending_index = index;
+            src.next_frame = index + 1;
+          }
+          if (src.pending_index > frame) break;  // the wanted frame was lost: keep this one for later
+          if (src.pending_index == frame) {
+            if (src.pending_damaged) {
+              ++src.damaged_frames;  // concealed decoding errors: pixels may be displaced, so skip it
+            } else {
+              image = src.pending;
+            }
+            src.pending_index = -1;
+            src.pending = cv::Mat();
             break;
           }
-          if (src.next_frame == frame) image = next;
-          ++src.next_frame;
+          src.pending_index = -1;
+          src.pending = cv::Mat();
+          if (!image.empty()) break;
         }
         if (image.empty()) return;
         TelemetrySample tel = row;
@@ -288,6 +310,10 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
     }
     for (size_t s = 0; s < sources.size(); ++s) {
       Source& src = sources[s];
+      if (src.damaged_frames > 0 && logged.insert("damaged:" + src.uav.id).second)
+        spdlog::warn("{}: {}: corrupt video data; frames decoded with concealed errors are skipped until the next "
+                     "key frame (counted in the summary)",
+                     src.uav.id, src.video_path);
       if (present[s]) {
         set.packets[s] = &packets[s];
         ++summary.source_frames;
@@ -366,6 +392,8 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
                summary.frames, out_dir, summary.seconds, summary.frames / std::max(1e-9, summary.seconds),
                summary.stitched, summary.prior, summary.missing, summary.accepted, summary.pairs);
   for (const auto& [reason, count] : rejections) spdlog::info("  pairs dropped for {}: {}", reason, count);
+  for (const Source& src : sources)
+    if (src.damaged_frames > 0) spdlog::info("  {}: {} damaged frames skipped", src.uav.id, src.damaged_frames);
   std::string line;
   for (const auto& [k, v] : timings) {
     char buf[96];

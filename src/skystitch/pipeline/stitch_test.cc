@@ -192,6 +192,26 @@ TEST_F(StitchBadInput, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
   EXPECT_EQ(frames[9]["sources"][0]["status"], "prior");
 }
 
+TEST_F(StitchBadInput, CorruptVideoDataSkipsTheDamagedFramesOnly) {
+  const std::string path = scene_ + "/uav01.mp4";
+  std::string bytes;
+  {
+    std::ifstream in(path, std::ios::binary);
+    bytes.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  ASSERT_GT(bytes.size(), 3000u);
+  for (size_t k = 0; k < 60; ++k) bytes[bytes.size() / 2 + 13 * k] ^= 0x5A;
+  std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
+  auto r = stitch_scene(scene_, out_, quiet_run());
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->frames, 10);
+  EXPECT_GT(r->missing, 0);   // uav01's frames from the damage to the next key frame
+  EXPECT_LT(r->missing, 10);  // ... but not those before it
+  const auto frames = read_jsonl(out_ + "/frames.jsonl");
+  EXPECT_EQ(frames[0]["sources"][1]["status"], "stitched");
+  EXPECT_EQ(frames[9]["sources"][1]["status"], "missing");
+}
+
 TEST_F(StitchBadInput, NanAttitudeHoldsTheLastGoodRow) {
   auto lines = telemetry_lines();
   for (int row : {4, 5}) {
