@@ -35,7 +35,12 @@ FeatureGrid::FeatureGrid(const FeatureSet& f, int cols, int rows)
   for (size_t i = 0; i < f.size(); ++i) index_[fill[cell_of[i]]++] = static_cast<int>(i);
 }
 
-int hamming_distance(const uint8_t* a, const uint8_t* b, int bytes) {
+namespace {
+
+// Inlined into the matching loops below, which are compiled twice (target_clones): with the POPCNT
+// instruction where the CPU has it (every x86-64 of the last 15 years) and without, picked at load
+// time. Without it, __builtin_popcountll is a bit-twiddling sequence several times slower.
+inline int hamming_inline(const uint8_t* a, const uint8_t* b, int bytes) {
   int d = 0;
   int i = 0;
   for (; i + 8 <= bytes; i += 8) {
@@ -47,6 +52,16 @@ int hamming_distance(const uint8_t* a, const uint8_t* b, int bytes) {
   for (; i < bytes; ++i) d += __builtin_popcount(static_cast<unsigned>(a[i] ^ b[i]));
   return d;
 }
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#define SKYSTITCH_POPCNT_CLONES __attribute__((target_clones("popcnt", "default")))
+#else
+#define SKYSTITCH_POPCNT_CLONES
+#endif
+
+}  // namespace
+
+int hamming_distance(const uint8_t* a, const uint8_t* b, int bytes) { return hamming_inline(a, b, bytes); }
 
 namespace {
 
@@ -90,7 +105,7 @@ void check_pair(const FeatureSet& a, const FeatureSet& b) {
 }
 
 // Matches the listed features of a within `radius` of their predictions (+ offset) in b.
-void search(const FeatureSet& a, const std::vector<int>& which, const FeatureGrid& grid, const Eigen::Matrix3d& b_from_a,
+SKYSTITCH_POPCNT_CLONES void search(const FeatureSet& a, const std::vector<int>& which, const FeatureGrid& grid, const Eigen::Matrix3d& b_from_a,
             const Eigen::Vector2d& offset, double radius, const MatchOptions& o, MatchReport* report) {
   const FeatureSet& b = *grid.features();
   const int bytes = a.descriptor_bytes();
@@ -103,10 +118,23 @@ void search(const FeatureSet& a, const std::vector<int>& which, const FeatureGri
     Best best;
     const uint8_t* da = a.descriptors.ptr<uint8_t>(ia);
     grid.for_each_near(x, y, radius, [&](int ib) {
-      best.offer(ib, hamming_distance(da, b.descriptors.ptr<uint8_t>(ib), bytes));
+      best.offer(ib, hamming_inline(da, b.descriptors.ptr<uint8_t>(ib), bytes));
       ++report->comparisons;
     });
     if (best.passes(o)) report->matches.push_back({ia, best.index, best.d1});
+  }
+}
+
+SKYSTITCH_POPCNT_CLONES void brute_force(const FeatureSet& a, const FeatureSet& b, const MatchOptions& o,
+                                         MatchReport* report) {
+  const int bytes = a.descriptor_bytes();
+  for (size_t ia = 0; ia < a.size(); ++ia) {
+    Best best;
+    const uint8_t* da = a.descriptors.ptr<uint8_t>(static_cast<int>(ia));
+    for (size_t ib = 0; ib < b.size(); ++ib)
+      best.offer(static_cast<int>(ib), hamming_inline(da, b.descriptors.ptr<uint8_t>(static_cast<int>(ib)), bytes));
+    report->comparisons += static_cast<int64_t>(b.size());
+    if (best.passes(o)) report->matches.push_back({static_cast<int>(ia), best.index, best.d1});
   }
 }
 
@@ -115,15 +143,7 @@ void search(const FeatureSet& a, const std::vector<int>& which, const FeatureGri
 MatchReport match_brute_force(const FeatureSet& a, const FeatureSet& b, const MatchOptions& o) {
   check_pair(a, b);
   MatchReport report;
-  const int bytes = a.descriptor_bytes();
-  for (size_t ia = 0; ia < a.size(); ++ia) {
-    Best best;
-    const uint8_t* da = a.descriptors.ptr<uint8_t>(static_cast<int>(ia));
-    for (size_t ib = 0; ib < b.size(); ++ib)
-      best.offer(static_cast<int>(ib), hamming_distance(da, b.descriptors.ptr<uint8_t>(static_cast<int>(ib)), bytes));
-    report.comparisons += static_cast<int64_t>(b.size());
-    if (best.passes(o)) report.matches.push_back({static_cast<int>(ia), best.index, best.d1});
-  }
+  brute_force(a, b, o, &report);
   if (o.one_to_one) keep_one_to_one(&report.matches);
   return report;
 }

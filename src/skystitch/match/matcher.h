@@ -48,8 +48,9 @@ class FeatureGrid {
   FeatureGrid() = default;
   FeatureGrid(const FeatureSet& features, int cols, int rows);
   // Calls fn(index) for every keypoint in the bins that a disc of `radius` around (x, y) touches.
+  // Always inlined, so that the caller's instruction set (POPCNT clones in matcher.cc) applies to fn.
   template <typename Fn>
-  void for_each_near(double x, double y, double radius, Fn&& fn) const;
+  [[gnu::always_inline]] inline void for_each_near(double x, double y, double radius, Fn&& fn) const;
   const FeatureSet* features() const { return features_; }
 
  private:
@@ -72,7 +73,7 @@ MatchReport match_search_region(const FeatureSet& a, const FeatureGrid& grid_b, 
                                 const MatchOptions& options);
 
 template <typename Fn>
-void FeatureGrid::for_each_near(double x, double y, double radius, Fn&& fn) const {
+inline void FeatureGrid::for_each_near(double x, double y, double radius, Fn&& fn) const {
   if (features_ == nullptr) return;
   const int c0 = std::max(0, static_cast<int>((x - radius) / cell_w_));
   const int c1 = std::min(cols_ - 1, static_cast<int>((x + radius) / cell_w_));
