@@ -62,24 +62,66 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o) {
   out.image_width = gray.cols;
   out.image_height = gray.rows;
   const int candidates = static_cast<int>(o.max_features * o.oversample);
+  auto orb_with = [&](int threshold) {
+    return cv::ORB::create(candidates, static_cast<float>(o.scale_factor), o.levels, 31, 0, 2, cv::ORB::HARRIS_SCORE,
+                           31, threshold);
+  };
   std::vector<cv::KeyPoint> kps;
-  cv::Mat desc;
-  // Low-contrast ground (haze, water, dusk) gives few FAST corners at the usual threshold: retry lower.
-  for (int threshold = o.fast_threshold;; threshold = std::max(1, threshold / 2)) {
-    cv::Ptr<cv::ORB> orb = cv::ORB::create(candidates, static_cast<float>(o.scale_factor), o.levels, 31, 0, 2,
-                                           cv::ORB::HARRIS_SCORE, 31, threshold);
-    kps.clear();
-    orb->detect(gray, kps);
-    if (static_cast<int>(kps.size()) >= o.max_features / 2 || threshold <= 5) {
-      const std::vector<int> keep = spread(kps, gray.cols, gray.rows, o, static_cast<size_t>(o.max_features));
-      std::vector<cv::KeyPoint> kept;
-      kept.reserve(keep.size());
-      for (int i : keep) kept.push_back(kps[i]);
-      orb->compute(gray, kept, desc);
-      kps = std::move(kept);
-      break;
+  cv::Ptr<cv::ORB> orb = orb_with(o.fast_threshold);
+  orb->detect(gray, kps);
+  // Cells of weak texture (a road, a lawn) get few candidates at the usual threshold because the
+  // strongest corners elsewhere take the whole budget; a second pass at a lower threshold, masked to
+  // those cells, gives every part of the image features to match with its neighbours.
+  const int cells = o.spread_cols * o.spread_rows;
+  const size_t share = (static_cast<size_t>(o.max_features) + cells - 1) / cells;
+  std::vector<size_t> per_cell(cells, 0);
+  auto cell_of = [&](const cv::Point2f& p) {
+    const int cx = std::clamp(static_cast<int>(p.x * o.spread_cols / gray.cols), 0, o.spread_cols - 1);
+    const int cy = std::clamp(static_cast<int>(p.y * o.spread_rows / gray.rows), 0, o.spread_rows - 1);
+    return cy * o.spread_cols + cx;
+  };
+  for (const cv::KeyPoint& k : kps) ++per_cell[cell_of(k.pt)];
+  const int low_threshold = std::max(3, o.fast_threshold / 3);
+  if (low_threshold < o.fast_threshold) {
+    cv::Ptr<cv::ORB> low;
+    // Runs of consecutive weak cells along each cell row, searched as one strip each.
+    for (int cy = 0; cy < o.spread_rows; ++cy) {
+      for (int cx = 0; cx < o.spread_cols;) {
+        if (per_cell[cy * o.spread_cols + cx] * 2 >= share) {
+          ++cx;
+          continue;
+        }
+        int end = cx;
+        while (end < o.spread_cols && per_cell[cy * o.spread_cols + end] * 2 < share) ++end;
+        const int x0 = cx * gray.cols / o.spread_cols, x1 = end * gray.cols / o.spread_cols;
+        const int y0 = cy * gray.rows / o.spread_rows, y1 = (cy + 1) * gray.rows / o.spread_rows;
+        // The run plus the border ORB needs around a keypoint, so that the run itself is searched.
+        constexpr int kBorder = 32;
+        const cv::Rect crop = cv::Rect(x0 - kBorder, y0 - kBorder, x1 - x0 + 2 * kBorder, y1 - y0 + 2 * kBorder) &
+                              cv::Rect(0, 0, gray.cols, gray.rows);
+        if (!low) {
+          low = cv::ORB::create(1, static_cast<float>(o.scale_factor), std::min(o.levels, 3), 31, 0, 2,
+                                cv::ORB::HARRIS_SCORE, 31, low_threshold);
+        }
+        low->setMaxFeatures(static_cast<int>(2 * share) * (end - cx));
+        std::vector<cv::KeyPoint> extra;
+        low->detect(gray(crop), extra);
+        for (cv::KeyPoint k : extra) {
+          k.pt.x += static_cast<float>(crop.x);
+          k.pt.y += static_cast<float>(crop.y);
+          if (k.pt.x >= x0 && k.pt.x < x1 && k.pt.y >= y0 && k.pt.y < y1) kps.push_back(k);
+        }
+        cx = end;
+      }
     }
   }
+  const std::vector<int> keep = spread(kps, gray.cols, gray.rows, o, static_cast<size_t>(o.max_features));
+  std::vector<cv::KeyPoint> kept;
+  kept.reserve(keep.size());
+  for (int i : keep) kept.push_back(kps[i]);
+  cv::Mat desc;
+  orb->compute(gray, kept, desc);
+  kps = std::move(kept);
   out.keypoints.reserve(kps.size());
   for (const cv::KeyPoint& k : kps) {
     out.keypoints.push_back({k.pt.x, k.pt.y, k.size, k.angle, k.response, k.octave});

@@ -14,7 +14,7 @@ struct OrbOptions {
   int max_features = 1000;    // features kept per frame
   double scale_factor = 1.2;  // pyramid scale between levels
   int levels = 8;             // pyramid levels
-  int fast_threshold = 20;    // FAST corner threshold (grey levels); lowered automatically on flat images
+  int fast_threshold = 20;    // FAST corner threshold (grey levels); a third of it in cells of weak texture
   int spread_cols = 8;        // the image is split into spread_cols x spread_rows cells and each cell
   int spread_rows = 8;        //   keeps its share of the strongest features (1 x 1: plain ORB)
   double oversample = 2.0;    // candidates detected per kept feature before spreading

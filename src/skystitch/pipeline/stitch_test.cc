@@ -108,7 +108,8 @@ TEST_P(StitchGrid, MeetsTheAlignmentBounds) {
 
 INSTANTIATE_TEST_SUITE_P(Scenes, StitchGrid,
                          ::testing::Values(std::make_tuple(2, 3, 0.8, 1.0), std::make_tuple(2, 3, 0.4, 1.0),
-                                           std::make_tuple(2, 6, 0.8, 0.5)));
+                                           std::make_tuple(2, 6, 0.8, 0.5),
+                                           std::make_tuple(2, 6, 0.4, 0.5)));
 
 TEST(Stitch, TexturelessGroundGivesEveryFramePriorOnly) {
   testing::TempDir dir("uniform");
