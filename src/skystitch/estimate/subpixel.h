@@ -24,7 +24,7 @@ struct SubpixelOptions {
   double max_forward_backward_px = 0.25;  // a point whose backward track misses its start by more is dropped
   double max_shift_px = 4.0;           // residual shift beyond which the start homography was wrong there
   int min_points = 16;                 // fewer consistent points: keep the input homography
-  int iterations = 2;                  // warp-track-solve rounds (the second starts from the first's result)
+  int iterations = 1;                  // warp-track-solve rounds (a second starts from the first's result)
   bool check() const;
 };
 

@@ -70,6 +70,10 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   r->add_flag("--no-subpixel", a.no_subpixel, "Skip the sub-pixel refinement (flag)");
   r->add_option("--subpixel-every", g.subpixel.every_k_frames, "Refine every k-th frame set only (count)")
       ->capture_default_str();
+  r->add_option("--subpixel-points", g.subpixel.max_points, "Points tracked per pair by the sub-pixel stage (count)")
+      ->capture_default_str();
+  r->add_option("--subpixel-rounds", g.subpixel.iterations, "Warp-track-solve rounds of the sub-pixel stage (count)")
+      ->capture_default_str();
   r->add_option("--min-inliers", g.checks.min_inliers, "Fewer inliers: the pair is ill-formed (count)")
       ->capture_default_str();
   r->add_option("--max-tilt", g.checks.max_tilt_deg, "Plane tilt after orthorectification above this: ill-formed (deg)")

@@ -76,7 +76,9 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
     const Geodetic geo = enu.geodetic_from_enu({en.x(), en.y(), 0.0});
     corners.push_back({{"lat_deg", geo.lat_deg}, {"lon_deg", geo.lon_deg}});
   }
+  // E0 / N0 / m_per_px repeat E0_m / N0_m / gsd_m under the names for tools that expect them.
   j["georef"] = {{"E0_m", c.e0_m},       {"N0_m", c.n0_m},       {"gsd_m", c.gsd_m},
+                 {"E0", c.e0_m},         {"N0", c.n0_m},         {"m_per_px", c.gsd_m},
                  {"width_px", c.width},  {"height_px", c.height},
                  {"corners", corners},   {"corner_order", "top-left, top-right, bottom-right, bottom-left (outer pixel edges)"}};
   nlohmann::json sources = nlohmann::json::array();
