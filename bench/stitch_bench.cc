@@ -14,17 +14,11 @@
 #include "skystitch/estimate/subpixel.h"
 #include "skystitch/feature/orb.h"
 #include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/match/matcher.h"
 
 namespace skystitch {
 namespace {
-
-cv::Mat to_cv(const Eigen::Matrix3d& m) {
-  cv::Mat out(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) out.at<double>(r, c) = m(r, c);
-  return out;
-}
 
 // Two 1280x1024 views of the photo; b is a shifted by (-400, -150) px and turned 3 degrees.
 struct Views {
@@ -37,8 +31,8 @@ struct Views {
     b_from_a << std::cos(t), -std::sin(t), -400, std::sin(t), std::cos(t), -150, 0, 0, 1;
     Eigen::Matrix3d photo_from_a;
     photo_from_a << 1, 0, 600, 0, 1, 500, 0, 0, 1;
-    cv::warpPerspective(photo, a, to_cv(photo_from_a), cv::Size(1280, 1024), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
-    cv::warpPerspective(photo, b, to_cv(photo_from_a * b_from_a.inverse()), cv::Size(1280, 1024),
+    cv::warpPerspective(photo, a, cv_matrix(photo_from_a), cv::Size(1280, 1024), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+    cv::warpPerspective(photo, b, cv_matrix(photo_from_a * b_from_a.inverse()), cv::Size(1280, 1024),
                         cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
     cv::cvtColor(a, gray_a, cv::COLOR_BGR2GRAY);
     cv::cvtColor(b, gray_b, cv::COLOR_BGR2GRAY);

@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/geometry/polygon.h"
 #include "skystitch/util/timer.h"
 
@@ -41,21 +42,6 @@ struct Warped {
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // frame centre in the canvas
 };
 
-void run(ThreadPool* pool, size_t n, const std::function<void(size_t)>& fn) {
-  if (pool != nullptr && n > 1) {
-    pool->parallel_for(n, fn);
-  } else {
-    for (size_t i = 0; i < n; ++i) fn(i);
-  }
-}
-
-cv::Mat to_cv(const Eigen::Matrix3d& m) {
-  cv::Mat out(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) out.at<double>(r, c) = m(r, c);
-  return out;
-}
-
 Warped warp_source(const Canvas& canvas, const ComposeSource& s) {
   Warped w;
   const cv::Mat& img = *s.image;
@@ -75,7 +61,7 @@ Warped warp_source(const Canvas& canvas, const ComposeSource& s) {
   if (roi.width <= 0 || roi.height <= 0) return w;
   const Eigen::Matrix3d cam_from_roi =
       s.pano_from_cam.inverse() * (Eigen::Matrix3d() << 1, 0, roi.x, 0, 1, roi.y, 0, 0, 1).finished();
-  cv::warpPerspective(img, w.image, to_cv(cam_from_roi), roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+  cv::warpPerspective(img, w.image, cv_matrix(cam_from_roi), roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
                       cv::BORDER_CONSTANT, cv::Scalar(0, 0, 0));
   w.mask = cv::Mat::zeros(roi.size(), CV_8U);
   constexpr int kShift = 8;
@@ -223,12 +209,12 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
   std::vector<Warped> w(n);
   {
     ScopedTimer t(&report.warp_ms);
-    run(pool, n, [&](size_t i) { w[i] = warp_source(canvas, sources[i]); });
+    parallel_for(pool, n, [&](size_t i) { w[i] = warp_source(canvas, sources[i]); });
   }
   if (o.gain_compensation) {
     ScopedTimer t(&report.gain_ms);
     report.gains = solve_gains(w, o);
-    run(pool, n, [&](size_t i) {
+    parallel_for(pool, n, [&](size_t i) {
       if (w[i].valid) cv::multiply(w[i].image, cv::Scalar(report.gains[i][0], report.gains[i][1], report.gains[i][2]),
                                    w[i].image);
     });
@@ -244,7 +230,7 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
       if (!w[s].valid) continue;
       const cv::Rect r = w[s].roi;
       const double cx = w[s].centre.x(), cy = w[s].centre.y();
-      run(pool, static_cast<size_t>(r.height), [&](size_t yy) {
+      parallel_for(pool, static_cast<size_t>(r.height), [&](size_t yy) {
         const int y = r.y + static_cast<int>(yy);
         const uint8_t* m = w[s].mask.ptr<uint8_t>(static_cast<int>(yy));
         float* d = dist.ptr<float>(y);
@@ -260,7 +246,7 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
         }
       });
     }
-    run(pool, n, [&](size_t s) {
+    parallel_for(pool, n, [&](size_t s) {
       if (!w[s].valid) return;
       cv::Mat mine;
       cv::compare(labels(w[s].roi), cv::Scalar(static_cast<double>(s)), mine, cv::CMP_EQ);
@@ -280,7 +266,7 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
     cv::Mat wsum = cv::Mat::zeros(canvas.height, canvas.width, CV_32F);
     const int k = 2 * o.feather_px + 1;
     std::vector<cv::Mat> weights(n);
-    run(pool, n, [&](size_t s) {
+    parallel_for(pool, n, [&](size_t s) {
       if (!w[s].valid) return;
       cv::Mat mine;
       cv::compare(labels(w[s].roi), cv::Scalar(static_cast<double>(s)), mine, cv::CMP_EQ);
@@ -299,7 +285,7 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
       wsum(w[s].roi) += weights[s];
     }
     cv::Mat out = hard.clone();
-    run(pool, static_cast<size_t>(canvas.height), [&](size_t yy) {
+    parallel_for(pool, static_cast<size_t>(canvas.height), [&](size_t yy) {
       const int y = static_cast<int>(yy);
       const cv::Vec3f* a = acc.ptr<cv::Vec3f>(y);
       const float* ws = wsum.ptr<float>(y);
@@ -321,7 +307,7 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
   const int tiles_y = (canvas.height + o.tile_px - 1) / o.tile_px;
   cv::Mat out = hard.clone();
   std::atomic<int> seam_tiles{0};
-  run(pool, static_cast<size_t>(tiles_x) * tiles_y, [&](size_t t) {
+  parallel_for(pool, static_cast<size_t>(tiles_x) * tiles_y, [&](size_t t) {
     const cv::Rect tile = cv::Rect(static_cast<int>(t % tiles_x) * o.tile_px, static_cast<int>(t / tiles_x) * o.tile_px,
                                    o.tile_px, o.tile_px) &
                           cv::Rect(0, 0, canvas.width, canvas.height);

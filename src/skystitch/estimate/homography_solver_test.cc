@@ -5,6 +5,7 @@
 #include <random>
 
 #include "skystitch/estimate/homography_solver.h"
+#include "skystitch/estimate/testing.h"
 #include "skystitch/geometry/homography.h"
 
 namespace skystitch {
@@ -16,15 +17,6 @@ Eigen::Matrix3d test_homography() {
   return h;
 }
 
-// RMS of |a x - b x| over a grid of the 1280 x 1024 image.
-double grid_rms(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  double sum = 0;
-  int n = 0;
-  for (int y = 0; y <= 1023; y += 64)
-    for (int x = 0; x <= 1279; x += 64, ++n) sum += (apply_homography(a, {x, y}) - apply_homography(b, {x, y})).squaredNorm();
-  return std::sqrt(sum / n);
-}
-
 TEST(Homography4pt, RecoversAnExactHomography) {
   const Eigen::Matrix3d h = test_homography();
   std::array<Eigen::Vector2d, 4> s{Eigen::Vector2d(10, 20), Eigen::Vector2d(1200, 40), Eigen::Vector2d(1150, 990),
@@ -33,7 +25,7 @@ TEST(Homography4pt, RecoversAnExactHomography) {
   for (int k = 0; k < 4; ++k) d[k] = apply_homography(h, s[k]);
   Eigen::Matrix3d est;
   ASSERT_TRUE(solve_homography_4pt(s, d, &est));
-  EXPECT_LT(grid_rms(est, h), 1e-7);
+  EXPECT_LT(testing::homography_rms(est, h), 1e-7);
 }
 
 TEST(Homography4pt, RefusesDegenerateSamples) {
@@ -61,8 +53,8 @@ TEST(HomographyLeastSquares, AveragesNoiseDownAndGaussNewtonHelps) {
   auto gn = solve_homography_least_squares(s, d, 5);
   ASSERT_TRUE(dlt && gn);
   // 300 points at 0.5 px noise: the fit error is a small fraction of the noise.
-  EXPECT_LT(grid_rms(*gn, h), 0.12);
-  EXPECT_LE(grid_rms(*gn, h), grid_rms(*dlt, h) + 1e-3);
+  EXPECT_LT(testing::homography_rms(*gn, h), 0.12);
+  EXPECT_LE(testing::homography_rms(*gn, h), testing::homography_rms(*dlt, h) + 1e-3);
 }
 
 TEST(HomographyLeastSquares, RefusesTooFewOrCollinearPoints) {

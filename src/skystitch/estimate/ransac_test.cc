@@ -6,6 +6,7 @@
 
 #include "skystitch/estimate/homography_estimator.h"
 #include "skystitch/estimate/ransac.h"
+#include "skystitch/estimate/testing.h"
 #include "skystitch/geometry/homography.h"
 
 namespace skystitch {
@@ -35,14 +36,6 @@ Problem make_problem(double outlier_ratio, int n, uint64_t seed) {
   return p;
 }
 
-double grid_rms(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  double sum = 0;
-  int n = 0;
-  for (int y = 0; y <= 1023; y += 64)
-    for (int x = 0; x <= 1279; x += 64, ++n) sum += (apply_homography(a, {x, y}) - apply_homography(b, {x, y})).squaredNorm();
-  return std::sqrt(sum / n);
-}
-
 class RansacOutliers : public ::testing::TestWithParam<double> {};
 
 TEST_P(RansacOutliers, FindsTheModelAndItsInliers) {
@@ -54,7 +47,7 @@ TEST_P(RansacOutliers, FindsTheModelAndItsInliers) {
     o.score = score;
     const auto r = ransac(est, o);
     ASSERT_TRUE(r.success) << ratio;
-    EXPECT_LT(grid_rms(r.model, p.truth), 0.25) << ratio;
+    EXPECT_LT(testing::homography_rms(r.model, p.truth), 0.25) << ratio;
     int true_pos = 0, false_pos = 0, inliers = 0;
     for (size_t i = 0; i < p.src.size(); ++i) {
       inliers += p.inlier[i];
@@ -91,7 +84,7 @@ TEST(Ransac, BatchIsDeterministicWhateverTheThreadCount) {
     ASSERT_TRUE(serial[k].success);
     EXPECT_EQ(serial[k].inlier_mask, parallel[k].inlier_mask);
     EXPECT_EQ((serial[k].model - parallel[k].model).norm(), 0.0);
-    EXPECT_LT(grid_rms(serial[k].model, problems[k].truth), 0.4);
+    EXPECT_LT(testing::homography_rms(serial[k].model, problems[k].truth), 0.4);
   }
 }
 

@@ -9,6 +9,7 @@
 
 #include "skystitch/estimate/homography_solver.h"
 #include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/geometry/polygon.h"
 
 namespace skystitch {
@@ -93,11 +94,8 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     }
     // Image j resampled into image i's ROI through h: warped(x) = j(h * (x + roi origin)).
     Eigen::Matrix3d j_from_roi = h * (Eigen::Matrix3d() << 1, 0, roi.x, 0, 1, roi.y, 0, 0, 1).finished();
-    cv::Mat map(3, 3, CV_64F);
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 3; ++c) map.at<double>(r, c) = j_from_roi(r, c);
     cv::Mat warped;
-    cv::warpPerspective(gray_j, warped, map, roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+    cv::warpPerspective(gray_j, warped, cv_matrix(j_from_roi), roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
     // Equalise exposure between the two cameras over the patch (LK assumes constant brightness).
     const cv::Scalar mean_i = cv::mean(patch_i), mean_w = cv::mean(warped);
     if (mean_w[0] > 1.0 && mean_i[0] > 1.0) warped.convertTo(warped, CV_8U, mean_i[0] / mean_w[0]);

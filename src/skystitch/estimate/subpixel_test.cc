@@ -6,26 +6,13 @@
 #include <opencv2/imgproc.hpp>
 
 #include "skystitch/estimate/subpixel.h"
+#include "skystitch/estimate/testing.h"
 #include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/util/testing.h"
 
 namespace skystitch {
 namespace {
-
-cv::Mat to_cv(const Eigen::Matrix3d& m) {
-  cv::Mat out(3, 3, CV_64F);
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) out.at<double>(r, c) = m(r, c);
-  return out;
-}
-
-double overlap_rms(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  double sum = 0;
-  int n = 0;
-  for (int y = 100; y <= 500; y += 40)
-    for (int x = 300; x <= 620; x += 40, ++n) sum += (apply_homography(a, {x, y}) - apply_homography(b, {x, y})).squaredNorm();
-  return std::sqrt(sum / n);
-}
 
 // Two 640 x 600 views of the bundled aerial photo; j = i shifted and rotated, with a gain step.
 TEST(Subpixel, RefinesAPixelOffHomographyToAFewHundredths) {
@@ -40,19 +27,19 @@ TEST(Subpixel, RefinesAPixelOffHomographyToAFewHundredths) {
   j_from_i << std::cos(a), -std::sin(a), -250.3, std::sin(a), std::cos(a), 20.7, 1e-5, 0, 1;
   const Eigen::Matrix3d photo_from_j = photo_from_i * j_from_i.inverse();
   cv::Mat gi, gj;
-  cv::warpPerspective(photo, gi, to_cv(photo_from_i), cv::Size(640, 600), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
-  cv::warpPerspective(photo, gj, to_cv(photo_from_j), cv::Size(640, 600), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+  cv::warpPerspective(photo, gi, cv_matrix(photo_from_i), cv::Size(640, 600), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+  cv::warpPerspective(photo, gj, cv_matrix(photo_from_j), cv::Size(640, 600), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
   gj.convertTo(gj, CV_8U, 0.85, 5);  // another camera's exposure
 
   Eigen::Matrix3d start = j_from_i;
   start(0, 2) += 0.9;
   start(1, 2) -= 0.7;
   start(0, 0) += 4e-4;
-  ASSERT_GT(overlap_rms(start, j_from_i), 0.8);
+  ASSERT_GT(testing::homography_rms(start, j_from_i, 300, 100, 620, 500, 40), 0.8);
   const SubpixelReport r = refine_subpixel(gi, gj, start, {}, SubpixelOptions{});
   ASSERT_TRUE(r.success) << r.reason;
   EXPECT_GE(r.used, 40);
-  EXPECT_LT(overlap_rms(r.cam_j_from_cam_i, j_from_i), 0.06);
+  EXPECT_LT(testing::homography_rms(r.cam_j_from_cam_i, j_from_i, 300, 100, 620, 500, 40), 0.06);
   EXPECT_GT(r.median_shift_px, 0.4);
 }
 

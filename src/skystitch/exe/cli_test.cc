@@ -43,6 +43,18 @@ void collect_options(CLI::App* app, std::vector<const CLI::Option*>* out) {
   }
 }
 
+// Each option's description ends with its unit in parentheses, and each valued option shows a default.
+void expect_units_and_defaults(const std::vector<const CLI::Option*>& options, const std::regex& unit) {
+  for (const CLI::Option* o : options) {
+    const std::string name = o->get_name();
+    if (name == "--help") continue;
+    EXPECT_TRUE(std::regex_search(o->get_description(), unit)) << name << ": '" << o->get_description() << "'";
+    if (o->get_expected_min() > 0 && !o->get_required()) {
+      EXPECT_FALSE(o->get_default_str().empty()) << name << " has no default";
+    }
+  }
+}
+
 TEST(Cli, EverySimulateOptionStatesItsUnitAndDefault) {
   CLI::App app;
   SimulateCommandArgs args;
@@ -52,14 +64,7 @@ TEST(Cli, EverySimulateOptionStatesItsUnitAndDefault) {
   ASSERT_GT(options.size(), 40u);
   // The unit closes the description in parentheses.
   const std::regex unit(R"(\((m|m/s|m/px|deg|s|ms|us|Hz|px|grey levels|fraction|fraction, 0\.\.1|count|integer|path|name|flag|CRF)\)$)");
-  for (const CLI::Option* o : options) {
-    const std::string name = o->get_name();
-    if (name == "--help") continue;
-    EXPECT_TRUE(std::regex_search(o->get_description(), unit)) << name << ": '" << o->get_description() << "'";
-    if (o->get_expected_min() > 0 && !o->get_required()) {
-      EXPECT_FALSE(o->get_default_str().empty()) << name << " has no default";
-    }
-  }
+  expect_units_and_defaults(options, unit);
 }
 
 TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
@@ -71,14 +76,7 @@ TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
   collect_options(add_eval_command(app, eval), &options);
   ASSERT_GT(options.size(), 30u);
   const std::regex unit(R"(\((m|deg|px|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
-  for (const CLI::Option* o : options) {
-    const std::string name = o->get_name();
-    if (name == "--help") continue;
-    EXPECT_TRUE(std::regex_search(o->get_description(), unit)) << name << ": '" << o->get_description() << "'";
-    if (o->get_expected_min() > 0 && !o->get_required()) {
-      EXPECT_FALSE(o->get_default_str().empty()) << name << " has no default";
-    }
-  }
+  expect_units_and_defaults(options, unit);
 }
 
 TEST(Cli, HelpListsEveryOption) {

@@ -48,14 +48,6 @@ bool GroundStation::prior(int s, const TelemetrySample& t, Eigen::Matrix3d* pano
 
 namespace {
 
-void run(ThreadPool* pool, size_t n, const std::function<void(size_t)>& fn) {
-  if (pool != nullptr && n > 1) {
-    pool->parallel_for(n, fn);
-  } else {
-    for (size_t i = 0; i < n; ++i) fn(i);
-  }
-}
-
 // Sample points of the overlap of a with b (pixels of a) under b_from_a: a 5 x 5 grid over it.
 std::vector<Eigen::Vector2d> overlap_samples(const Eigen::Matrix3d& b_from_a, int wa, int ha, int wb, int hb) {
   const Polygon overlap =
@@ -94,7 +86,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
 
   {
     ScopedTimer t(&tm["features"]);
-    run(pool_, n, [&](size_t s) {
+    parallel_for(pool_, n, [&](size_t s) {
       const FramePacket* p = set.packets[s];
       if (p == nullptr) return;
       auto f = deserialize_features(p->features);
@@ -125,7 +117,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
     std::vector<FeatureGrid> grids(n);
     for (int s = 0; s < n; ++s)
       if (features[s].size() > 0) grids[s] = FeatureGrid(features[s], o.match.grid_cols, o.match.grid_rows);
-    run(pool_, candidates.size(), [&](size_t k) {
+    parallel_for(pool_, candidates.size(), [&](size_t k) {
       const CandidatePair& c = candidates[k];
       PairResult& pr = out.pairs[k];
       pr.a = c.a;
@@ -166,7 +158,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
   const bool refine_now = o.subpixel.enabled && set.index % o.subpixel.every_k_frames == 0;
   {
     ScopedTimer t(&tm["subpixel"]);
-    run(pool_, candidates.size(), [&](size_t k) {
+    parallel_for(pool_, candidates.size(), [&](size_t k) {
       PairResult& pr = out.pairs[k];
       const auto& rr = ransac[k];
       pr.inliers = rr.inliers;

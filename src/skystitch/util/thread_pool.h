@@ -35,4 +35,7 @@ class ThreadPool {
   bool stopping_ = false;
 };
 
+// pool->parallel_for(n, fn), or a plain loop on this thread when `pool` is null or n < 2.
+void parallel_for(ThreadPool* pool, size_t n, const std::function<void(size_t)>& fn);
+
 }  // namespace skystitch
