@@ -133,6 +133,9 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
   for (size_t s = 0; s < sources.size(); ++s) {
     Source& src = sources[s];
     src.uav = scene->uavs[s];
+    if (src.uav.video == "(not rendered)")
+      return Status::error(scene_dir + "/scene.json: " + src.uav.id +
+                           " has no video (the scene was simulated with --no-video): nothing to stitch");
     src.video_path = SceneInfo::resolve(scene_dir, src.uav.video);
     src.telemetry_path = SceneInfo::resolve(scene_dir, src.uav.telemetry);
     auto calibration = read_calibration(SceneInfo::resolve(scene_dir, src.uav.calibration));

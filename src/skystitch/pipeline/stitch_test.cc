@@ -239,6 +239,18 @@ TEST_F(StitchBadInput, MalformedTelemetryIsAnErrorNamingFileAndLine) {
   EXPECT_NE(r.status().message().find("uav01.csv:4"), std::string::npos) << r.status().message();
 }
 
+TEST(Stitch, SceneWithoutVideoIsAnError) {
+  testing::TempDir dir("novideo");
+  SimulatorOptions o = grid_scene(1, 2, 0.5, 0.2);
+  SimulateRunOptions run;
+  run.progress = false;
+  run.write_video = false;
+  ASSERT_TRUE(simulate_scene(o, (dir.path() / "scene").string(), run).ok());
+  auto r = stitch_scene((dir.path() / "scene").string(), (dir.path() / "out").string(), quiet_run());
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("--no-video"), std::string::npos) << r.status().message();
+}
+
 TEST_F(StitchBadInput, MissingSceneIsAnError) {
   auto r = stitch_scene(scene_ + "/nope", out_, quiet_run());
   ASSERT_FALSE(r.ok());
