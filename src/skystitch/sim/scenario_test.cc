@@ -24,7 +24,7 @@ SimulatorOptions calm_options() {
 std::vector<Eigen::Vector2d> footprint(const Scenario& s, const UavFrame& f) {
   const double w = s.intrinsics().width - 0.5, h = s.intrinsics().height - 0.5;
   std::vector<Eigen::Vector2d> out;
-  for (const Eigen::Vector2d px : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(w, -0.5), Eigen::Vector2d(w, h),
+  for (const Eigen::Vector2d& px : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(w, -0.5), Eigen::Vector2d(w, h),
                                    Eigen::Vector2d(-0.5, h)}) {
     out.push_back(apply_homography(f.ground_from_cam, px));
   }
