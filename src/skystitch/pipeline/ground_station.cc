@@ -240,6 +240,23 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
   return out;
 }
 
+FrameAlignment GroundStation::priors_only(const FrameSet& set) const {
+  FrameAlignment out;
+  out.t_us = set.t_us;
+  out.sources.resize(sources_.size());
+  for (size_t s = 0; s < sources_.size(); ++s) {
+    const FramePacket* p = set.packets[s];
+    if (p == nullptr) continue;
+    SourceResult& r = out.sources[s];
+    r.frame = p->frame;
+    r.telemetry_held = p->telemetry_held;
+    r.prior_valid = prior(static_cast<int>(s), p->telemetry, &r.prior_pano_from_cam, nullptr);
+    r.state = r.prior_valid ? SourceState::kPrior : SourceState::kMissing;
+    r.pano_from_cam = r.prior_pano_from_cam;
+  }
+  return out;
+}
+
 cv::Mat GroundStation::compose(const FrameSet& set, FrameAlignment* a) const {
   std::vector<ComposeSource> inputs;
   for (size_t s = 0; s < sources_.size(); ++s) {

@@ -101,6 +101,9 @@ class GroundStation {
                 GroundStationOptions options, ThreadPool* pool);
 
   FrameAlignment estimate(const FrameSet& set) const;
+  // Every present source placed by its telemetry prior alone (no matching): the fallback when
+  // estimate() cannot run on a frame set.
+  FrameAlignment priors_only(const FrameSet& set) const;
   // Composes the frame set with a (possibly reused) alignment; adds "compose" timings to it.
   cv::Mat compose(const FrameSet& set, FrameAlignment* alignment) const;
 

@@ -308,7 +308,13 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
           tel.attitude = good.attitude;
           held = true;
         }
-        packets[s] = node.process(frame, image, tel);
+        try {
+          packets[s] = node.process(frame, image, tel);
+        } catch (const std::exception& e) {
+          spdlog::error("{}: frame {}: feature extraction failed ({}); the frame is skipped", src.uav.id, frame,
+                        e.what());
+          return;
+        }
         packets[s].telemetry_held = held;
         present[s] = 1;
       });
@@ -345,9 +351,26 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
       }
     }
 
-    FrameAlignment alignment = station.estimate(set);
+    // A stage that throws (a broken contract deep in a library) costs this frame set its alignment,
+    // never the run: the frame is composited from the priors, or written black.
+    FrameAlignment alignment;
+    try {
+      alignment = station.estimate(set);
+    } catch (const std::exception& e) {
+      if (logged.insert("estimate-failed").second)
+        spdlog::error("t={} us: alignment failed ({}); this frame set is composited from its priors (logged once)", t,
+                      e.what());
+      alignment = station.priors_only(set);
+    }
     alignment.timings_ms["decode_and_features"] = decode_ms;
-    const cv::Mat pano = station.compose(set, &alignment);
+    cv::Mat pano;
+    try {
+      pano = station.compose(set, &alignment);
+    } catch (const std::exception& e) {
+      if (logged.insert("compose-failed").second)
+        spdlog::error("t={} us: compositing failed ({}); the frame is written black (logged once)", t, e.what());
+      pano = cv::Mat::zeros(canvas.height, canvas.width, CV_8UC3);
+    }
     double encode_ms = 0;
     {
       ScopedTimer timer(&encode_ms);
