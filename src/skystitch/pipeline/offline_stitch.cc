@@ -240,8 +240,6 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
   std::vector<FramePacket> packets(sources.size());
   std::map<std::string, int64_t> rejections;   // reason -> count
   std::set<std::string> logged;                // "once" messages already printed
-  std::vector<int64_t> prior_frames(sources.size(), 0);
-  std::vector<std::vector<double>> stage_ms;   // for the summary
   std::map<std::string, std::vector<double>> timings;
   const int64_t hold_us = static_cast<int64_t>(o.telemetry_hold_s * 1e6);
 
