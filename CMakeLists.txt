@@ -62,6 +62,7 @@ add_subdirectory(src/skystitch/sensor)
 add_subdirectory(src/skystitch/feature)
 add_subdirectory(src/skystitch/match)
 add_subdirectory(src/skystitch/estimate)
+add_subdirectory(src/skystitch/track)
 add_subdirectory(src/skystitch/align)
 add_subdirectory(src/skystitch/compose)
 add_subdirectory(src/skystitch/io)
@@ -78,7 +79,7 @@ add_library(skystitch INTERFACE)
 add_library(skystitch::skystitch ALIAS skystitch)
 target_link_libraries(skystitch INTERFACE
   skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_feature skystitch_match
-  skystitch_estimate skystitch_align skystitch_compose skystitch_io skystitch_sim skystitch_eval skystitch_pipeline)
+  skystitch_estimate skystitch_track skystitch_align skystitch_compose skystitch_io skystitch_sim skystitch_eval skystitch_pipeline)
 install(TARGETS skystitch EXPORT skystitchTargets)
 
 install(DIRECTORY src/skystitch DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}

@@ -49,6 +49,8 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   auto* f = sub->add_option_group("Features (UAV side)");
   f->add_option("--features", o.uav.orb.max_features, "ORB features per frame (count)")->capture_default_str();
   f->add_option("--fast-threshold", o.uav.orb.fast_threshold, "FAST corner threshold (grey levels)")->capture_default_str();
+  f->add_flag("--flow", o.uav.compute_flow,
+              "Also compute each UAV's inter-frame homography and record it in frames.jsonl (flag)");
 
   auto* m = sub->add_option_group("Matching");
   m->add_option("--matcher", a.matcher, "search (telemetry-guided search region) or brute (all pairs of features) (name)")

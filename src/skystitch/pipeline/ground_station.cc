@@ -48,6 +48,13 @@ bool GroundStation::prior(int s, const TelemetrySample& t, Eigen::Matrix3d* pano
 
 namespace {
 
+void copy_flow(const FramePacket& p, SourceResult* r) {
+  r->flow_from_frame = p.flow_from_frame;
+  r->flow_valid = p.flow_valid;
+  r->flow_inliers = p.flow_inliers;
+  r->flow_now_from_prev = p.flow_now_from_prev;
+}
+
 // Sample points of the overlap of a with b (pixels of a) under b_from_a: a 5 x 5 grid over it.
 std::vector<Eigen::Vector2d> overlap_samples(const Eigen::Matrix3d& b_from_a, int wa, int ha, int wb, int hb) {
   const Polygon overlap =
@@ -104,6 +111,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
       r.frame = p->frame;
       r.features = static_cast<int>(features[s].size());
       r.telemetry_held = p->telemetry_held;
+      copy_flow(*p, &r);
       r.prior_valid = prior(s, p->telemetry, &r.prior_pano_from_cam, &enu_from_cam[s]);
       footprints[s] = {r.prior_valid, r.prior_pano_from_cam, p->image.cols, p->image.rows};
     }
@@ -250,6 +258,7 @@ FrameAlignment GroundStation::priors_only(const FrameSet& set) const {
     SourceResult& r = out.sources[s];
     r.frame = p->frame;
     r.telemetry_held = p->telemetry_held;
+    copy_flow(*p, &r);
     r.prior_valid = prior(static_cast<int>(s), p->telemetry, &r.prior_pano_from_cam, nullptr);
     r.state = r.prior_valid ? SourceState::kPrior : SourceState::kMissing;
     r.pano_from_cam = r.prior_pano_from_cam;

@@ -76,6 +76,11 @@ struct SourceResult {
   int features = 0;
   Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
   Eigen::Matrix3d prior_pano_from_cam = Eigen::Matrix3d::Identity();
+  // The UAV's inter-frame motion as it arrived with the frame (flow_from_frame -1: none sent).
+  int64_t flow_from_frame = -1;
+  bool flow_valid = false;
+  int flow_inliers = 0;
+  Eigen::Matrix3d flow_now_from_prev = Eigen::Matrix3d::Identity();
 };
 
 struct FrameAlignment {

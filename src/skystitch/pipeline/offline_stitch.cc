@@ -89,6 +89,11 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
     o["prior_pano_from_cam"] = r.prior_valid ? matrix_json(r.prior_pano_from_cam) : nlohmann::json(nullptr);
     o["features"] = r.features;
     if (r.telemetry_held) o["telemetry_held"] = true;
+    if (r.flow_from_frame >= 0) {
+      o["flow"] = {{"from_frame", r.flow_from_frame},
+                   {"now_from_prev", r.flow_valid ? matrix_json(r.flow_now_from_prev) : nlohmann::json(nullptr)},
+                   {"inliers", r.flow_inliers}};
+    }
     sources.push_back(o);
   }
   j["sources"] = sources;
@@ -230,7 +235,7 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
 
   ThreadPool pool(o.threads > 0 ? static_cast<size_t>(o.threads) : 0);
   const GroundStation station(setups, scene->reference, canvas, o.station, &pool);
-  const UavNode node(o.uav);
+  std::vector<UavNode> nodes(sources.size(), UavNode(o.uav));  // one per UAV, as in the air
   spdlog::info("stitching {} UAVs, {} frames onto a {}x{} canvas at {:.2f} cm/px (E0 {:.1f} m, N0 {:.1f} m)",
                sources.size(), ticks, canvas.width, canvas.height, canvas.gsd_m * 100, canvas.e0_m, canvas.n0_m);
 
@@ -307,7 +312,7 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
           held = true;
         }
         try {
-          packets[s] = node.process(frame, image, tel);
+          packets[s] = nodes[s].process(frame, image, tel);
         } catch (const std::exception& e) {
           spdlog::error("{}: frame {}: feature extraction failed ({}); the frame is skipped", src.uav.id, frame,
                         e.what());

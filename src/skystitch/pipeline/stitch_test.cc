@@ -13,6 +13,7 @@
 #include "skystitch/pipeline/offline_stitch.h"
 #include "skystitch/sim/simulator.h"
 #include "skystitch/sim/testing.h"
+#include "skystitch/sim/truth.h"
 
 namespace skystitch {
 namespace {
@@ -142,7 +143,7 @@ TEST(Stitch, NoOverlapGivesPriorOnlyFrames) {
   EXPECT_EQ(summary->accepted, 0);  // candidates grown by the prior error may be tried, never accepted
 }
 
-class StitchBadInput : public ::testing::Test {
+class SmallScene : public ::testing::Test {
  protected:
   void SetUp() override {
     SimulatorOptions o = grid_scene(1, 2, 0.7, 0.5);
@@ -166,21 +167,21 @@ class StitchBadInput : public ::testing::Test {
   std::string scene_, out_;
 };
 
-TEST_F(StitchBadInput, MissingVideoIsAnErrorNamingTheFile) {
+TEST_F(SmallScene, MissingVideoIsAnErrorNamingTheFile) {
   std::filesystem::remove(scene_ + "/uav01.mp4");
   auto r = stitch_scene(scene_, out_, quiet_run());
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("uav01.mp4"), std::string::npos) << r.status().message();
 }
 
-TEST_F(StitchBadInput, UnreadableVideoIsAnErrorNamingTheFile) {
+TEST_F(SmallScene, UnreadableVideoIsAnErrorNamingTheFile) {
   std::ofstream(scene_ + "/uav00.mp4", std::ios::trunc) << "this is not a video";
   auto r = stitch_scene(scene_, out_, quiet_run());
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("uav00.mp4"), std::string::npos) << r.status().message();
 }
 
-TEST_F(StitchBadInput, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
+TEST_F(SmallScene, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
   auto lines = telemetry_lines();
   lines.resize(1 + 6);  // header + 6 of 10 rows
   write_telemetry(lines);
@@ -193,7 +194,7 @@ TEST_F(StitchBadInput, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
   EXPECT_EQ(frames[9]["sources"][0]["status"], "prior");
 }
 
-TEST_F(StitchBadInput, CorruptVideoDataSkipsTheDamagedFramesOnly) {
+TEST_F(SmallScene, CorruptVideoDataSkipsTheDamagedFramesOnly) {
   const std::string path = scene_ + "/uav01.mp4";
   std::string bytes;
   {
@@ -213,7 +214,7 @@ TEST_F(StitchBadInput, CorruptVideoDataSkipsTheDamagedFramesOnly) {
   EXPECT_EQ(frames[9]["sources"][1]["status"], "missing");
 }
 
-TEST_F(StitchBadInput, NanAttitudeHoldsTheLastGoodRow) {
+TEST_F(SmallScene, NanAttitudeHoldsTheLastGoodRow) {
   auto lines = telemetry_lines();
   for (int row : {4, 5}) {
     std::string& l = lines[row + 1];
@@ -230,7 +231,7 @@ TEST_F(StitchBadInput, NanAttitudeHoldsTheLastGoodRow) {
   EXPECT_EQ(frames[4]["sources"][1]["status"], "stitched");
 }
 
-TEST_F(StitchBadInput, MalformedTelemetryIsAnErrorNamingFileAndLine) {
+TEST_F(SmallScene, MalformedTelemetryIsAnErrorNamingFileAndLine) {
   auto lines = telemetry_lines();
   lines[3] = "2,abc";
   write_telemetry(lines);
@@ -251,7 +252,37 @@ TEST(Stitch, SceneWithoutVideoIsAnError) {
   EXPECT_NE(r.status().message().find("--no-video"), std::string::npos) << r.status().message();
 }
 
-TEST_F(StitchBadInput, MissingSceneIsAnError) {
+// With --flow each source carries its inter-frame homography, and it matches the truth.
+TEST_F(SmallScene, RecordsEachUavsInterFrameFlow) {
+  StitchRunOptions run = quiet_run();
+  run.uav.compute_flow = true;
+  auto r = stitch_scene(scene_, out_, run);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  auto truth = read_truth_csv(scene_ + "/truth/uav00.csv");
+  ASSERT_TRUE(truth.ok());
+  const auto frames = read_jsonl(out_ + "/frames.jsonl");
+  EXPECT_FALSE(frames[0]["sources"][0].contains("flow"));  // nothing before the first frame
+  int checked = 0;
+  for (size_t k = 1; k < frames.size(); ++k) {
+    const auto& f = frames[k]["sources"][0]["flow"];
+    ASSERT_EQ(f["from_frame"], static_cast<int64_t>(k) - 1);
+    ASSERT_TRUE(f["now_from_prev"].is_array()) << k;
+    Eigen::Matrix3d h;
+    for (int q = 0; q < 9; ++q) h(q / 3, q % 3) = f["now_from_prev"][q].get<double>();
+    const Eigen::Matrix3d t = (*truth)[k].ground_from_cam.inverse() * (*truth)[k - 1].ground_from_cam;
+    double worst = 0;
+    for (double y : {20.0, 128.0, 236.0})
+      for (double x : {20.0, 160.0, 300.0}) {
+        const Eigen::Vector3d a = h * Eigen::Vector3d(x, y, 1), b = t * Eigen::Vector3d(x, y, 1);
+        worst = std::max(worst, (a.head<2>() / a.z() - b.head<2>() / b.z()).norm());
+      }
+    EXPECT_LT(worst, 0.25) << "frame " << k;
+    ++checked;
+  }
+  EXPECT_EQ(checked, 9);
+}
+
+TEST_F(SmallScene, MissingSceneIsAnError) {
   auto r = stitch_scene(scene_ + "/nope", out_, quiet_run());
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("scene.json"), std::string::npos) << r.status().message();

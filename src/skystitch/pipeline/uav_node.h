@@ -8,14 +8,19 @@
 
 #include <opencv2/core.hpp>
 
+#include <Eigen/Core>
+
 #include "skystitch/feature/orb.h"
 #include "skystitch/sensor/telemetry.h"
+#include "skystitch/track/frame_flow.h"
 
 namespace skystitch {
 
 struct UavNodeOptions {
   OrbOptions orb;
-  bool check() const { return orb.check(); }
+  bool compute_flow = false;  // also the homography from the previous frame (the temporal stage's input)
+  FlowOptions flow;
+  bool check() const { return orb.check() && flow.check(); }
 };
 
 // One frame as it leaves a UAV: the image, its telemetry and its features in their wire form.
@@ -26,15 +31,24 @@ struct FramePacket {
   bool telemetry_held = false;         // the sample is an earlier one held over a gap (NaN row)
   std::vector<uint8_t> features;       // serialize_features()
   cv::Mat image;                       // BGR frame
+  // Inter-frame motion, when the node computes it: cam_(frame)_from_cam_(flow_from_frame).
+  bool flow_valid = false;
+  int64_t flow_from_frame = -1;
+  Eigen::Matrix3d flow_now_from_prev = Eigen::Matrix3d::Identity();
+  int flow_inliers = 0;
 };
 
+// One per UAV: it keeps the previous frame for the inter-frame motion. Not thread-safe; different
+// nodes may run in parallel.
 class UavNode {
  public:
   explicit UavNode(UavNodeOptions options);
-  FramePacket process(int64_t frame, const cv::Mat& bgr, const TelemetrySample& telemetry) const;
+  FramePacket process(int64_t frame, const cv::Mat& bgr, const TelemetrySample& telemetry);
 
  private:
   UavNodeOptions options_;
+  cv::Mat previous_gray_;
+  int64_t previous_frame_ = -1;
 };
 
 }  // namespace skystitch

@@ -1,0 +1,78 @@
+#include "skystitch/track/frame_flow.h"
+
+#include <stdexcept>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "skystitch/estimate/homography_estimator.h"
+#include "skystitch/estimate/ransac.h"
+
+namespace skystitch {
+
+bool FlowOptions::check() const {
+  return max_points >= 8 && min_spacing_px >= 0 && corner_quality > 0 && corner_quality < 1 && window_px >= 5 &&
+         window_px % 2 == 1 && pyramid_levels >= 0 && pyramid_levels <= 8 && max_forward_backward_px > 0 &&
+         inlier_threshold_px > 0 && ransac_iterations >= 1 && min_inliers >= 8;
+}
+
+FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o) {
+  if (!o.check()) throw std::invalid_argument("estimate_frame_flow: invalid FlowOptions");
+  if (prev.type() != CV_8UC1 || now.type() != CV_8UC1 || prev.size() != now.size())
+    throw std::invalid_argument("estimate_frame_flow: expects two CV_8UC1 frames of one size");
+  FlowReport report;
+  // Corners away from the border, where a window still fits after moderate motion.
+  const int border = o.window_px;
+  cv::Mat mask = cv::Mat::zeros(prev.size(), CV_8U);
+  if (prev.cols > 2 * border && prev.rows > 2 * border)
+    mask(cv::Rect(border, border, prev.cols - 2 * border, prev.rows - 2 * border)).setTo(255);
+  std::vector<cv::Point2f> start;
+  cv::goodFeaturesToTrack(prev, start, o.max_points, o.corner_quality, o.min_spacing_px, mask, 7);
+  report.corners = static_cast<int>(start.size());
+  if (report.corners < o.min_inliers) {
+    report.reason = "too few corners (textureless frame?)";
+    return report;
+  }
+  std::vector<cv::Point2f> forward, backward;
+  std::vector<uchar> ok_f, ok_b;
+  std::vector<float> err;
+  const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
+  const cv::Size win(o.window_px, o.window_px);
+  cv::calcOpticalFlowPyrLK(prev, now, start, forward, ok_f, err, win, o.pyramid_levels, term);
+  backward = start;
+  cv::calcOpticalFlowPyrLK(now, prev, forward, backward, ok_b, err, win, o.pyramid_levels, term,
+                           cv::OPTFLOW_USE_INITIAL_FLOW);
+  std::vector<Eigen::Vector2d> src, dst;
+  for (size_t k = 0; k < start.size(); ++k) {
+    if (!ok_f[k] || !ok_b[k]) continue;
+    const Eigen::Vector2d s(start[k].x, start[k].y), b(backward[k].x, backward[k].y);
+    if ((b - s).norm() > o.max_forward_backward_px) continue;
+    src.push_back(s);
+    dst.emplace_back(forward[k].x, forward[k].y);
+  }
+  report.tracked = static_cast<int>(src.size());
+  if (report.tracked < o.min_inliers) {
+    report.reason = "too few consistent tracks (blur, fast motion?)";
+    return report;
+  }
+  RansacOptions ro;
+  ro.iterations = o.ransac_iterations;
+  ro.inlier_threshold_px = o.inlier_threshold_px;
+  ro.min_inliers = o.min_inliers;
+  ro.random_seed = o.random_seed;
+  ro.score = RansacScore::kInlierSpread;
+  const HomographyEstimator est(&src, &dst);
+  const auto r = ransac(est, ro);
+  report.inliers = r.inliers;
+  report.rms_px = r.rms_px;
+  if (!r.success) {
+    report.reason = "tracks disagree (moving objects or non-planar scene?)";
+    return report;
+  }
+  report.success = true;
+  report.now_from_prev = r.model;
+  return report;
+}
+
+}  // namespace skystitch

@@ -1,0 +1,41 @@
+// Inter-frame motion on the UAV side (SkyStitch §3.4): the homography F between a camera's
+// consecutive frames, from corners tracked by pyramidal Lucas-Kanade and a RANSAC fit. Over flat
+// ground this is exact; the ground station uses it to predict failed pairs and to smooth alignments.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+namespace skystitch {
+
+struct FlowOptions {
+  int max_points = 300;                  // corners tracked
+  double min_spacing_px = 20.0;          // minimum distance between corners
+  double corner_quality = 0.01;          // Shi-Tomasi quality, relative to the strongest corner
+  int window_px = 21;                    // LK window side (odd)
+  int pyramid_levels = 3;                // LK pyramid levels above full resolution
+  double max_forward_backward_px = 0.5;  // a track whose backward track misses its start by more is dropped
+  double inlier_threshold_px = 1.0;      // RANSAC residual for a track to agree with the homography
+  int ransac_iterations = 256;
+  int min_inliers = 20;                  // fewer: no flow for this frame
+  uint64_t random_seed = 1;
+  bool check() const;
+};
+
+struct FlowReport {
+  bool success = false;
+  Eigen::Matrix3d now_from_prev = Eigen::Matrix3d::Identity();  // cam_k_from_cam_(k-1), pixels to pixels
+  int corners = 0;   // detected in the previous frame
+  int tracked = 0;   // forward-backward consistent
+  int inliers = 0;   // agreeing with the homography
+  double rms_px = 0.0;
+  std::string reason;  // why it failed
+};
+
+// `prev_gray`, `gray`: consecutive CV_8UC1 frames of one camera, the same size.
+FlowReport estimate_frame_flow(const cv::Mat& prev_gray, const cv::Mat& gray, const FlowOptions& options);
+
+}  // namespace skystitch
