@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <queue>
 #include <stdexcept>
 
@@ -38,15 +39,15 @@ Eigen::Matrix3d neighbour_from(const PairConstraint& p, int from) {
 
 // Spanning-tree placement; fills pano, state, parent edge; returns the per-source tree depth order.
 struct Tree {
-  std::vector<int> parent, parent_pair, depth;
+  std::vector<int> parent, parent_pair, depth, component;
 };
 
 Tree chain(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
            const std::vector<std::vector<Edge>>& adj, std::vector<Eigen::Matrix3d>* pano,
            std::vector<SourceState>* state) {
   const int n = static_cast<int>(priors.size());
-  Tree t{std::vector<int>(n, -1), std::vector<int>(n, -1), std::vector<int>(n, -1)};
-  std::vector<int> component(n, -1);
+  Tree t{std::vector<int>(n, -1), std::vector<int>(n, -1), std::vector<int>(n, -1), std::vector<int>(n, -1)};
+  std::vector<int>& component = t.component;
   // Components of the accepted-pair graph.
   int comps = 0;
   for (int s = 0; s < n; ++s) {
@@ -118,6 +119,46 @@ std::vector<Eigen::Vector2d> prior_points(const SourcePrior& p) {
   return {{0, 0}, {w, 0}, {w, h}, {0, h}, {w / 2, h / 2}};
 }
 
+// The chain places a component where its root's prior says; the priors of all its sources say
+// better. Moves each component by the similarity (scale, rotation, shift) that best maps its
+// placement onto its priors, which keeps its pairs exactly as consistent as they were. Without it
+// the whole formation jumps between frames by its root's GPS error whenever the root changes.
+void fit_gauge(const std::vector<SourcePrior>& priors, const Tree& tree, std::vector<Eigen::Matrix3d>* pano,
+               const std::vector<SourceState>& state) {
+  const int n = static_cast<int>(priors.size());
+  int comps = 0;
+  for (int c : tree.component) comps = std::max(comps, c + 1);
+  for (int c = 0; c < comps; ++c) {
+    std::vector<std::complex<double>> from, to;
+    for (int s = 0; s < n; ++s) {
+      if (tree.component[s] != c || state[s] == SourceState::kMissing || !priors[s].valid) continue;
+      for (const Eigen::Vector2d& x : prior_points(priors[s])) {
+        const Eigen::Vector2d p = apply_homography((*pano)[s], x), q = apply_homography(priors[s].pano_from_cam, x);
+        from.emplace_back(p.x(), p.y());
+        to.emplace_back(q.x(), q.y());
+      }
+    }
+    if (from.size() < 2) continue;
+    std::complex<double> pm = 0, qm = 0;
+    for (size_t k = 0; k < from.size(); ++k) pm += from[k], qm += to[k];
+    pm /= static_cast<double>(from.size());
+    qm /= static_cast<double>(from.size());
+    std::complex<double> num = 0;
+    double den = 0;
+    for (size_t k = 0; k < from.size(); ++k) {
+      num += (to[k] - qm) * std::conj(from[k] - pm);
+      den += std::norm(from[k] - pm);
+    }
+    if (!(den > 0)) continue;
+    const std::complex<double> a = num / den, b = qm - a * pm;
+    if (!std::isfinite(a.real()) || !std::isfinite(a.imag()) || std::abs(std::abs(a) - 1.0) > 0.5) continue;
+    Eigen::Matrix3d g;
+    g << a.real(), -a.imag(), b.real(), a.imag(), a.real(), b.imag(), 0, 0, 1;
+    for (int s = 0; s < n; ++s)
+      if (tree.component[s] == c && state[s] != SourceState::kMissing) (*pano)[s] = normalize_homography(g * (*pano)[s]);
+  }
+}
+
 }  // namespace
 
 Eigen::Matrix3d fractional_correction(const Eigen::Matrix3d& correction, double f) {
@@ -167,6 +208,7 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
     adj[p.b].push_back({static_cast<int>(k), p.a});
   }
   const Tree tree = chain(priors, pairs, adj, &r.pano_from_cam, &r.state);
+  fit_gauge(priors, tree, &r.pano_from_cam, r.state);
 
   if (o.method == AlignMethod::kLoopClosing) {
     // Loops: every accepted pair that is not a tree edge, strongest first.
@@ -205,6 +247,7 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
       }
       ++r.loops_closed;
     }
+    fit_gauge(priors, tree, &r.pano_from_cam, r.state);
     r.pair_rms_px = pair_disagreement_px(r.pano_from_cam, r.state, pairs);
     return r;
   }

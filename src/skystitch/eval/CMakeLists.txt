@@ -1,5 +1,6 @@
 skystitch_add_module(NAME eval
   SOURCES stitch_eval.cc
-  PUBLIC_LIBS skystitch_sim skystitch_io skystitch_sensor skystitch_geometry skystitch_util nlohmann_json::nlohmann_json)
+  PUBLIC_LIBS skystitch_sim skystitch_io skystitch_sensor skystitch_geometry skystitch_util nlohmann_json::nlohmann_json
+  PRIVATE_LIBS opencv_imgproc opencv_imgcodecs)
 
 skystitch_add_test(NAME eval_test SOURCES stitch_eval_test.cc LIBS skystitch_eval)

@@ -7,6 +7,8 @@
 #include <map>
 
 #include <Eigen/Dense>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "skystitch/geometry/homography.h"
 #include "skystitch/io/scene.h"
@@ -60,7 +62,11 @@ nlohmann::json EvalReport::to_json() const {
           {"accepted_true_pairs", accepted_pairs},
           {"sources", {{"stitched", sources_stitched}, {"prior", sources_prior}, {"missing", sources_missing}}},
           {"inliers_by_true_overlap", bins},
-          {"worst_accepted_pairs", worst_pairs}};
+          {"worst_accepted_pairs", worst_pairs},
+          {"jitter_px", jitter_px},
+          {"jitter_samples", jitter_samples},
+          {"delivery_rate", delivery_rate},
+          {"dropped_rate", dropped_rate}};
 }
 
 namespace {
@@ -152,6 +158,13 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
   rep.overlap_bin_mean_inliers.assign(5, 0.0);
   std::vector<double> acc_err, comp_err, prior_err, worst_comp, worst_prior;
   std::vector<std::pair<double, nlohmann::json>> worst;
+  // Per source id, per frame (in order): the composited corners and the true ones, in panorama pixels.
+  struct Corners {
+    bool valid = false;
+    Eigen::Matrix<double, 2, 4> est, truth;
+  };
+  std::map<std::string, std::vector<Corners>> corners;
+  int delivered = 0, dropped = 0;
   std::string line;
   int line_no = 0;
   while (std::getline(in, line)) {
@@ -221,6 +234,11 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
         const auto [wa, ha] = size[a.id];
         const auto [wb, hb] = size[b.id];
         const double e = pair_error(*h, b.g.inverse() * a.g, wa, ha, wb, hb, o, &share, extent, a.g);
+        const Eigen::Matrix3d th = b.g.inverse() * a.g;
+        auto angle = [](const Eigen::Matrix3d& m) {
+          return std::atan2(m(1, 0) - m(0, 1), m(0, 0) + m(1, 1)) * 180.0 / M_PI;
+        };
+        rep.rotations.push_back({j.value("t_us", int64_t{0}), a.id, b.id, angle(*h), angle(th)});
         if (e >= 0) {
           acc_err.push_back(e);
           worst.push_back({e, {{"t_us", j.value("t_us", int64_t{0})}, {"a", a.id}, {"b", b.id}, {"error_px", e},
@@ -230,6 +248,35 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
         }
       }
     }
+    // Panorama frame of this record, for the truth's corners.
+    bool have_georef = false;
+    Eigen::Matrix3d pano_from_ground = Eigen::Matrix3d::Identity();
+    if (j.contains("georef") && j["georef"].contains("E0_m") && j["georef"].contains("N0_m") &&
+        j["georef"].contains("gsd_m")) {
+      const double e0 = j["georef"]["E0_m"].get<double>(), n0 = j["georef"]["N0_m"].get<double>();
+      const double gsd = j["georef"]["gsd_m"].get<double>();
+      if (gsd > 0) {
+        pano_from_ground << 1 / gsd, 0, -e0 / gsd, 0, -1 / gsd, n0 / gsd, 0, 0, 1;
+        have_georef = true;
+      }
+    }
+    for (const Src& x : src) {
+      Corners c;
+      if (have_georef && x.has_pano && x.has_truth) {
+        const auto [w, h] = size[x.id];
+        const Eigen::Matrix3d t = pano_from_ground * x.g;
+        int k = 0;
+        for (const Eigen::Vector2d& p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
+                                         Eigen::Vector2d(0, h - 1)}) {
+          c.est.col(k) = apply_homography(x.pano, p);
+          c.truth.col(k) = apply_homography(t, p);
+          ++k;
+        }
+        c.valid = c.est.allFinite() && c.truth.allFinite();
+      }
+      corners[x.id].push_back(c);
+    }
+    std::vector<double> worst_of(src.size(), 0.0);
     double worst_c = -1, worst_p = -1;
     for (size_t ia = 0; ia < src.size(); ++ia) {
       for (size_t ib = ia + 1; ib < src.size(); ++ib) {
@@ -254,6 +301,8 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
           const double e = pair_error(b.pano.inverse() * a.pano, t, wa, ha, wb, hb, o, &share, extent, a.g);
           comp_err.push_back(e);
           worst_c = std::max(worst_c, e);
+          worst_of[ia] = std::max(worst_of[ia], e);
+          worst_of[ib] = std::max(worst_of[ib], e);
         }
         if (a.has_prior && b.has_prior) {
           const double e = pair_error(b.prior.inverse() * a.prior, t, wa, ha, wb, hb, o, &share, extent, a.g);
@@ -262,6 +311,14 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
         }
       }
     }
+    bool all_good = !src.empty(), any_dropped = false;
+    for (size_t q = 0; q < src.size(); ++q) {
+      const bool placed = src[q].status == "stitched" || src[q].status == "predicted";
+      any_dropped = any_dropped || !placed;
+      all_good = all_good && placed && worst_of[q] < o.success_px;
+    }
+    delivered += all_good;
+    dropped += any_dropped;
     if (worst_c >= 0) {
       ++rep.frames_with_pairs;
       worst_comp.push_back(worst_c);
@@ -281,12 +338,82 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
   rep.prior_success_rate = rate(worst_prior);
   std::sort(worst.begin(), worst.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
   for (size_t k = 0; k < worst.size() && k < 20; ++k) rep.worst_pairs.push_back(worst[k].second);
+  double jitter_sum = 0;
+  for (const auto& [id, list] : corners) {
+    for (size_t k = 1; k + 1 < list.size(); ++k) {
+      if (!list[k - 1].valid || !list[k].valid || !list[k + 1].valid) continue;
+      const Eigen::Matrix<double, 2, 4> d2 =
+          (list[k + 1].est - 2 * list[k].est + list[k - 1].est) - (list[k + 1].truth - 2 * list[k].truth + list[k - 1].truth);
+      jitter_sum += d2.squaredNorm() / 4.0;
+      ++rep.jitter_samples;
+    }
+  }
+  rep.jitter_px = rep.jitter_samples > 0 ? std::sqrt(jitter_sum / rep.jitter_samples) : 0.0;
+  rep.delivery_rate = static_cast<double>(delivered) / rep.frames;
+  rep.dropped_rate = static_cast<double>(dropped) / rep.frames;
   rep.accepted = error_stats(acc_err);
   rep.composited = error_stats(comp_err);
   rep.priors = error_stats(prior_err);
   rep.worst_composited = error_stats(worst_comp);
   rep.worst_prior = error_stats(worst_prior);
   return rep;
+}
+
+Status write_rotation_csv(const std::string& path, const std::vector<RotationSample>& rotations) {
+  std::ofstream f(path, std::ios::trunc);
+  if (!f) return Status::error(path + ": cannot write");
+  f << "t_us,a,b,estimated_deg,true_deg\n";
+  char buf[160];
+  for (const RotationSample& r : rotations) {
+    std::snprintf(buf, sizeof(buf), "%lld,%s,%s,%.6f,%.6f\n", static_cast<long long>(r.t_us), r.a.c_str(), r.b.c_str(),
+                  r.estimated_deg, r.true_deg);
+    f << buf;
+  }
+  return f ? Status() : Status::error(path + ": write failed");
+}
+
+Status write_rotation_plot(const std::string& path, const std::vector<RotationSample>& rotations) {
+  // Up to four pairs, each its own panel: estimated (colour) and true (white) angle over time.
+  std::vector<std::pair<std::string, std::string>> pairs;
+  for (const RotationSample& r : rotations) {
+    if (pairs.size() >= 4) break;
+    if (std::find(pairs.begin(), pairs.end(), std::make_pair(r.a, r.b)) == pairs.end()) pairs.emplace_back(r.a, r.b);
+  }
+  const int panel_w = 800, panel_h = 200, margin = 40;
+  cv::Mat img(std::max<int>(1, static_cast<int>(pairs.size())) * panel_h, panel_w, CV_8UC3, cv::Scalar(30, 30, 30));
+  if (rotations.empty()) cv::putText(img, "no accepted pairs", {20, 100}, cv::FONT_HERSHEY_SIMPLEX, 0.8, {255, 255, 255});
+  int64_t t0 = INT64_MAX, t1 = INT64_MIN;
+  for (const RotationSample& r : rotations) t0 = std::min(t0, r.t_us), t1 = std::max(t1, r.t_us);
+  const cv::Scalar colours[4] = {{80, 180, 255}, {120, 255, 120}, {255, 160, 80}, {200, 120, 255}};
+  for (size_t q = 0; q < pairs.size(); ++q) {
+    std::vector<const RotationSample*> mine;
+    double lo = 1e300, hi = -1e300;
+    for (const RotationSample& r : rotations) {
+      if (r.a != pairs[q].first || r.b != pairs[q].second) continue;
+      mine.push_back(&r);
+      lo = std::min({lo, r.estimated_deg, r.true_deg});
+      hi = std::max({hi, r.estimated_deg, r.true_deg});
+    }
+    if (hi - lo < 1e-3) lo -= 0.05, hi += 0.05;
+    const int top = static_cast<int>(q) * panel_h;
+    auto at = [&](int64_t t, double v) {
+      const double x = t1 > t0 ? static_cast<double>(t - t0) / (t1 - t0) : 0.5;
+      return cv::Point(margin + static_cast<int>(x * (panel_w - 2 * margin)),
+                       top + panel_h - 25 - static_cast<int>((v - lo) / (hi - lo) * (panel_h - 50)));
+    };
+    for (size_t k = 1; k < mine.size(); ++k) {
+      cv::line(img, at(mine[k - 1]->t_us, mine[k - 1]->true_deg), at(mine[k]->t_us, mine[k]->true_deg), {255, 255, 255},
+               1, cv::LINE_AA);
+      cv::line(img, at(mine[k - 1]->t_us, mine[k - 1]->estimated_deg), at(mine[k]->t_us, mine[k]->estimated_deg),
+               colours[q], 2, cv::LINE_AA);
+    }
+    char label[160];
+    std::snprintf(label, sizeof(label), "%s-%s rotation (deg): estimated (colour) vs true (white), %.3f .. %.3f",
+                  pairs[q].first.c_str(), pairs[q].second.c_str(), lo, hi);
+    cv::putText(img, label, {10, top + 18}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {230, 230, 230}, 1, cv::LINE_AA);
+  }
+  if (!cv::imwrite(path, img)) return Status::error(path + ": cannot write PNG");
+  return Status();
 }
 
 std::string format_eval_table(const EvalReport& r, double success_px) {
@@ -307,6 +434,12 @@ std::string format_eval_table(const EvalReport& r, double success_px) {
   row("worst prior pair per frame", r.worst_prior);
   std::snprintf(buf, sizeof(buf), "success rate (worst pair < %.1f px): %.2f %%   priors alone: %.2f %%\n", success_px,
                 100 * r.success_rate, 100 * r.prior_success_rate);
+  out += buf;
+  std::snprintf(buf, sizeof(buf), "jitter (second difference of corners minus truth, RMS): %.3f px over %d samples\n",
+                r.jitter_px, r.jitter_samples);
+  out += buf;
+  std::snprintf(buf, sizeof(buf), "frame delivery (every source placed, all its pairs < %.1f px): %.2f %%   frames that "
+                "dropped a source: %.2f %%\n", success_px, 100 * r.delivery_rate, 100 * r.dropped_rate);
   out += buf;
   std::snprintf(buf, sizeof(buf), "overlapping pairs accepted: %d of %d\n", r.accepted_pairs, r.true_pairs);
   out += buf;

@@ -29,6 +29,15 @@ struct ErrorStats {
 };
 ErrorStats error_stats(std::vector<double> values);
 
+// One accepted pair's in-plane rotation at one time: the angle of cam_b_from_cam_a's similarity
+// part, estimated and true (paper Fig. 15 plots these over time).
+struct RotationSample {
+  int64_t t_us = 0;
+  std::string a, b;
+  double estimated_deg = 0.0;
+  double true_deg = 0.0;
+};
+
 struct EvalReport {
   int frames = 0;                 // frames of frames.jsonl evaluated
   int frames_with_pairs = 0;      // frames with at least one composited overlapping pair
@@ -46,10 +55,23 @@ struct EvalReport {
   std::vector<int> overlap_bin_pairs, overlap_bin_accepted;
   std::vector<double> overlap_bin_mean_inliers;
   nlohmann::json worst_pairs = nlohmann::json::array();  // the accepted pairs with the largest errors (up to 20)
+  // Jitter: per source, the second difference over time of its four image corners in panorama
+  // pixels minus the same for the truth, RMS over corners, frames and sources (pixels).
+  double jitter_px = 0.0;
+  int jitter_samples = 0;  // source-frames with the frame before and after also composited
+  // Frame delivery: frames in which every source is composited as stitched (or predicted) with all
+  // its overlapping pairs under success_px, and frames that had to drop a source (missing or prior).
+  double delivery_rate = 0.0;
+  double dropped_rate = 0.0;
+  std::vector<RotationSample> rotations;
   nlohmann::json to_json() const;
 };
 
 Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::string& out_dir, const EvalOptions& options);
+
+// rotation_angles.csv (t_us,a,b,estimated_deg,true_deg) and a PNG plot of up to four pairs.
+Status write_rotation_csv(const std::string& path, const std::vector<RotationSample>& rotations);
+Status write_rotation_plot(const std::string& path, const std::vector<RotationSample>& rotations);
 
 // The report as a fixed-width table.
 std::string format_eval_table(const EvalReport& report, double success_px);

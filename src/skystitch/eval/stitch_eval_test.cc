@@ -44,23 +44,25 @@ class EvalOnTruth : public ::testing::Test {
     }
   }
   // frames.jsonl with pano_from_cam = P * G (exact up to the panorama frame P), source 2 shifted by
-  // `shift_px` panorama pixels east, priors shifted by `prior_px`.
-  void write(double shift_px, double prior_px) {
+  // `shift_px` panorama pixels east (in odd frames only when `alternate`), priors shifted by
+  // `prior_px`; source 1 marked "prior" in frame `prior_frame`.
+  void write(double shift_px, double prior_px, bool alternate = false, int prior_frame = -1) {
     std::ofstream f(out_ + "/frames.jsonl");
     Eigen::Matrix3d pano_from_ground;
     pano_from_ground << 50, 0, 400, 0, -50, 300, 0, 0, 1;  // 2 cm per pixel
     for (size_t k = 0; k < truth_[0].size(); ++k) {
       nlohmann::json j;
       j["t_us"] = truth_[0][k].t_us;
+      j["georef"] = {{"E0_m", -8.0}, {"N0_m", 6.0}, {"gsd_m", 0.02}};
       j["sources"] = nlohmann::json::array();
       for (int s = 0; s < 3; ++s) {
         Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
-        if (s == 2) shift(0, 2) = shift_px;
+        if (s == 2 && (!alternate || k % 2 == 1)) shift(0, 2) = shift_px;
         Eigen::Matrix3d prior = Eigen::Matrix3d::Identity();
         prior(0, 2) = prior_px * (s - 1);
         const Eigen::Matrix3d p = pano_from_ground * truth_[s][k].ground_from_cam;
         j["sources"].push_back({{"id", "uav0" + std::to_string(s)},
-                                {"status", "stitched"},
+                                {"status", s == 1 && static_cast<int>(k) == prior_frame ? "prior" : "stitched"},
                                 {"frame", static_cast<int64_t>(k)},
                                 {"pano_from_cam", flat(shift * p)},
                                 {"prior_pano_from_cam", flat(prior * p)}});
@@ -82,6 +84,23 @@ TEST_F(EvalOnTruth, ExactPlacementsScoreZero) {
   EXPECT_EQ(r->composited.count, 10);  // 0-1 and 1-2 overlap by half; 0-2 do not overlap
   EXPECT_LT(r->composited.max, 1e-6);
   EXPECT_EQ(r->success_rate, 1.0);
+  EXPECT_EQ(r->jitter_samples, 9);  // 3 sources x the 3 frames that have a frame before and after
+  EXPECT_LT(r->jitter_px, 1e-6);
+  EXPECT_EQ(r->delivery_rate, 1.0);
+  EXPECT_EQ(r->dropped_rate, 0.0);
+}
+
+TEST_F(EvalOnTruth, JitterAndDeliveryCountWhatTheyShould) {
+  // Source 2 jumps 3 px east every other frame: its corners' second difference is 6 px in its 3
+  // interior frames, the others' 0, so the RMS over the 9 samples is sqrt(3 * 36 / 9).
+  write(3.0, 0.0, /*alternate=*/true, /*prior_frame=*/2);
+  auto r = evaluate_stitch(scene_, out_, EvalOptions{});
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->jitter_samples, 9);
+  EXPECT_NEAR(r->jitter_px, std::sqrt(12.0), 1e-6);
+  // Frame 2 composited source 1 from its prior: dropped, not delivered; the rest are under 2 px.
+  EXPECT_NEAR(r->dropped_rate, 0.2, 1e-12);
+  EXPECT_NEAR(r->delivery_rate, 0.8, 1e-12);
 }
 
 TEST_F(EvalOnTruth, AShiftShowsUpInTheCameraPixelsOfItsPairs) {

@@ -29,6 +29,14 @@ int print_eval(const std::string& scene_dir, const std::string& out_dir, const s
     return 1;
   }
   std::printf("wrote %s\n", path.c_str());
+  const std::string csv = out_dir + "/rotation_angles.csv", png = out_dir + "/rotation_angles.png";
+  for (const Status& st : {write_rotation_csv(csv, report->rotations), write_rotation_plot(png, report->rotations)}) {
+    if (!st) {
+      std::fprintf(stderr, "skystitch eval: error: %s\n", st.message().c_str());
+      return 1;
+    }
+  }
+  std::printf("wrote %s and %s\n", csv.c_str(), png.c_str());
   return 0;
 }
 }  // namespace

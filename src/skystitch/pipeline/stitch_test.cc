@@ -72,10 +72,15 @@ void expect_issue_bounds(const EvalReport& r, const std::string& what) {
   EXPECT_GE(r.priors.p95, 20 * r.composited.p95);
   EXPECT_GE(r.worst_prior.median, 20 * r.worst_composited.median);
   EXPECT_EQ(r.sources_missing, 0);
+  EXPECT_EQ(r.delivery_rate, 1.0);
+  // The formation as a whole follows the mean of the priors, which drift smoothly: it must not jump
+  // from frame to frame with whichever source the alignment started from (that was ~80 px).
+  EXPECT_GT(r.jitter_samples, 0);
+  EXPECT_LT(r.jitter_px, 8.0);
   std::printf("[ %s ] accepted median %.3f p95 %.3f | composited median %.3f p95 %.3f | priors median %.1f p95 %.1f | "
-              "success %.1f %% (priors %.1f %%)\n",
+              "success %.1f %% (priors %.1f %%) | jitter %.2f px\n",
               what.c_str(), r.accepted.median, r.accepted.p95, r.composited.median, r.composited.p95, r.priors.median,
-              r.priors.p95, 100 * r.success_rate, 100 * r.prior_success_rate);
+              r.priors.p95, 100 * r.success_rate, 100 * r.prior_success_rate, r.jitter_px);
 }
 
 class StitchGrid : public ::testing::TestWithParam<std::tuple<int, int, double, double>> {};
