@@ -119,6 +119,35 @@ std::vector<Eigen::Vector2d> prior_points(const SourcePrior& p) {
   return {{0, 0}, {w, 0}, {w, h}, {0, h}, {w / 2, h / 2}};
 }
 
+// A prior's constraint on one source: its image centre where the prior puts it (weight
+// 1 / prior_sigma_px: GPS), and each corner's offset from the centre as the prior has it (weight
+// 1 / (prior_shape_sigma * footprint radius): attitude and altitude errors change a footprint's shape
+// far less than GPS moves it). Without the shape terms the formation as a whole could bend (a
+// common perspective change keeps every pair consistent) at almost no cost.
+struct PriorTerm {
+  Eigen::Vector2d point, centre;
+  bool relative = false;
+  double weight = 0.0;
+};
+
+std::vector<PriorTerm> prior_terms(const SourcePrior& p, const AlignOptions& o) {
+  const std::vector<Eigen::Vector2d> pts = prior_points(p);
+  const Eigen::Vector2d centre = pts.back();
+  const Eigen::Vector2d pc = apply_homography(p.pano_from_cam, centre);
+  double radius = 0;
+  for (size_t k = 0; k + 1 < pts.size(); ++k) radius += (apply_homography(p.pano_from_cam, pts[k]) - pc).norm();
+  radius = std::max(1.0, radius / static_cast<double>(pts.size() - 1));
+  std::vector<PriorTerm> terms{{centre, centre, false, 1.0 / o.prior_sigma_px}};
+  for (size_t k = 0; k + 1 < pts.size(); ++k) terms.push_back({pts[k], centre, true, 1.0 / (o.prior_shape_sigma * radius)});
+  return terms;
+}
+
+Eigen::Vector2d prior_residual(const Eigen::Matrix3d& pano, const SourcePrior& p, const PriorTerm& t) {
+  Eigen::Vector2d r = apply_homography(pano, t.point) - apply_homography(p.pano_from_cam, t.point);
+  if (t.relative) r -= apply_homography(pano, t.centre) - apply_homography(p.pano_from_cam, t.centre);
+  return r;
+}
+
 // The chain places a component where its root's prior says; the priors of all its sources say
 // better. Moves each component by the similarity (scale, rotation, shift) that best maps its
 // placement onto its priors, which keeps its pairs exactly as consistent as they were. Without it
@@ -258,7 +287,7 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
   for (int s = 0; s < n; ++s)
     if (r.state[s] != SourceState::kMissing) var[s] = nv++;
   if (nv == 0) return r;
-  const double wp = 1.0 / o.pair_sigma_px, wq = 1.0 / o.prior_sigma_px;
+  const double wp = 1.0 / o.pair_sigma_px;
   auto cost = [&](const std::vector<Eigen::Matrix3d>& pano) {
     double c = 0;
     for (const PairConstraint& p : pairs) {
@@ -271,8 +300,7 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
     }
     for (int s = 0; s < n; ++s) {
       if (var[s] < 0 || !priors[s].valid) continue;
-      for (const Eigen::Vector2d& x : prior_points(priors[s]))
-        c += wq * wq * (apply_homography(pano[s], x) - apply_homography(priors[s].pano_from_cam, x)).squaredNorm();
+      for (const PriorTerm& t : prior_terms(priors[s], o)) c += t.weight * t.weight * prior_residual(pano[s], priors[s], t).squaredNorm();
     }
     return c;
   };
@@ -304,12 +332,14 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
     for (int s = 0; s < n; ++s) {
       const int v = var[s];
       if (v < 0 || !priors[s].valid) continue;
-      for (const Eigen::Vector2d& x : prior_points(priors[s])) {
-        Eigen::Vector2d u;
-        const Eigen::Matrix<double, 2, 8> j = jacobian(r.pano_from_cam[s], x, &u);
-        const Eigen::Vector2d res = u - apply_homography(priors[s].pano_from_cam, x);
-        jtj.block<8, 8>(8 * v, 8 * v) += wq * wq * j.transpose() * j;
-        jtr.segment<8>(8 * v) += wq * wq * j.transpose() * res;
+      for (const PriorTerm& t : prior_terms(priors[s], o)) {
+        Eigen::Vector2d u, uc;
+        Eigen::Matrix<double, 2, 8> j = jacobian(r.pano_from_cam[s], t.point, &u);
+        if (t.relative) j -= jacobian(r.pano_from_cam[s], t.centre, &uc);
+        const Eigen::Vector2d res = prior_residual(r.pano_from_cam[s], priors[s], t);
+        const double w2 = t.weight * t.weight;
+        jtj.block<8, 8>(8 * v, 8 * v) += w2 * j.transpose() * j;
+        jtr.segment<8>(8 * v) += w2 * j.transpose() * res;
       }
     }
     // Jacobi scaling: the 8 entries of a homography differ by orders of magnitude in scale.

@@ -21,10 +21,14 @@ const char* align_method_name(AlignMethod method);
 
 struct AlignOptions {
   AlignMethod method = AlignMethod::kJointLeastSquares;
-  double prior_sigma_px = 100.0;  // how far (pano px) a prior may be off; sets its weak weight
+  double prior_sigma_px = 100.0;  // how far (pano px) a prior may misplace a frame (GPS); sets its weak weight
+  double prior_shape_sigma = 0.03; // how much a prior may misshape a footprint (attitude, altitude), as a
+                                   //   share of the footprint's radius
   double pair_sigma_px = 0.3;     // how far an accepted pair's homography may be off in its overlap
   int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
-  bool check() const { return prior_sigma_px > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1; }
+  bool check() const {
+    return prior_sigma_px > 0 && prior_shape_sigma > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1;
+  }
 };
 
 struct SourcePrior {
