@@ -30,7 +30,8 @@ int print_eval(const std::string& scene_dir, const std::string& out_dir, const s
   }
   std::printf("wrote %s\n", path.c_str());
   const std::string csv = out_dir + "/rotation_angles.csv", png = out_dir + "/rotation_angles.png";
-  for (const Status& st : {write_rotation_csv(csv, report->rotations), write_rotation_plot(png, report->rotations)}) {
+  for (const Status& st :
+       {write_rotation_csv(csv, report->rotations), write_rotation_plot(png, report->rotations)}) {
     if (!st) {
       std::fprintf(stderr, "skystitch eval: error: %s\n", st.message().c_str());
       return 1;
@@ -43,69 +44,108 @@ int print_eval(const std::string& scene_dir, const std::string& out_dir, const s
 
 CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
-      "stitch", "Stitch a recorded scene (docs/FORMATS.md) into OUT_DIR/panorama.mp4 and OUT_DIR/frames.jsonl.");
+      "stitch",
+      "Stitch a recorded scene (docs/FORMATS.md) into OUT_DIR/panorama.mp4 and OUT_DIR/frames.jsonl.");
   StitchRunOptions& o = a.options;
   GroundStationOptions& g = o.station;
   sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
-  sub->add_option("--out", a.out_dir, "Output directory; its panorama.mp4 and frames.jsonl are replaced (path)")
+  sub->add_option("--out", a.out_dir,
+                  "Output directory; its panorama.mp4 and frames.jsonl are replaced (path)")
       ->required();
-  sub->add_option("--frames", o.max_frames, "Output frames to write, 0 = all (count)")->capture_default_str();
-  sub->add_option("--threads", o.threads, "Worker threads, 0 = one per core (count)")->capture_default_str();
+  sub->add_option("--frames", o.max_frames, "Output frames to write, 0 = all (count)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--threads", o.threads, "Worker threads, 0 = one per core (count)")
+      ->check(CLI::Range(0, 256))
+      ->capture_default_str();
   sub->add_flag("--quiet", a.quiet, "No progress bar (flag)");
-  sub->add_flag("--eval", a.eval, "Afterwards evaluate against the scene's truth, as `skystitch eval` (flag)");
+  sub->add_flag("--eval", a.eval,
+                "Afterwards evaluate against the scene's truth, as `skystitch eval` (flag)");
 
   auto* f = sub->add_option_group("Features (UAV side)");
-  f->add_option("--features", o.uav.orb.max_features, "ORB features per frame (count)")->capture_default_str();
-  f->add_option("--fast-threshold", o.uav.orb.fast_threshold, "FAST corner threshold (grey levels)")->capture_default_str();
+  f->add_option("--features", o.uav.orb.max_features, "ORB features per frame (count)")
+      ->check(CLI::Range(10, 100000))
+      ->capture_default_str();
+  f->add_option("--fast-threshold", o.uav.orb.fast_threshold, "FAST corner threshold (grey levels)")
+      ->check(CLI::Range(1, 254))
+      ->capture_default_str();
   f->add_flag("--flow", o.uav.compute_flow,
               "Also compute each UAV's inter-frame homography and record it in frames.jsonl (flag)");
 
   auto* m = sub->add_option_group("Matching");
-  m->add_option("--matcher", a.matcher, "search (telemetry-guided search region) or brute (all pairs of features) (name)")
+  m->add_option("--matcher", a.matcher,
+                "search (telemetry-guided search region) or brute (all pairs of features) (name)")
       ->check(CLI::IsMember({"search", "brute"}))
       ->capture_default_str();
-  m->add_option("--radius", g.match.radius_px, "Search radius around the predicted position (px)")->capture_default_str();
-  m->add_option("--ratio", g.match.ratio, "Ratio test: best < ratio x second best (fraction)")->capture_default_str();
+  m->add_option("--radius", g.match.radius_px, "Search radius around the predicted position (px)")
+      ->check(CLI::Range(1.0, 10000.0))
+      ->capture_default_str();
+  m->add_option("--ratio", g.match.ratio, "Ratio test: best < ratio x second best (fraction)")
+      ->check(CLI::Range(0.01, 1.0))
+      ->capture_default_str();
   m->add_option("--min-overlap", g.min_pair_overlap,
                 "Predicted footprint overlap that makes a candidate pair, share of the smaller (fraction)")
+      ->check(CLI::Range(0.001, 1.0))
       ->capture_default_str();
 
   auto* r = sub->add_option_group("Estimation");
-  r->add_option("--ransac-iterations", g.ransac.iterations, "RANSAC hypotheses per pair (count)")->capture_default_str();
-  r->add_option("--inlier-threshold", g.ransac.inlier_threshold_px, "RANSAC inlier residual (px)")->capture_default_str();
+  r->add_option("--ransac-iterations", g.ransac.iterations, "RANSAC hypotheses per pair (count)")
+      ->check(CLI::Range(1, 1000000))
+      ->capture_default_str();
+  r->add_option("--inlier-threshold", g.ransac.inlier_threshold_px, "RANSAC inlier residual (px)")
+      ->check(CLI::Range(0.01, 1000.0))
+      ->capture_default_str();
   r->add_option("--score", a.score, "spread (inliers x sigma_x x sigma_y) or count (name)")
       ->check(CLI::IsMember({"spread", "count"}))
       ->capture_default_str();
   r->add_option("--seed", g.ransac.random_seed, "RANSAC random seed (integer)")->capture_default_str();
   r->add_flag("--no-subpixel", a.no_subpixel, "Skip the sub-pixel refinement (flag)");
   r->add_option("--subpixel-every", g.subpixel.every_k_frames, "Refine every k-th frame set only (count)")
+      ->check(CLI::Range(1, 1000000))
       ->capture_default_str();
-  r->add_option("--subpixel-points", g.subpixel.max_points, "Points tracked per pair by the sub-pixel stage (count)")
+  r->add_option("--subpixel-points", g.subpixel.max_points,
+                "Points tracked per pair by the sub-pixel stage (count)")
+      ->check(CLI::Range(4, 10000))
       ->capture_default_str();
-  r->add_option("--subpixel-rounds", g.subpixel.iterations, "Warp-track-solve rounds of the sub-pixel stage (count)")
+  r->add_option("--subpixel-rounds", g.subpixel.iterations,
+                "Warp-track-solve rounds of the sub-pixel stage (count)")
+      ->check(CLI::Range(1, 10))
       ->capture_default_str();
   r->add_option("--min-inliers", g.checks.min_inliers, "Fewer inliers: the pair is ill-formed (count)")
+      ->check(CLI::Range(4, 100000))
       ->capture_default_str();
-  r->add_option("--max-tilt", g.checks.max_tilt_deg, "Plane tilt after orthorectification above this: ill-formed (deg)")
+  r->add_option("--max-tilt", g.checks.max_tilt_deg,
+                "Plane tilt after orthorectification above this: ill-formed (deg)")
+      ->check(CLI::Range(0.01, 90.0))
       ->capture_default_str();
   r->add_option("--align", a.align, "joint-ls (joint least squares) or loop-closing (SkyStitch) (name)")
       ->check(CLI::IsMember({"joint-ls", "loop-closing"}))
       ->capture_default_str();
   r->add_option("--prior-sigma", g.prior_sigma_m, "Expected horizontal error of a telemetry prior (m)")
+      ->check(CLI::Range(0.001, 10000.0))
       ->capture_default_str();
 
   auto* c = sub->add_option_group("Compositing");
   c->add_option("--blend", a.blend, "multiband, feather or none (name)")
       ->check(CLI::IsMember({"multiband", "feather", "none"}))
       ->capture_default_str();
-  c->add_option("--bands", g.compose.bands, "Multi-band levels (count)")->capture_default_str();
-  c->add_option("--feather", g.compose.feather_px, "Feather half-width (px)")->capture_default_str();
+  c->add_option("--bands", g.compose.bands, "Multi-band levels (count)")
+      ->check(CLI::Range(1, 8))
+      ->capture_default_str();
+  c->add_option("--feather", g.compose.feather_px, "Feather half-width (px)")
+      ->check(CLI::Range(1, 1000))
+      ->capture_default_str();
   c->add_flag("--no-gain", a.no_gain, "No exposure / white-balance compensation (flag)");
   c->add_option("--gsd", o.canvas.gsd_m, "Panorama ground resolution, 0 = the cameras' median (m/px)")
+      ->check(CLI::Range(0.0, 1000.0))
       ->capture_default_str();
-  c->add_option("--max-side", o.canvas.max_side_px, "Longest panorama side; the resolution coarsens to fit (px)")
+  c->add_option("--max-side", o.canvas.max_side_px,
+                "Longest panorama side; the resolution coarsens to fit (px)")
+      ->check(CLI::Range(64, 8192))
       ->capture_default_str();
-  c->add_option("--crf", o.crf, "Panorama x264 quality, 0 lossless .. 51 worst (CRF)")->capture_default_str();
+  c->add_option("--crf", o.crf, "Panorama x264 quality, 0 lossless .. 51 worst (CRF)")
+      ->check(CLI::Range(0, 51))
+      ->capture_default_str();
   return sub;
 }
 
@@ -115,8 +155,9 @@ int run_stitch_command(StitchCommandArgs& a) {
   g.matcher = a.matcher == "brute" ? MatcherKind::kBruteForce : MatcherKind::kSearchRegion;
   g.ransac.score = a.score == "count" ? RansacScore::kInlierCount : RansacScore::kInlierSpread;
   g.align.method = a.align == "loop-closing" ? AlignMethod::kLoopClosing : AlignMethod::kJointLeastSquares;
-  g.compose.blend = a.blend == "feather" ? BlendMode::kFeather : a.blend == "none" ? BlendMode::kNone
-                                                                                    : BlendMode::kMultiBand;
+  g.compose.blend = a.blend == "feather" ? BlendMode::kFeather
+                    : a.blend == "none"  ? BlendMode::kNone
+                                         : BlendMode::kMultiBand;
   g.subpixel.enabled = !a.no_subpixel;
   g.compose.gain_compensation = !a.no_gain;
   o.progress = !a.quiet;
@@ -144,14 +185,20 @@ int run_stitch_command(StitchCommandArgs& a) {
 
 CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
-      "eval", "Measure a stitched output against the simulator's truth: pair alignment errors, success rate, "
-              "and the same for the telemetry priors alone. Prints a table and writes JSON.");
+      "eval",
+      "Measure a stitched output against the simulator's truth: pair alignment errors, success rate, "
+      "and the same for the telemetry priors alone. Prints a table and writes JSON.");
   sub->add_option("SCENE_DIR", a.scene_dir, "Simulated scene directory (with truth/) (path)")->required();
   sub->add_option("OUT_DIR", a.out_dir, "Output directory of `skystitch stitch` (path)")->required();
-  sub->add_option("--json", a.json_path, "Where to write the JSON report (path)")->default_str("OUT_DIR/eval.json");
-  sub->add_option("--success-px", a.options.success_px, "A frame succeeds when its worst pair is under this (px)")
+  sub->add_option("--json", a.json_path, "Where to write the JSON report (path)")
+      ->default_str("OUT_DIR/eval.json");
+  sub->add_option("--success-px", a.options.success_px,
+                  "A frame succeeds when its worst pair is under this (px)")
+      ->check(CLI::Range(0.001, 1000.0))
       ->capture_default_str();
-  sub->add_option("--grid", a.options.grid, "Grid points per side over each image (count)")->capture_default_str();
+  sub->add_option("--grid", a.options.grid, "Grid points per side over each image (count)")
+      ->check(CLI::Range(2, 256))
+      ->capture_default_str();
   return sub;
 }
 
