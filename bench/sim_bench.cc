@@ -17,7 +17,10 @@ SimulatorOptions bench_options() {
 void BM_ScenarioSample(benchmark::State& state) {
   const Scenario s(bench_options());
   int64_t frame = 0;
-  for (auto _ : state) benchmark::DoNotOptimize(s.sample(static_cast<int>(frame % 12), frame++));
+  for (auto _ : state) {
+    const int uav = static_cast<int>(frame % 12);
+    benchmark::DoNotOptimize(s.sample(uav, frame++));
+  }
 }
 BENCHMARK(BM_ScenarioSample);
 

@@ -111,6 +111,17 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
   photo->add_option("--noise", o.photometric.noise_sigma, "Std of additive sensor noise (grey levels)")
       ->capture_default_str();
 
+  auto* fail = sub->add_option_group("Provoked failures", "Frames no matcher can use, to test recovery");
+  fail->add_option("--failure-bursts", o.failures.bursts, "Bursts of unusable frames, each on one UAV (count)")
+      ->capture_default_str();
+  fail->add_option("--failure-frames", o.failures.burst_frames, "Consecutive frames per burst (count)")
+      ->capture_default_str();
+  fail->add_option("--failure-kind", a.failure_kind, "'blur' (strong blur) or 'flat' (uniform grey frame) (name)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"blur", "flat"}));
+  fail->add_option("--failure-blur", o.failures.blur_sigma_px, "Gaussian sigma of a blurred frame (px)")
+      ->capture_default_str();
+
   auto* output = sub->add_option_group("Output");
   output->add_option("--crf", a.run.video.crf, "x264 quality, 0 lossless .. 51 worst (CRF)")->capture_default_str();
   output->add_option("--preset", a.run.video.preset, "x264 speed preset, ultrafast .. veryslow (name)")
@@ -126,6 +137,7 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
 
 int run_simulate_command(SimulateCommandArgs& a) {
   a.options.ground.uniform = a.terrain == "uniform";
+  a.options.failures.kind = a.failure_kind == "flat" ? FailureKind::kFlat : FailureKind::kBlur;
   a.run.progress = !a.quiet;
   a.run.cancel = &g_cancel;
   std::signal(SIGINT, on_signal);

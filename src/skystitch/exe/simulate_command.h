@@ -12,6 +12,7 @@ namespace skystitch {
 struct SimulateCommandArgs {
   std::string out_dir;
   std::string terrain = "texture";
+  std::string failure_kind = "blur";
   bool quiet = false;
   SimulatorOptions options;
   SimulateRunOptions run;

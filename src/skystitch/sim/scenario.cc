@@ -95,7 +95,25 @@ std::vector<std::string> SimulatorOptions::problems() const {
           "--texture-gsd must be in (0.0001, 10] m per pixel");
   require(&p, g.objects >= 0 && g.objects <= 100, "--objects must be in [0, 100]");
   require_in(&p, g.object_speed_mps, 0, 50, "--object-speed", "m/s");
+  require(&p, failures.bursts >= 0 && failures.bursts <= 1000, "--failure-bursts must be in [0, 1000]");
+  require(&p, failures.burst_frames >= 1 && failures.burst_frames <= 1000, "--failure-frames must be in [1, 1000]");
+  require_in(&p, failures.blur_sigma_px, 0.5, 100, "--failure-blur", "px");
   return p;
+}
+
+std::vector<FailureBurst> SimulatorOptions::failure_bursts() const {
+  std::vector<FailureBurst> out;
+  const int frames = frame_count();
+  const int length = std::min(failures.burst_frames, frames);
+  for (int k = 0; k < failures.bursts && frames > 0; ++k) {
+    FailureBurst b;
+    b.uav = static_cast<int>(mix_seed(seed, 0xFA11, static_cast<uint64_t>(k), 1) % static_cast<uint64_t>(uav_count()));
+    b.first_frame = static_cast<int>(mix_seed(seed, 0xFA11, static_cast<uint64_t>(k), 2) %
+                                     static_cast<uint64_t>(frames - length + 1));
+    b.frames = length;
+    out.push_back(b);
+  }
+  return out;
 }
 
 int SimulatorOptions::frame_count() const { return std::max(1, static_cast<int>(std::lround(seconds * fps))); }

@@ -74,6 +74,23 @@ struct GroundOptions {
   double object_speed_mps = 1.5;  // mean speed of the moving objects
 };
 
+// Provoked failures: short bursts of frames that no matcher can use, for testing recovery.
+enum class FailureKind {
+  kBlur,  // strong defocus/motion blur (Gaussian, blur_sigma_px)
+  kFlat,  // the camera sees nothing but a uniform grey (lens covered, fog, overexposure)
+};
+struct FailureOptions {
+  int bursts = 0;               // bursts in the whole recording, each on one UAV chosen by the seed
+  int burst_frames = 5;         // consecutive frames per burst
+  FailureKind kind = FailureKind::kBlur;
+  double blur_sigma_px = 8.0;   // kBlur: Gaussian sigma
+};
+struct FailureBurst {
+  int uav = 0;
+  int first_frame = 0;
+  int frames = 0;
+};
+
 struct SimulatorOptions {
   double seconds = 10.0;          // duration
   double fps = 20.0;              // frames per second of every camera
@@ -86,12 +103,15 @@ struct SimulatorOptions {
   SensorErrorOptions errors;
   PhotometricOptions photometric;
   GroundOptions ground;
+  FailureOptions failures;
 
   // Empty when valid, else one line per problem naming the option.
   std::vector<std::string> problems() const;
   bool check() const { return problems().empty(); }
   int frame_count() const;
   int uav_count() const { return formation.path ? 1 : formation.rows * formation.cols; }
+  // The provoked failure bursts, drawn from the seed (the same options give the same bursts).
+  std::vector<FailureBurst> failure_bursts() const;
 };
 
 // The truth and the telemetry of one UAV at one frame.

@@ -7,6 +7,7 @@
 #include <set>
 
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
 #include "skystitch/io/scene.h"
@@ -69,6 +70,9 @@ nlohmann::json options_json(const SimulatorOptions& o) {
       {"ground", {{"texture", g.texture_path}, {"texture_gsd_m", g.texture_gsd_m},
                   {"terrain", g.uniform ? "uniform" : "texture"}, {"objects", g.objects},
                   {"object_speed_mps", g.object_speed_mps}}},
+      {"failures", {{"bursts", o.failures.bursts}, {"burst_frames", o.failures.burst_frames},
+                    {"kind", o.failures.kind == FailureKind::kFlat ? "flat" : "blur"},
+                    {"blur_sigma_px", o.failures.blur_sigma_px}}},
   };
 }
 
@@ -130,6 +134,7 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
 
   const int uavs = scenario.uav_count();
   const int frames = options.frame_count();
+  const std::vector<FailureBurst> bursts = options.failure_bursts();
   const size_t threads = run.threads > 0 ? static_cast<size_t>(run.threads)
                                          : std::max<size_t>(1, std::thread::hardware_concurrency());
   const size_t workers = std::min<size_t>(threads, static_cast<size_t>(uavs));
@@ -180,6 +185,14 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
       if (writer) {
         render_frame(scenario, *ground, objects, uav, sample, &rendered);
         truth.valid_fraction = rendered.valid_fraction;
+        for (const FailureBurst& b : bursts) {
+          if (b.uav != uav || f < b.first_frame || f >= b.first_frame + b.frames) continue;
+          if (options.failures.kind == FailureKind::kFlat) {
+            rendered.bgr.setTo(cv::mean(rendered.bgr));
+          } else {
+            cv::GaussianBlur(rendered.bgr, rendered.bgr, cv::Size(0, 0), options.failures.blur_sigma_px);
+          }
+        }
         if (Status s = writer->write(rendered.bgr); !s) return fail(s);
       } else {
         truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
@@ -211,6 +224,13 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   SceneInfo scene;
   scene.reference = options.reference;
   scene.fps = options.fps;
+  nlohmann::json failures_json = nlohmann::json::array();
+  for (const FailureBurst& b : bursts) {
+    failures_json.push_back({{"id", scenario.uav_id(b.uav)},
+                             {"first_frame", b.first_frame},
+                             {"frames", b.frames},
+                             {"kind", options.failures.kind == FailureKind::kFlat ? "flat" : "blur"}});
+  }
   nlohmann::json truth_uavs = nlohmann::json::array();
   for (int uav = 0; uav < uavs; ++uav) {
     const std::string id = scenario.uav_id(uav);
@@ -267,6 +287,7 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
         {"objects", "flat textured patches composited over the ground"}}},
       {"uavs", truth_uavs},
       {"objects_csv", "truth/objects.csv"},
+      {"failures", failures_json},
   };
   {
     std::ofstream out(fs::path(out_dir) / "truth" / "scene_truth.json");

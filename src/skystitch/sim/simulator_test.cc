@@ -303,6 +303,60 @@ TEST(Simulator, UniformTerrainIsTextureless) {
   EXPECT_EQ(frames, 5);
 }
 
+// Provoked failures: exactly the listed frames of the listed UAV lose their texture (flat) or their
+// detail (blur); the others are untouched; the same seed gives the same bursts.
+TEST(Simulator, FailureBurstsSpoilExactlyTheirFrames) {
+  for (FailureKind kind : {FailureKind::kFlat, FailureKind::kBlur}) {
+    TempDir dir("sim_fail");
+    SimulatorOptions o = one_uav_options(320, 256, false);
+    o.formation.cols = 2;
+    o.seconds = 1.0;
+    o.failures.bursts = 2;
+    o.failures.burst_frames = 3;
+    o.failures.kind = kind;
+    ASSERT_TRUE(simulate_scene(o, dir.path().string(), quiet_run()).ok());
+    const auto bursts = o.failure_bursts();
+    ASSERT_EQ(bursts.size(), 2u);
+    auto truth = read_scene_truth(dir.path().string());
+    ASSERT_TRUE(truth.ok());
+    ASSERT_EQ((*truth)["failures"].size(), 2u);
+    EXPECT_EQ((*truth)["failures"][0]["first_frame"], bursts[0].first_frame);
+    for (int uav = 0; uav < 2; ++uav) {
+      auto reader = VideoReader::open(dir.file("uav0" + std::to_string(uav) + ".mp4"));
+      ASSERT_TRUE(reader.ok());
+      cv::Mat frame, grey, lap;
+      for (int f = 0; (*reader)->read(&frame); ++f) {
+        bool spoiled = false;
+        for (const FailureBurst& b : bursts) spoiled |= b.uav == uav && f >= b.first_frame && f < b.first_frame + b.frames;
+        cv::cvtColor(frame, grey, cv::COLOR_BGR2GRAY);
+        cv::Laplacian(grey, lap, CV_32F);
+        cv::Scalar mean, detail;
+        cv::meanStdDev(lap, mean, detail);
+        // Fine detail (Laplacian std): the texture has plenty, flat or blurred frames almost none.
+        if (spoiled) {
+          EXPECT_LT(detail[0], 3.0) << "uav " << uav << " frame " << f;
+        } else {
+          EXPECT_GT(detail[0], 6.0) << "uav " << uav << " frame " << f;
+        }
+      }
+    }
+  }
+  // Another seed, other bursts; every burst inside the recording.
+  SimulatorOptions o;
+  o.failures.bursts = 3;
+  SimulatorOptions other = o;
+  other.seed = 2;
+  auto key = [](const SimulatorOptions& x) {
+    std::vector<std::pair<int, int>> k;
+    for (const FailureBurst& b : x.failure_bursts()) {
+      EXPECT_LE(b.first_frame + b.frames, x.frame_count());
+      k.emplace_back(b.uav, b.first_frame);
+    }
+    return k;
+  };
+  EXPECT_NE(key(o), key(other));
+}
+
 TEST(Simulator, RefusesBadInputWithClearErrors) {
   TempDir dir("sim_bad");
   SimulatorOptions o;
