@@ -11,6 +11,7 @@
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/geometry/polygon.h"
+#include "skystitch/util/statistics.h"
 
 namespace skystitch {
 
@@ -21,13 +22,6 @@ bool SubpixelOptions::check() const {
 }
 
 namespace {
-
-double median_of(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + mid, v.end());
-  return v[mid];
-}
 
 // Points spread over the overlap: greedy in the given order, at least `spacing` apart.
 std::vector<Eigen::Vector2d> spread_points(const std::vector<Eigen::Vector2d>& pts, const Polygon& overlap,
@@ -127,7 +121,7 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     }
     if (round == 0) {
       report.tracked = static_cast<int>(src.size());
-      report.median_shift_px = median_of(shifts);
+      report.median_shift_px = median(shifts);
     }
     if (static_cast<int>(src.size()) < o.min_points) {
       report.reason = "too few points tracked consistently";
@@ -142,7 +136,7 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     for (int pass = 0; pass < 2; ++pass) {
       std::vector<double> res(src.size());
       for (size_t k = 0; k < src.size(); ++k) res[k] = (apply_homography(*solved, src[k]) - dst[k]).norm();
-      const double cut = std::max(0.3, 3.0 * 1.4826 * median_of(res));
+      const double cut = std::max(0.3, 3.0 * 1.4826 * median(res));
       std::vector<Eigen::Vector2d> s2, d2;
       for (size_t k = 0; k < src.size(); ++k) {
         if (res[k] <= cut) {
@@ -161,7 +155,7 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     std::vector<double> res(src.size());
     for (size_t k = 0; k < src.size(); ++k) res[k] = (apply_homography(h, src[k]) - dst[k]).norm();
     report.used = static_cast<int>(src.size());
-    report.median_residual_px = median_of(res);
+    report.median_residual_px = median(res);
   }
   report.success = true;
   report.cam_j_from_cam_i = h;
