@@ -18,6 +18,7 @@
 #include "skystitch/estimate/ransac.h"
 #include "skystitch/estimate/subpixel.h"
 #include "skystitch/geo/wgs84.h"
+#include "skystitch/geometry/camera.h"
 #include "skystitch/match/matcher.h"
 #include "skystitch/pipeline/uav_node.h"
 #include "skystitch/sensor/calibration.h"
@@ -98,6 +99,12 @@ struct FrameSet {
   int64_t index = 0;                      // running number of the frame set (sub-pixel every k-th)
   std::vector<const FramePacket*> packets;  // per source; nullptr: missing
 };
+
+// The camera pose a telemetry sample reports: WGS84 position to ENU at the ground's height plus the
+// altitude above ground, attitude through the mounting. False when the sample is unusable (NaN, or
+// not above the ground).
+bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration, const TelemetrySample& telemetry,
+                    CameraPose* pose);
 
 class GroundStation {
  public:

@@ -17,6 +17,7 @@
 #include "skystitch/io/scene.h"
 #include "skystitch/io/video.h"
 #include "skystitch/util/progress.h"
+#include "skystitch/util/statistics.h"
 #include "skystitch/util/timer.h"
 
 namespace skystitch {
@@ -55,11 +56,6 @@ struct Source {
   bool warned_hold = false, warned_unusable = false, warned_short = false;
 };
 
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
 
 }  // namespace
 
@@ -171,31 +167,25 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
   const LocalEnu enu(scene->reference);
   std::vector<Polygon> footprints;
   std::vector<double> gsds;
-  {
-    Canvas unit;
-    unit.gsd_m = 1.0, unit.width = 1, unit.height = 1;  // pano == ground, flipped north
-    GroundStation probe(setups, scene->reference, unit, o.station, nullptr);
-    for (size_t s = 0; s < sources.size(); ++s) {
-      const auto& tel = sources[s].telemetry;
-      const size_t step = std::max<size_t>(1, tel.size() / 50);
-      const CameraIntrinsics& in = setups[s].calibration.intrinsics;
-      for (size_t k = 0; k < tel.size(); k += step) {
-        Eigen::Matrix3d p;
-        if (!probe.prior(static_cast<int>(s), tel[k], &p, nullptr)) continue;
-        // probe's pano is (E, -N); the footprint, limited to 3 altitudes from the nadir (near-horizon corners).
-        Polygon poly = transform_polygon(unit.ground_from_pano() * p,
-                                         rectangle(0, 0, in.width - 1, in.height - 1));
-        if (poly.empty()) continue;
-        const Eigen::Vector2d centre = apply_homography(unit.ground_from_pano() * p,
-                                                        {(in.width - 1) / 2.0, (in.height - 1) / 2.0});
-        const double limit = 3.0 * tel[k].alt_agl_m;
-        for (Eigen::Vector2d& q : poly) {
-          const Eigen::Vector2d d = q - centre;
-          if (d.norm() > limit) q = centre + d * (limit / d.norm());
-        }
-        footprints.push_back(poly);
-        gsds.push_back(tel[k].alt_agl_m / in.camera_matrix(0, 0));
+  for (size_t s = 0; s < sources.size(); ++s) {
+    const auto& tel = sources[s].telemetry;
+    const size_t step = std::max<size_t>(1, tel.size() / 50);
+    const CameraIntrinsics& in = setups[s].calibration.intrinsics;
+    for (size_t k = 0; k < tel.size(); k += step) {
+      CameraPose pose;
+      if (!telemetry_pose(enu, setups[s].calibration, tel[k], &pose)) continue;
+      const Eigen::Matrix3d g = ground_from_cam(in.camera_matrix, pose);
+      // The footprint on the ground, limited to 3 altitudes from the nadir (near-horizon corners).
+      Polygon poly = transform_polygon(g, rectangle(0, 0, in.width - 1, in.height - 1));
+      if (poly.empty() || !g.allFinite()) continue;
+      const Eigen::Vector2d centre = apply_homography(g, {(in.width - 1) / 2.0, (in.height - 1) / 2.0});
+      const double limit = 3.0 * tel[k].alt_agl_m;
+      for (Eigen::Vector2d& q : poly) {
+        const Eigen::Vector2d d = q - centre;
+        if (d.norm() > limit) q = centre + d * (limit / d.norm());
       }
+      footprints.push_back(poly);
+      gsds.push_back(tel[k].alt_agl_m / in.camera_matrix(0, 0));
     }
   }
   if (footprints.empty())
