@@ -94,29 +94,43 @@ struct Extent {
   }
 };
 
-// RMS transfer error over the true-overlap grid; negative when the true overlap is too small.
-double pair_error(const Eigen::Matrix3d& est_b_from_a, const Eigen::Matrix3d& true_b_from_a, int wa, int ha, int wb,
-                  int hb, const EvalOptions& o, double* overlap_share, const Extent& extent,
-                  const Eigen::Matrix3d& ground_from_a) {
-  double sum = 0;
-  int n = 0;
+// The true overlap of a pair: the grid points x of image a whose true image in b lies inside b
+// (and on the textured ground), with those true images.
+struct TrueOverlap {
+  std::vector<Eigen::Vector2d> points_a, points_b;
+  double share = 0.0;  // of the grid
+  bool counts = false; // share >= min_true_overlap
+};
+
+TrueOverlap true_overlap(const Eigen::Matrix3d& true_b_from_a, int wa, int ha, int wb, int hb, const EvalOptions& o,
+                         const Extent& extent, const Eigen::Matrix3d& ground_from_a) {
+  TrueOverlap t;
   for (int r = 0; r < o.grid; ++r) {
     for (int c = 0; c < o.grid; ++c) {
       const Eigen::Vector2d x((wa - 1) * (c + 0.5) / o.grid, (ha - 1) * (r + 0.5) / o.grid);
       if (!extent.contains(ground_from_a, x)) continue;
-      const Eigen::Vector3d t = true_b_from_a * Eigen::Vector3d(x.x(), x.y(), 1);
-      if (!(t.z() > 0)) continue;
-      const Eigen::Vector2d xt = t.head<2>() / t.z();
+      const Eigen::Vector3d y = true_b_from_a * Eigen::Vector3d(x.x(), x.y(), 1);
+      if (!(y.z() > 0)) continue;
+      const Eigen::Vector2d xt = y.head<2>() / y.z();
       if (xt.x() < 0 || xt.y() < 0 || xt.x() > wb - 1 || xt.y() > hb - 1) continue;
-      const Eigen::Vector3d e = est_b_from_a * Eigen::Vector3d(x.x(), x.y(), 1);
-      const double d2 = e.z() > 1e-12 ? (e.head<2>() / e.z() - xt).squaredNorm() : 1e12;
-      sum += std::min(d2, 1e12);
-      ++n;
+      t.points_a.push_back(x);
+      t.points_b.push_back(xt);
     }
   }
-  *overlap_share = static_cast<double>(n) / (o.grid * o.grid);
-  if (*overlap_share < o.min_true_overlap) return -1;
-  return std::sqrt(sum / n);
+  t.share = static_cast<double>(t.points_a.size()) / (o.grid * o.grid);
+  t.counts = !t.points_a.empty() && t.share >= o.min_true_overlap;
+  return t;
+}
+
+// RMS of |est_b_from_a x - (true) x| over a pair's true overlap, pixels of b.
+double transfer_rms(const Eigen::Matrix3d& est_b_from_a, const TrueOverlap& t) {
+  double sum = 0;
+  for (size_t k = 0; k < t.points_a.size(); ++k) {
+    const Eigen::Vector3d e = est_b_from_a * Eigen::Vector3d(t.points_a[k].x(), t.points_a[k].y(), 1);
+    const double d2 = e.z() > 1e-12 ? (e.head<2>() / e.z() - t.points_b[k]).squaredNorm() : 1e12;
+    sum += std::min(d2, 1e12);
+  }
+  return std::sqrt(sum / static_cast<double>(t.points_a.size()));
 }
 
 }  // namespace
@@ -215,6 +229,20 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
       index[x.id] = src.size();
       src.push_back(x);
     }
+    // The true overlap of each pair of sources with truth, computed once per frame.
+    std::map<std::pair<size_t, size_t>, TrueOverlap> overlaps;
+    auto overlap_of = [&](size_t ia, size_t ib) -> const TrueOverlap& {
+      auto it = overlaps.find({ia, ib});
+      if (it == overlaps.end()) {
+        const Src& a = src[ia];
+        const Src& b = src[ib];
+        const auto [wa, ha] = size[a.id];
+        const auto [wb, hb] = size[b.id];
+        it = overlaps.emplace(std::make_pair(ia, ib), true_overlap(b.g.inverse() * a.g, wa, ha, wb, hb, o, extent, a.g))
+                 .first;
+      }
+      return it->second;
+    };
     // Accepted pairs with their own homographies.
     std::map<std::pair<size_t, size_t>, std::pair<bool, int>> pair_info;  // accepted, inliers
     if (j.contains("pairs")) {
@@ -230,10 +258,9 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
           continue;
         auto h = matrix_of(p["cam_b_from_cam_a"], where + ": cam_b_from_cam_a");
         if (!h.ok()) return h.status();
-        double share;
-        const auto [wa, ha] = size[a.id];
-        const auto [wb, hb] = size[b.id];
-        const double e = pair_error(*h, b.g.inverse() * a.g, wa, ha, wb, hb, o, &share, extent, a.g);
+        const TrueOverlap& overlap = overlap_of(ia->second, ib->second);
+        const double e = overlap.counts ? transfer_rms(*h, overlap) : -1.0;
+        const double share = overlap.share;
         const Eigen::Matrix3d th = b.g.inverse() * a.g;
         auto angle = [](const Eigen::Matrix3d& m) {
           return std::atan2(m(1, 0) - m(0, 1), m(0, 0) + m(1, 1)) * 180.0 / M_PI;
@@ -283,13 +310,10 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
         const Src& a = src[ia];
         const Src& b = src[ib];
         if (!a.has_truth || !b.has_truth) continue;
-        const Eigen::Matrix3d t = b.g.inverse() * a.g;
-        const auto [wa, ha] = size[a.id];
-        const auto [wb, hb] = size[b.id];
-        double share = 0;
-        if (pair_error(t, t, wa, ha, wb, hb, o, &share, extent, a.g) < 0) continue;
+        const TrueOverlap& overlap = overlap_of(ia, ib);
+        if (!overlap.counts) continue;
         ++rep.true_pairs;
-        const int bin = std::min(4, static_cast<int>(share * 5));
+        const int bin = std::min(4, static_cast<int>(overlap.share * 5));
         ++rep.overlap_bin_pairs[bin];
         auto info = pair_info.find({ia, ib});
         if (info != pair_info.end() && info->second.first) {
@@ -298,14 +322,14 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
           rep.overlap_bin_mean_inliers[bin] += info->second.second;
         }
         if (a.has_pano && b.has_pano) {
-          const double e = pair_error(b.pano.inverse() * a.pano, t, wa, ha, wb, hb, o, &share, extent, a.g);
+          const double e = transfer_rms(b.pano.inverse() * a.pano, overlap);
           comp_err.push_back(e);
           worst_c = std::max(worst_c, e);
           worst_of[ia] = std::max(worst_of[ia], e);
           worst_of[ib] = std::max(worst_of[ib], e);
         }
         if (a.has_prior && b.has_prior) {
-          const double e = pair_error(b.prior.inverse() * a.prior, t, wa, ha, wb, hb, o, &share, extent, a.g);
+          const double e = transfer_rms(b.prior.inverse() * a.prior, overlap);
           prior_err.push_back(e);
           worst_p = std::max(worst_p, e);
         }
