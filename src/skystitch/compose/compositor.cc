@@ -128,11 +128,11 @@ std::vector<cv::Vec3d> solve_gains(const std::vector<Warped>& w, const ComposeOp
 void blend_tile(const cv::Rect& region, const cv::Rect& tile, const cv::Mat& labels, const cv::Mat& hard,
                 const std::vector<Warped>& w, const std::vector<int>& present, int bands, cv::Mat* out) {
   std::vector<cv::Mat> acc(bands + 1), wsum(bands + 1);
-  const cv::Mat base = hard(region);
+  cv::Mat base;  // the hard composite, where a source has no pixels of its own
+  hard(region).convertTo(base, CV_32FC3);
   const cv::Mat lab = labels(region);
   for (int s : present) {
-    cv::Mat img;
-    base.convertTo(img, CV_32FC3);
+    cv::Mat img = base.clone();
     const cv::Rect in = region & w[s].roi;
     if (in.area() > 0) {
       cv::Mat src, m;
