@@ -19,6 +19,8 @@ const char* align_method_name(AlignMethod m) {
 const char* source_state_name(SourceState s) {
   switch (s) {
     case SourceState::kStitched: return "stitched";
+    case SourceState::kPredicted: return "predicted";
+    case SourceState::kExtrapolated: return "extrapolated";
     case SourceState::kPrior: return "prior";
     case SourceState::kMissing: return "missing";
   }
@@ -36,6 +38,11 @@ struct Edge {
 Eigen::Matrix3d neighbour_from(const PairConstraint& p, int from) {
   return from == p.a ? Eigen::Matrix3d(p.b_from_a) : Eigen::Matrix3d(p.b_from_a.inverse());
 }
+
+// Where a source is placed before any pair says otherwise: its temporal prior when it has one (the
+// previous alignment, advanced), else its telemetry prior.
+bool anchored(const SourcePrior& p) { return p.valid || p.temporal_valid; }
+const Eigen::Matrix3d& anchor(const SourcePrior& p) { return p.temporal_valid ? p.temporal_pano_from_cam : p.pano_from_cam; }
 
 // Spanning-tree placement; fills pano, state, parent edge; returns the per-source tree depth order.
 struct Tree {
@@ -71,7 +78,7 @@ Tree chain(const std::vector<SourcePrior>& priors, const std::vector<PairConstra
     int root = -1;
     double best = -1;
     for (int s = 0; s < n; ++s) {
-      if (component[s] != c || !priors[s].valid) continue;
+      if (component[s] != c || !anchored(priors[s])) continue;
       double w = 0;
       for (const Edge& e : adj[s]) w += pairs[e.pair].weight;
       if (w > best) best = w, root = s;
@@ -86,7 +93,7 @@ Tree chain(const std::vector<SourcePrior>& priors, const std::vector<PairConstra
       heap.pop();
       if (t.depth[u] >= 0) continue;
       if (par < 0) {
-        (*pano)[u] = priors[u].pano_from_cam;
+        (*pano)[u] = anchor(priors[u]);
         t.depth[u] = 0;
       } else {
         // pano_from_cam_u = pano_from_cam_par * cam_par_from_cam_u
@@ -95,7 +102,11 @@ Tree chain(const std::vector<SourcePrior>& priors, const std::vector<PairConstra
       }
       t.parent[u] = par;
       t.parent_pair[u] = pr;
-      (*state)[u] = adj[u].empty() ? SourceState::kPrior : SourceState::kStitched;
+      bool measured = false;
+      for (const Edge& e : adj[u]) measured = measured || !pairs[e.pair].predicted;
+      (*state)[u] = measured ? SourceState::kStitched
+                    : (!adj[u].empty() || priors[u].temporal_valid) ? SourceState::kPredicted
+                                                                     : SourceState::kPrior;
       for (const Edge& e : adj[u])
         if (t.depth[e.other] < 0) heap.emplace(pairs[e.pair].weight, e.other, u, e.pair);
     }
@@ -149,7 +160,7 @@ Eigen::Vector2d prior_residual(const Eigen::Matrix3d& pano, const SourcePrior& p
 }
 
 // The chain places a component where its root's prior says; the priors of all its sources say
-// better. Moves each component by the similarity (scale, rotation, shift) that best maps its
+// better (their temporal priors where they have them). Moves each component by the similarity (scale, rotation, shift) that best maps its
 // placement onto its priors, which keeps its pairs exactly as consistent as they were. Without it
 // the whole formation jumps between frames by its root's GPS error whenever the root changes.
 void fit_gauge(const std::vector<SourcePrior>& priors, const Tree& tree, std::vector<Eigen::Matrix3d>* pano,
@@ -160,9 +171,9 @@ void fit_gauge(const std::vector<SourcePrior>& priors, const Tree& tree, std::ve
   for (int c = 0; c < comps; ++c) {
     std::vector<std::complex<double>> from, to;
     for (int s = 0; s < n; ++s) {
-      if (tree.component[s] != c || state[s] == SourceState::kMissing || !priors[s].valid) continue;
+      if (tree.component[s] != c || state[s] == SourceState::kMissing || !anchored(priors[s])) continue;
       for (const Eigen::Vector2d& x : prior_points(priors[s])) {
-        const Eigen::Vector2d p = apply_homography((*pano)[s], x), q = apply_homography(priors[s].pano_from_cam, x);
+        const Eigen::Vector2d p = apply_homography((*pano)[s], x), q = apply_homography(anchor(priors[s]), x);
         from.emplace_back(p.x(), p.y());
         to.emplace_back(q.x(), q.y());
       }
@@ -288,6 +299,7 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
     if (r.state[s] != SourceState::kMissing) var[s] = nv++;
   if (nv == 0) return r;
   const double wp = 1.0 / o.pair_sigma_px;
+  const double wt = 1.0 / o.temporal_sigma_px;
   auto cost = [&](const std::vector<Eigen::Matrix3d>& pano) {
     double c = 0;
     for (const PairConstraint& p : pairs) {
@@ -299,8 +311,12 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
       }
     }
     for (int s = 0; s < n; ++s) {
-      if (var[s] < 0 || !priors[s].valid) continue;
-      for (const PriorTerm& t : prior_terms(priors[s], o)) c += t.weight * t.weight * prior_residual(pano[s], priors[s], t).squaredNorm();
+      if (var[s] < 0) continue;
+      if (priors[s].valid)
+        for (const PriorTerm& t : prior_terms(priors[s], o)) c += t.weight * t.weight * prior_residual(pano[s], priors[s], t).squaredNorm();
+      if (priors[s].temporal_valid)
+        for (const Eigen::Vector2d& x : prior_points(priors[s]))
+          c += wt * wt * (apply_homography(pano[s], x) - apply_homography(priors[s].temporal_pano_from_cam, x)).squaredNorm();
     }
     return c;
   };
@@ -327,6 +343,17 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
         jtj.block<8, 8>(8 * vb, 8 * va) += w2 * jb.transpose() * ja;
         jtr.segment<8>(8 * va) += w2 * ja.transpose() * res;
         jtr.segment<8>(8 * vb) += w2 * jb.transpose() * res;
+      }
+    }
+    for (int s = 0; s < n; ++s) {
+      const int v = var[s];
+      if (v < 0 || !priors[s].temporal_valid) continue;
+      for (const Eigen::Vector2d& x : prior_points(priors[s])) {
+        Eigen::Vector2d u;
+        const Eigen::Matrix<double, 2, 8> j = jacobian(r.pano_from_cam[s], x, &u);
+        const Eigen::Vector2d res = u - apply_homography(priors[s].temporal_pano_from_cam, x);
+        jtj.block<8, 8>(8 * v, 8 * v) += wt * wt * j.transpose() * j;
+        jtr.segment<8>(8 * v) += wt * wt * j.transpose() * res;
       }
     }
     for (int s = 0; s < n; ++s) {

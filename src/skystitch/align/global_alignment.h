@@ -7,6 +7,11 @@
 //  - kJointLeastSquares: Gauss-Newton over all sources' homographies at once, minimising the
 //    panorama-space disagreement of every accepted pair at sample points of its overlap, with the
 //    priors as weak constraints; started from the spanning-tree chain.
+// A source may also carry a temporal prior: its previous alignment advanced by its inter-frame flow
+// (the fused temporal stage). The joint least squares weighs it like a measurement of the whole
+// footprint (temporal_sigma_px), which makes the solution a filter over the alignment state: the
+// pairs keep sources consistent with each other, the flow keeps each one steady from frame to frame,
+// and the GPS terms pull the formation back slowly. Loop closing uses it only for the gauge.
 #pragma once
 
 #include <string>
@@ -26,8 +31,10 @@ struct AlignOptions {
                                    //   share of the footprint's radius
   double pair_sigma_px = 0.3;     // how far an accepted pair's homography may be off in its overlap
   int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
+  double temporal_sigma_px = 0.5; // how far (pano px) a temporal prior may misplace a footprint point
   bool check() const {
-    return prior_sigma_px > 0 && prior_shape_sigma > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1;
+    return prior_sigma_px > 0 && prior_shape_sigma > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1 &&
+           temporal_sigma_px > 0;
   }
 };
 
@@ -36,6 +43,8 @@ struct SourcePrior {
   Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
   int width = 0;
   int height = 0;
+  bool temporal_valid = false;  // the previous alignment advanced by the flow (fused temporal stage)
+  Eigen::Matrix3d temporal_pano_from_cam = Eigen::Matrix3d::Identity();
 };
 
 struct PairConstraint {
@@ -44,9 +53,13 @@ struct PairConstraint {
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a
   std::vector<Eigen::Vector2d> points_a;                   // sample points of the overlap, pixels of a
   double weight = 1.0;                                     // relative confidence
+  bool predicted = false;  // predicted from the last good pair and the flows (eq. 10), not measured
 };
 
-enum class SourceState { kStitched, kPrior, kMissing };
+// kStitched: placed through at least one measured pair. kPredicted: placed by pairs predicted from
+// flow or by its own flow-advanced alignment only. kExtrapolated: no frame for this instant; its
+// last frame is shown where its flow extrapolates it. kPrior: telemetry only. kMissing: not shown.
+enum class SourceState { kStitched, kPredicted, kExtrapolated, kPrior, kMissing };
 const char* source_state_name(SourceState state);
 
 struct AlignReport {

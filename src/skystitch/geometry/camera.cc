@@ -63,4 +63,27 @@ Eigen::Matrix3d ground_from_cam(const Eigen::Matrix3d& k, const CameraPose& pose
   return normalize_homography(cam_from_ground(k, pose).inverse());
 }
 
+bool pose_from_ground_homography(const Eigen::Matrix3d& k, const Eigen::Matrix3d& ground_from_cam,
+                                 CameraPose* pose) {
+  if (!ground_from_cam.allFinite() || std::abs(ground_from_cam.determinant()) < 1e-300) return false;
+  Eigen::Matrix3d m = k.inverse() * ground_from_cam.inverse();  // lambda * [r1 r2 t]
+  const double scale = 0.5 * (m.col(0).norm() + m.col(1).norm());
+  if (!(scale > 0) || !std::isfinite(scale)) return false;
+  m /= scale;
+  // The ground under the image centre must lie in front of the camera (positive depth).
+  const Eigen::Vector3d g = (ground_from_cam * Eigen::Vector3d(k(0, 2), k(1, 2), 1.0));
+  if (std::abs(g.z()) < 1e-300) return false;
+  if ((m * (g / g.z())).z() < 0) m = -m;
+  Eigen::Matrix3d r;
+  r.col(0) = m.col(0);
+  r.col(1) = m.col(1);
+  r.col(2) = m.col(0).cross(m.col(1));
+  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(r, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d cam_from_enu = svd.matrixU() * svd.matrixV().transpose();
+  if (cam_from_enu.determinant() < 0) return false;
+  pose->enu_from_cam = cam_from_enu.transpose();
+  pose->position = -pose->enu_from_cam * m.col(2);
+  return pose->position.allFinite() && pose->position.z() > 0;
+}
+
 }  // namespace skystitch

@@ -39,5 +39,11 @@ double depth_of(const CameraPose& pose, const Eigen::Vector3d& point_enu);
 Eigen::Matrix3d cam_from_ground(const Eigen::Matrix3d& camera_matrix, const CameraPose& pose);
 // Its inverse, normalised so that h(2,2) = 1: pixels to ground (E, N) metres.
 Eigen::Matrix3d ground_from_cam(const Eigen::Matrix3d& camera_matrix, const CameraPose& pose);
+// The inverse of ground_from_cam(): the pose whose ground_from_cam is (closest to) `ground_from_cam`
+// (any scale). The rotation is the nearest orthonormal one to the homography's [r1 r2 r1xr2]; exact
+// homographies give the pose back exactly (of the two mirror poses a plane homography allows, the
+// one above the ground). False when the homography is degenerate.
+bool pose_from_ground_homography(const Eigen::Matrix3d& camera_matrix, const Eigen::Matrix3d& ground_from_cam,
+                                 CameraPose* pose);
 
 }  // namespace skystitch

@@ -66,6 +66,26 @@ TEST(Camera, GroundFromCamAgreesWithProjectingKnownGroundPoints) {
   }
 }
 
+TEST(Camera, PoseFromGroundHomographyInvertsGroundFromCam) {
+  const CameraIntrinsics c = intrinsics_from_diagonal_fov(1280, 1024, 62.3);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> tilt(-8, 8), yaw(-180, 180), pos(-50, 50), alt(10, 80);
+  for (int k = 0; k < 50; ++k) {
+    CameraPose pose;
+    pose.position = {pos(rng), pos(rng), alt(rng)};
+    pose.enu_from_cam = enu_from_camera({tilt(rng), tilt(rng), yaw(rng)}, default_body_from_camera());
+    // Any scale of the homography, even a negative one, gives the same pose.
+    const Eigen::Matrix3d g = ground_from_cam(c.camera_matrix, pose) * (k % 2 ? -3.7 : 0.25);
+    CameraPose back;
+    ASSERT_TRUE(pose_from_ground_homography(c.camera_matrix, g, &back));
+    EXPECT_LT((back.position - pose.position).norm(), 1e-8);
+    EXPECT_LT((back.enu_from_cam - pose.enu_from_cam).norm(), 1e-10);
+  }
+  // A singular homography is refused.
+  CameraPose out;
+  EXPECT_FALSE(pose_from_ground_homography(c.camera_matrix, Eigen::Matrix3d::Zero(), &out));
+}
+
 TEST(Homography, JacobianMatchesFiniteDifferences) {
   Eigen::Matrix3d h;
   h << 1.1, 0.05, 3.0, -0.02, 0.95, -7.0, 1e-4, -2e-4, 1.0;

@@ -1,8 +1,10 @@
 #include "skystitch/track/frame_flow.h"
 
+#include <algorithm>
 #include <stdexcept>
 #include <vector>
 
+#include <Eigen/Dense>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
@@ -14,13 +16,13 @@ namespace skystitch {
 bool FlowOptions::check() const {
   return max_points >= 8 && min_spacing_px >= 0 && corner_quality > 0 && corner_quality < 1 && window_px >= 5 &&
          window_px % 2 == 1 && pyramid_levels >= 0 && pyramid_levels <= 8 && max_forward_backward_px > 0 &&
-         inlier_threshold_px > 0 && ransac_iterations >= 1 && min_inliers >= 8;
+         inlier_threshold_px > 0 && ransac_iterations >= 1 && min_inliers >= 8 && reduced_retry_factor >= 0 &&
+         reduced_retry_factor <= 16;
 }
 
-FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o) {
-  if (!o.check()) throw std::invalid_argument("estimate_frame_flow: invalid FlowOptions");
-  if (prev.type() != CV_8UC1 || now.type() != CV_8UC1 || prev.size() != now.size())
-    throw std::invalid_argument("estimate_frame_flow: expects two CV_8UC1 frames of one size");
+namespace {
+
+FlowReport track_frames(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o) {
   FlowReport report;
   // Corners away from the border, where a window still fits after moderate motion.
   const int border = o.window_px;
@@ -73,6 +75,44 @@ FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const Fl
   report.success = true;
   report.now_from_prev = r.model;
   return report;
+}
+
+}  // namespace
+
+FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o) {
+  if (!o.check()) throw std::invalid_argument("estimate_frame_flow: invalid FlowOptions");
+  if (prev.type() != CV_8UC1 || now.type() != CV_8UC1 || prev.size() != now.size())
+    throw std::invalid_argument("estimate_frame_flow: expects two CV_8UC1 frames of one size");
+  FlowReport full = track_frames(prev, now, o);
+  const int f = o.reduced_retry_factor;
+  if (full.success || f < 2 || prev.cols < 16 * f || prev.rows < 16 * f) return full;
+  // Both frames reduced (area average) and smoothed alike: a blur of sigma s at full resolution is
+  // s / f there, and the common smoothing drowns the difference between sharp and blurred.
+  cv::Mat small_prev, small_now;
+  const cv::Size size(prev.cols / f, prev.rows / f);
+  cv::resize(prev, small_prev, size, 0, 0, cv::INTER_AREA);
+  cv::resize(now, small_now, size, 0, 0, cv::INTER_AREA);
+  cv::GaussianBlur(small_prev, small_prev, cv::Size(0, 0), 1.5);
+  cv::GaussianBlur(small_now, small_now, cv::Size(0, 0), 1.5);
+  FlowOptions so = o;
+  so.min_spacing_px = o.min_spacing_px / f;
+  so.window_px = std::max(5, (o.window_px / 2) | 1);
+  so.pyramid_levels = std::max(0, o.pyramid_levels - 1);
+  so.inlier_threshold_px = std::max(0.25, o.inlier_threshold_px / 2);
+  FlowReport small = track_frames(small_prev, small_now, so);
+  if (!small.success) {
+    full.reason += "; reduced retry: " + small.reason;
+    return full;
+  }
+  // Pixel centres: x_small = (x + 0.5) * sx - 0.5, per axis.
+  const double sx = static_cast<double>(size.width) / prev.cols, sy = static_cast<double>(size.height) / prev.rows;
+  Eigen::Matrix3d s;
+  s << sx, 0, 0.5 * sx - 0.5, 0, sy, 0.5 * sy - 0.5, 0, 0, 1;
+  small.now_from_prev = s.inverse() * small.now_from_prev * s;
+  small.now_from_prev /= small.now_from_prev(2, 2);
+  small.rms_px /= std::min(sx, sy);
+  small.reduced = true;
+  return small;
 }
 
 }  // namespace skystitch

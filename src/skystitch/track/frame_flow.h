@@ -22,6 +22,10 @@ struct FlowOptions {
   int ransac_iterations = 256;
   int min_inliers = 20;                  // fewer: no flow for this frame
   uint64_t random_seed = 1;
+  // When the full-resolution estimate fails (typically a sharp frame next to a blurred one, whose
+  // corners no longer look alike), retry on both frames reduced by this factor and equally smoothed,
+  // where blur differences shrink. 0: no retry.
+  int reduced_retry_factor = 4;
   bool check() const;
 };
 
@@ -32,6 +36,7 @@ struct FlowReport {
   int tracked = 0;   // forward-backward consistent
   int inliers = 0;   // agreeing with the homography
   double rms_px = 0.0;
+  bool reduced = false;  // found by the reduced-resolution retry (less precise, ~0.1 px x the factor)
   std::string reason;  // why it failed
 };
 

@@ -60,6 +60,24 @@ TEST(FrameFlow, FollowsFastMotionThroughThePyramid) {
   EXPECT_LT(testing::homography_rms(r.now_from_prev, truth, 0, 0, 639, 511, 32), 0.1);
 }
 
+// A sharp frame followed by a strongly blurred one (the simulator's provoked blur, sigma 8 px): the
+// full-resolution tracks fail, the reduced retry still finds the motion to a fraction of a pixel.
+TEST(FrameFlow, ASharpToBlurredStepIsFoundByTheReducedRetry) {
+  const Eigen::Matrix3d truth = motion(5.0, -3.0, 0.3);
+  Pair p = views(truth);
+  cv::GaussianBlur(p.now, p.now, cv::Size(0, 0), 8.0);
+  FlowOptions no_retry;
+  no_retry.reduced_retry_factor = 0;
+  const FlowReport plain = estimate_frame_flow(p.prev, p.now, no_retry);
+  const FlowReport r = estimate_frame_flow(p.prev, p.now, FlowOptions{});
+  ASSERT_TRUE(r.success) << r.reason;
+  EXPECT_TRUE(r.reduced || plain.success);
+  EXPECT_LT(testing::homography_rms(r.now_from_prev, truth, 0, 0, 639, 511, 32), 0.5);
+  std::printf("sharp->blur: full resolution %s (%d tracks), reduced retry %.3f px rms\n",
+              plain.success ? "succeeded" : "failed", plain.tracked,
+              testing::homography_rms(r.now_from_prev, truth, 0, 0, 639, 511, 32));
+}
+
 TEST(FrameFlow, TexturelessFramesFailWithAReason) {
   const cv::Mat flat(256, 320, CV_8U, cv::Scalar(120));
   const FlowReport r = estimate_frame_flow(flat, flat, FlowOptions{});
