@@ -69,8 +69,12 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   f->add_option("--fast-threshold", o.uav.orb.fast_threshold, "FAST corner threshold (grey levels)")
       ->check(CLI::Range(1, 254))
       ->capture_default_str();
+  f->add_option("--flow-points", o.uav.flow.max_points, "Corners tracked for the inter-frame homography (count)")
+      ->check(CLI::Range(8, 100000))
+      ->capture_default_str();
   f->add_flag("--flow", o.uav.compute_flow,
-              "Also compute each UAV's inter-frame homography and record it in frames.jsonl (flag)");
+              "Compute each UAV's inter-frame homography even with --temporal stitch (the other temporal "
+              "modes always do); it is recorded in frames.jsonl (flag)");
 
   auto* m = sub->add_option_group("Matching");
   m->add_option("--matcher", a.matcher,
@@ -125,6 +129,46 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
       ->check(CLI::Range(0.001, 10000.0))
       ->capture_default_str();
 
+  auto* t = sub->add_option_group("Temporal stage");
+  TemporalOptions& to = g.temporal;
+  t->add_option("--temporal", a.temporal,
+                "fused (stitching fused with flow), stitch (every frame set on its own) or flow (flow only "
+                "after the first placement) (name)")
+      ->check(CLI::IsMember({"fused", "stitch", "flow"}))
+      ->capture_default_str();
+  t->add_option("--fusion", a.fusion,
+                "joint (flow as a temporal prior of the joint least squares) or mekf (the paper's: MEKF on "
+                "rotation, least-squares translation) (name)")
+      ->check(CLI::IsMember({"joint", "mekf"}))
+      ->capture_default_str();
+  t->add_option("--temporal-sigma", g.align.temporal_sigma_px,
+                "joint fusion: how far a flow-advanced alignment may be off per footprint point (px)")
+      ->check(CLI::Range(0.001, 1000.0))
+      ->capture_default_str();
+  t->add_flag("--no-recovery", a.no_recovery, "Do not predict failed pairs from flow (eq. 10) (flag)");
+  t->add_option("--max-predicted", to.max_predicted_frames,
+                "Frames a pair may be predicted in a row before it is dropped (count)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  t->add_flag("--no-drift-compensation", a.no_drift_compensation,
+              "Keep the raw telemetry priors and the full search radius every frame (flag)");
+  t->add_option("--min-radius", to.min_radius_px, "Smallest search radius drift compensation shrinks to (px)")
+      ->check(CLI::Range(1.0, 10000.0))
+      ->capture_default_str();
+  t->add_option("--sync-tolerance", o.sync_tolerance_ms,
+                "A frame belongs to an output instant when its capture time is this close, 0 = half a period (ms)")
+      ->check(CLI::Range(0.0, 10000.0))
+      ->capture_default_str();
+  t->add_option("--late", a.late,
+                "A source with no frame for an instant: extrapolate (its last frame, advanced by its flow) or "
+                "drop (left out) (name)")
+      ->check(CLI::IsMember({"extrapolate", "drop"}))
+      ->capture_default_str();
+  t->add_option("--max-extrapolated", to.max_extrapolated_frames,
+                "Frames a missing source is extrapolated before it is left out (count)")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+
   auto* c = sub->add_option_group("Compositing");
   c->add_option("--blend", a.blend, "multiband, feather or none (name)")
       ->check(CLI::IsMember({"multiband", "feather", "none"}))
@@ -159,6 +203,13 @@ int run_stitch_command(StitchCommandArgs& a) {
                     : a.blend == "none"  ? BlendMode::kNone
                                          : BlendMode::kMultiBand;
   g.subpixel.enabled = !a.no_subpixel;
+  g.temporal.mode = a.temporal == "stitch" ? TemporalMode::kStitching
+                    : a.temporal == "flow" ? TemporalMode::kFlow
+                                           : TemporalMode::kFused;
+  g.temporal.fusion = a.fusion == "mekf" ? FusionMethod::kMekf : FusionMethod::kJointFilter;
+  g.temporal.late = a.late == "drop" ? LatePolicy::kDrop : LatePolicy::kExtrapolate;
+  g.temporal.recover_pairs = !a.no_recovery;
+  g.temporal.drift_compensation = !a.no_drift_compensation;
   g.compose.gain_compensation = !a.no_gain;
   o.progress = !a.quiet;
   if (!o.check()) {

@@ -18,6 +18,11 @@ struct StitchCommandArgs {
   std::string score = "spread";
   std::string align = "joint-ls";
   std::string blend = "multiband";
+  std::string temporal = "fused";
+  std::string fusion = "joint";
+  std::string late = "extrapolate";
+  bool no_recovery = false;
+  bool no_drift_compensation = false;
   bool no_subpixel = false;
   bool no_gain = false;
   bool quiet = false;

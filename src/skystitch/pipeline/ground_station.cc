@@ -21,7 +21,7 @@ namespace skystitch {
 
 bool GroundStationOptions::check() const {
   return min_pair_overlap > 0 && min_pair_overlap <= 1 && match.check() && ransac.check() && subpixel.check() &&
-         checks.check() && align.check() && prior_sigma_m > 0 && compose.check();
+         checks.check() && align.check() && prior_sigma_m > 0 && compose.check() && temporal.check();
 }
 
 GroundStation::GroundStation(std::vector<SourceSetup> sources, const Geodetic& reference, const Canvas& canvas,
@@ -83,7 +83,7 @@ std::vector<Eigen::Vector2d> overlap_samples(const Eigen::Matrix3d& b_from_a, in
 
 }  // namespace
 
-FrameAlignment GroundStation::estimate(const FrameSet& set) const {
+FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state) const {
   const GroundStationOptions& o = options_;
   const int n = static_cast<int>(sources_.size());
   if (static_cast<int>(set.packets.size()) != n) throw std::invalid_argument("GroundStation: frame set size");
@@ -106,7 +106,16 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
       if (o.subpixel.enabled) cv::cvtColor(p->image, gray[s], cv::COLOR_BGR2GRAY);
     });
   }
+  const TemporalOptions& to = o.temporal;
+  if (state != nullptr && state->sources.size() != static_cast<size_t>(n)) state->sources.assign(n, TemporalSource{});
+  const bool fused = state != nullptr && to.mode == TemporalMode::kFused;
   std::vector<SourceFootprint> footprints(n);
+  // Per source: its previous alignment advanced by the flow that came with this frame, when the
+  // flow starts at the frame the state is at.
+  std::vector<char> have_prediction(n, 0);
+  std::vector<Eigen::Matrix3d> prediction(n, Eigen::Matrix3d::Identity());
+  // The priors the matcher searches around: telemetry, corrected by the last stitched offset.
+  std::vector<Eigen::Matrix3d> search(n, Eigen::Matrix3d::Identity());
   {
     ScopedTimer t(&tm["priors"]);
     for (int s = 0; s < n; ++s) {
@@ -118,7 +127,22 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
       r.telemetry_held = p->telemetry_held;
       copy_flow(*p, &r);
       r.prior_valid = prior(s, p->telemetry, &r.prior_pano_from_cam, &enu_from_cam[s]);
-      footprints[s] = {r.prior_valid, r.prior_pano_from_cam, p->image.cols, p->image.rows};
+      search[s] = r.prior_pano_from_cam;
+      bool search_valid = r.prior_valid;
+      if (state != nullptr) {
+        const TemporalSource& ts = state->sources[s];
+        if (ts.valid && p->flow_valid && p->flow_from_frame == ts.frame) {
+          prediction[s] = normalize_homography(ts.pano_from_cam * p->flow_now_from_prev.inverse());
+          have_prediction[s] = prediction[s].allFinite();
+        }
+        if (to.drift_compensation && ts.correction_valid && r.prior_valid) {
+          search[s] = normalize_homography(ts.correction * r.prior_pano_from_cam);
+        } else if (!r.prior_valid && have_prediction[s]) {
+          search[s] = prediction[s];  // no usable telemetry: search where the flow says
+          search_valid = true;
+        }
+      }
+      footprints[s] = {search_valid, search[s], p->image.cols, p->image.rows};
     }
   }
   const std::vector<CandidatePair> candidates = candidate_pairs(footprints, o.min_pair_overlap, o.prior_sigma_m / canvas_.gsd_m);
@@ -136,13 +160,24 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
       pr.a = c.a;
       pr.b = c.b;
       pr.predicted_overlap = c.overlap;
-      pr.b_from_a_prior = normalize_homography(out.sources[c.b].prior_pano_from_cam.inverse() *
-                                               out.sources[c.a].prior_pano_from_cam);
+      pr.b_from_a_prior = normalize_homography(search[c.b].inverse() * search[c.a]);
       pr.b_from_a = pr.b_from_a_prior;
+      // Drift compensation: a pair whose corrected prior was verified last frame searches a small
+      // radius and needs no coarse vote.
+      MatchOptions mo = o.match;
+      if (state != nullptr && to.drift_compensation) {
+        const auto it = state->pairs.find({c.a, c.b});
+        if (it != state->pairs.end() && it->second.radius_px > 0 && it->second.radius_px < mo.radius_px) {
+          mo.radius_px = it->second.radius_px;
+          mo.coarse_pass = false;
+        }
+      }
+      pr.search_radius_px = mo.radius_px;
+      pr.coarse_pass = mo.coarse_pass && o.matcher == MatcherKind::kSearchRegion;
       if (features[c.a].size() == 0 || features[c.b].size() == 0) return;
       const MatchReport m = o.matcher == MatcherKind::kSearchRegion
-                                ? match_search_region(features[c.a], grids[c.b], pr.b_from_a_prior, o.match)
-                                : match_brute_force(features[c.a], features[c.b], o.match);
+                                ? match_search_region(features[c.a], grids[c.b], pr.b_from_a_prior, mo)
+                                : match_brute_force(features[c.a], features[c.b], mo);
       pr.matches = static_cast<int>(m.matches.size());
       for (const FeatureMatch& fm : m.matches) {
         const Keypoint& ka = features[c.a].keypoints[fm.a];
@@ -230,7 +265,42 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
     c.b_from_a = pr.b_from_a;
     c.points_a = overlap_samples(pr.b_from_a, pa->image.cols, pa->image.rows, pb->image.cols, pb->image.rows);
     c.weight = std::min(1.0, pr.inliers / 100.0);
+    for (const Eigen::Vector2d& x : c.points_a)
+      pr.prior_residual_px = std::max(pr.prior_residual_px,
+                                      (apply_homography(pr.b_from_a_prior, x) - apply_homography(pr.b_from_a, x)).norm());
     if (c.points_a.size() >= 3) constraints.push_back(std::move(c));
+  }
+  // Failure recovery (eq. 10): a dropped pair whose last good homography and both flows chain up to
+  // this frame set is predicted, and the prediction must pass the same checks.
+  if (fused && to.recover_pairs) {
+    for (PairResult& pr : out.pairs) {
+      if (pr.accepted) continue;
+      const auto it = state->pairs.find({pr.a, pr.b});
+      if (it == state->pairs.end() || !it->second.valid || it->second.predicted_frames >= to.max_predicted_frames) continue;
+      const FramePacket* pa = set.packets[pr.a];
+      const FramePacket* pb = set.packets[pr.b];
+      if (!pa->flow_valid || !pb->flow_valid || pa->flow_from_frame != it->second.frame_a ||
+          pb->flow_from_frame != it->second.frame_b)
+        continue;
+      if (std::min(pa->flow_inliers, pb->flow_inliers) < o.checks.min_inliers) continue;
+      const Eigen::Matrix3d h = predict_pair(it->second.b_from_a, pa->flow_now_from_prev, pb->flow_now_from_prev);
+      if (!h.allFinite()) continue;
+      const Eigen::Matrix3d& ka = sources_[pr.a].calibration.intrinsics.camera_matrix;
+      const Eigen::Matrix3d& kb = sources_[pr.b].calibration.intrinsics.camera_matrix;
+      const double tilt = orthorectified_tilt_deg(h, ka, enu_from_cam[pr.a], kb, enu_from_cam[pr.b]);
+      if (!(tilt <= o.checks.max_tilt_deg)) continue;
+      pr.predicted = true;
+      pr.tilt_deg = tilt;
+      pr.b_from_a = h;
+      PairConstraint c;
+      c.a = pr.a;
+      c.b = pr.b;
+      c.b_from_a = h;
+      c.points_a = overlap_samples(h, pa->image.cols, pa->image.rows, pb->image.cols, pb->image.rows);
+      c.weight = to.predicted_pair_weight;
+      c.predicted = true;
+      if (c.points_a.size() >= 3) constraints.push_back(std::move(c));
+    }
   }
   {
     ScopedTimer t(&tm["align"]);
@@ -239,6 +309,10 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
       const FramePacket* p = set.packets[s];
       if (p == nullptr) continue;
       priors[s] = {out.sources[s].prior_valid, out.sources[s].prior_pano_from_cam, p->image.cols, p->image.rows};
+      if (fused && to.fusion == FusionMethod::kJointFilter && have_prediction[s]) {
+        priors[s].temporal_valid = true;
+        priors[s].temporal_pano_from_cam = prediction[s];
+      }
     }
     AlignOptions ao = o.align;
     ao.prior_sigma_px = o.prior_sigma_m / canvas_.gsd_m;
@@ -250,8 +324,135 @@ FrameAlignment GroundStation::estimate(const FrameSet& set) const {
     out.loops_closed = ar.loops_closed;
     out.align_rms_px = ar.pair_rms_px;
   }
+  if (state == nullptr) return out;
+  {
+    ScopedTimer t(&tm["temporal"]);
+    if (to.mode == TemporalMode::kFlow) {
+      // Flow only: a source placed once keeps following its flow; stitching only (re)starts it.
+      for (int s = 0; s < n; ++s) {
+        if (!have_prediction[s]) continue;
+        out.sources[s].pano_from_cam = prediction[s];
+        out.sources[s].state = SourceState::kPredicted;
+      }
+    } else if (fused && to.fusion == FusionMethod::kMekf) {
+      fuse_mekf(set, constraints, have_prediction, prediction, state, &out);
+    }
+    // Late or missing frames: the last frame, where its flow extrapolates it.
+    for (int s = 0; s < n; ++s) {
+      const TemporalSource& ts = state->sources[s];
+      if (set.packets[s] != nullptr || to.late != LatePolicy::kExtrapolate || !ts.valid ||
+          ts.extrapolated >= to.max_extrapolated_frames || set.held.size() != static_cast<size_t>(n) ||
+          set.held[s] == nullptr || set.held[s]->frame != ts.frame)
+        continue;
+      Eigen::Matrix3d pano = ts.pano_from_cam;
+      const Eigen::Matrix3d step = ts.flow_valid ? Eigen::Matrix3d(ts.flow_now_from_prev.inverse())
+                                                 : Eigen::Matrix3d::Identity();
+      for (int k = 0; k <= ts.extrapolated; ++k) pano = normalize_homography(pano * step);
+      SourceResult& r = out.sources[s];
+      r.state = SourceState::kExtrapolated;
+      r.pano_from_cam = pano;
+      r.frame = ts.frame;
+    }
+    advance_state(set, out, state);
+  }
   return out;
 }
+
+void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstraint>& constraints,
+                              const std::vector<char>& have_prediction, const std::vector<Eigen::Matrix3d>& prediction,
+                              TemporalState* state, FrameAlignment* out) const {
+  const TemporalOptions& to = options_.temporal;
+  const int n = static_cast<int>(sources_.size());
+  const Eigen::Matrix3d ground_from_pano = canvas_.ground_from_pano();
+  const double deg = M_PI / 180.0;
+  std::vector<Eigen::Matrix3d> k(n), rotation(n, Eigen::Matrix3d::Identity());
+  std::vector<Eigen::Vector3d> centre(n, Eigen::Vector3d::Zero());
+  std::vector<char> active(n, 0);
+  for (int s = 0; s < n; ++s) {
+    k[s] = sources_[s].calibration.intrinsics.camera_matrix;
+    SourceResult& r = out->sources[s];
+    if (set.packets[s] == nullptr || (r.state != SourceState::kStitched && r.state != SourceState::kPredicted)) continue;
+    CameraPose measured;
+    if (!pose_from_ground_homography(k[s], ground_from_pano * r.pano_from_cam, &measured)) continue;
+    TemporalSource& ts = state->sources[s];
+    CameraPose predicted, before;
+    if (ts.filter_valid && have_prediction[s] &&
+        pose_from_ground_homography(k[s], ground_from_pano * prediction[s], &predicted) &&
+        pose_from_ground_homography(k[s], ground_from_pano * ts.pano_from_cam, &before)) {
+      // The flow turned the camera as it moved its placement: apply that turn to the filtered rotation.
+      const Eigen::Matrix3d turn = predicted.enu_from_cam * before.enu_from_cam.transpose();
+      const RotationFilterStep step = rotation_filter(turn * ts.rotation, ts.covariance, to.mekf_process_deg * deg,
+                                                      measured.enu_from_cam, to.mekf_measurement_deg * deg);
+      ts.rotation = step.rotation;
+      ts.covariance = step.covariance;
+    } else {
+      ts.rotation = measured.enu_from_cam;
+      ts.covariance = std::pow(to.mekf_measurement_deg * deg, 2) * Eigen::Matrix3d::Identity();
+    }
+    ts.filter_valid = true;
+    rotation[s] = ts.rotation;
+    centre[s] = measured.position;
+    active[s] = 1;
+  }
+  // Translations: least squares on the pairs' overlap points with the filtered rotations.
+  std::vector<CentrePair> pairs;
+  for (const PairConstraint& c : constraints) {
+    CentrePair p{c.a, c.b, c.points_a, {}, c.weight};
+    for (const Eigen::Vector2d& x : c.points_a) p.pixels_b.push_back(apply_homography(c.b_from_a, x));
+    pairs.push_back(std::move(p));
+  }
+  const double pair_sigma_m = options_.align.pair_sigma_px * canvas_.gsd_m;
+  if (!solve_centres(k, rotation, active, pairs, pair_sigma_m, options_.prior_sigma_m, &centre)) return;
+  for (int s = 0; s < n; ++s) {
+    if (!active[s]) continue;
+    const Eigen::Matrix3d g = ground_from_cam(k[s], CameraPose{centre[s], rotation[s]});
+    const Eigen::Matrix3d pano = normalize_homography(canvas_.pano_from_ground() * g);
+    if (pano.allFinite()) out->sources[s].pano_from_cam = pano;
+  }
+}
+
+void GroundStation::advance_state(const FrameSet& set, const FrameAlignment& out, TemporalState* state) const {
+  const int n = static_cast<int>(sources_.size());
+  for (int s = 0; s < n; ++s) {
+    TemporalSource& ts = state->sources[s];
+    const SourceResult& r = out.sources[s];
+    const FramePacket* p = set.packets[s];
+    if (p == nullptr) {
+      ++ts.extrapolated;
+      continue;
+    }
+    const bool placed = r.state == SourceState::kStitched || r.state == SourceState::kPredicted;
+    ts.valid = placed;
+    ts.frame = p->frame;
+    ts.extrapolated = 0;
+    ts.flow_valid = p->flow_valid;
+    ts.flow_now_from_prev = p->flow_now_from_prev;
+    if (!placed) {
+      ts.filter_valid = false;
+      continue;
+    }
+    ts.pano_from_cam = r.pano_from_cam;
+    if (r.prior_valid) {
+      ts.correction = normalize_homography(r.pano_from_cam * r.prior_pano_from_cam.inverse());
+      ts.correction_valid = ts.correction.allFinite();
+    }
+  }
+  const double start = options_.match.radius_px;
+  for (const PairResult& pr : out.pairs) {
+    TemporalPair& tp = state->pairs[{pr.a, pr.b}];
+    if (pr.accepted || pr.predicted) {
+      tp.valid = true;
+      tp.frame_a = set.packets[pr.a]->frame;
+      tp.frame_b = set.packets[pr.b]->frame;
+      tp.b_from_a = pr.b_from_a;
+      tp.predicted_frames = pr.accepted ? 0 : tp.predicted_frames + 1;
+    } else {
+      tp = TemporalPair{};
+    }
+    tp.radius_px = pr.accepted ? next_search_radius(pr.prior_residual_px, start, options_.temporal) : 0.0;
+  }
+}
+
 
 FrameAlignment GroundStation::priors_only(const FrameSet& set) const {
   FrameAlignment out;
@@ -274,8 +475,12 @@ FrameAlignment GroundStation::priors_only(const FrameSet& set) const {
 cv::Mat GroundStation::compose(const FrameSet& set, FrameAlignment* a) const {
   std::vector<ComposeSource> inputs;
   for (size_t s = 0; s < sources_.size(); ++s) {
-    if (a->sources[s].state == SourceState::kMissing || set.packets[s] == nullptr) continue;
-    inputs.push_back({&set.packets[s]->image, a->sources[s].pano_from_cam});
+    const SourceState st = a->sources[s].state;
+    if (st == SourceState::kMissing) continue;
+    const FramePacket* p = set.packets[s];
+    if (p == nullptr && st == SourceState::kExtrapolated && s < set.held.size()) p = set.held[s];
+    if (p == nullptr) continue;
+    inputs.push_back({&p->image, a->sources[s].pano_from_cam});
   }
   cv::Mat pano;
   if (inputs.empty()) {

@@ -20,6 +20,7 @@
 #include "skystitch/geo/wgs84.h"
 #include "skystitch/geometry/camera.h"
 #include "skystitch/match/matcher.h"
+#include "skystitch/pipeline/temporal.h"
 #include "skystitch/pipeline/uav_node.h"
 #include "skystitch/sensor/calibration.h"
 #include "skystitch/util/thread_pool.h"
@@ -45,6 +46,7 @@ struct GroundStationOptions {
   AlignOptions align;
   double prior_sigma_m = 2.0;        // expected horizontal error of a telemetry prior; weights the priors
   ComposeOptions compose;
+  TemporalOptions temporal;          // used when estimate() is given a TemporalState
   bool check() const;
 };
 
@@ -65,6 +67,10 @@ struct PairResult {
   std::string refine_note;         // why the sub-pixel stage did not refine (empty when it did or did not run)
   bool accepted = false;
   std::string reason;              // "ok" or why it was dropped
+  bool predicted = false;          // dropped, but predicted from its last good homography and the flows (eq. 10)
+  double search_radius_px = 0.0;   // radius the search-region matcher used
+  bool coarse_pass = false;        // the matcher's coarse vote pass ran (the prior was not yet verified)
+  double prior_residual_px = -1.0; // accepted pairs: largest offset of the search prior in the overlap (px of b)
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated
   Eigen::Matrix3d b_from_a_prior = Eigen::Matrix3d::Identity();
 };
@@ -98,6 +104,8 @@ struct FrameSet {
   int64_t t_us = 0;
   int64_t index = 0;                      // running number of the frame set (sub-pixel every k-th)
   std::vector<const FramePacket*> packets;  // per source; nullptr: missing
+  // Per source, its last packet before this set (or nullptr): what an extrapolated source shows.
+  std::vector<const FramePacket*> held;
 };
 
 // The camera pose a telemetry sample reports: WGS84 position to ENU at the ground's height plus the
@@ -112,7 +120,9 @@ class GroundStation {
   GroundStation(std::vector<SourceSetup> sources, const Geodetic& reference, const Canvas& canvas,
                 GroundStationOptions options, ThreadPool* pool);
 
-  FrameAlignment estimate(const FrameSet& set) const;
+  // Without a state every frame set stands alone; with one, the temporal stage (options().temporal)
+  // reads and advances it.
+  FrameAlignment estimate(const FrameSet& set, TemporalState* state = nullptr) const;
   // Every present source placed by its telemetry prior alone (no matching): the fallback when
   // estimate() cannot run on a frame set.
   FrameAlignment priors_only(const FrameSet& set) const;
@@ -127,6 +137,11 @@ class GroundStation {
 
  private:
   std::vector<SourceSetup> sources_;
+  void fuse_mekf(const FrameSet& set, const std::vector<PairConstraint>& constraints,
+                 const std::vector<char>& have_prediction, const std::vector<Eigen::Matrix3d>& prediction,
+                 TemporalState* state, FrameAlignment* out) const;
+  void advance_state(const FrameSet& set, const FrameAlignment& out, TemporalState* state) const;
+
   LocalEnu enu_;
   Canvas canvas_;
   GroundStationOptions options_;

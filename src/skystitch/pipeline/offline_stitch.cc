@@ -26,7 +26,7 @@ namespace fs = std::filesystem;
 
 bool StitchRunOptions::check() const {
   return uav.check() && station.check() && canvas.check() && threads >= 0 && max_frames >= 0 && crf >= 0 &&
-         crf <= 51 && telemetry_hold_s >= 0;
+         crf <= 51 && telemetry_hold_s >= 0 && sync_tolerance_ms >= 0;
 }
 
 namespace {
@@ -105,12 +105,18 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
                         {"predicted_overlap", p.predicted_overlap},
                         {"tilt_deg", p.tilt_deg},
                         {"refined", p.refined},
-                        {"refined_points", p.refined_points}};
+                        {"refined_points", p.refined_points},
+                        {"predicted", p.predicted},
+                        {"search_radius_px", p.search_radius_px},
+                        {"coarse_pass", p.coarse_pass}};
+    if (p.prior_residual_px >= 0) o["prior_residual_px"] = p.prior_residual_px;
     if (!p.refine_note.empty()) o["refine_note"] = p.refine_note;
-    o["cam_b_from_cam_a"] = p.inliers > 0 ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
+    o["cam_b_from_cam_a"] = p.inliers > 0 || p.predicted ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
     pairs.push_back(o);
   }
   j["pairs"] = pairs;
+  const TemporalOptions& to = station.options().temporal;
+  j["temporal"] = {{"mode", temporal_mode_name(to.mode)}, {"fusion", fusion_method_name(to.fusion)}};
   j["align"] = {{"method", align_method_name(station.options().align.method)},
                 {"rms_px", a.align_rms_px},
                 {"loops_closed", a.loops_closed}};
@@ -225,9 +231,17 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
 
   ThreadPool pool(o.threads > 0 ? static_cast<size_t>(o.threads) : 0);
   const GroundStation station(setups, scene->reference, canvas, o.station, &pool);
-  std::vector<UavNode> nodes(sources.size(), UavNode(o.uav));  // one per UAV, as in the air
-  spdlog::info("stitching {} UAVs, {} frames onto a {}x{} canvas at {:.2f} cm/px (E0 {:.1f} m, N0 {:.1f} m)",
-               sources.size(), ticks, canvas.width, canvas.height, canvas.gsd_m * 100, canvas.e0_m, canvas.n0_m);
+  UavNodeOptions uav_options = o.uav;
+  const TemporalMode mode = o.station.temporal.mode;
+  if (mode != TemporalMode::kStitching) uav_options.compute_flow = true;  // the temporal stage needs the flow
+  std::vector<UavNode> nodes(sources.size(), UavNode(uav_options));  // one per UAV, as in the air
+  TemporalState temporal;
+  spdlog::info("stitching {} UAVs, {} frames onto a {}x{} canvas at {:.2f} cm/px (E0 {:.1f} m, N0 {:.1f} m); temporal "
+               "stage: {}{}",
+               sources.size(), ticks, canvas.width, canvas.height, canvas.gsd_m * 100, canvas.e0_m, canvas.n0_m,
+               temporal_mode_name(mode),
+               mode == TemporalMode::kFused ? std::string(" (") + fusion_method_name(o.station.temporal.fusion) + ")"
+                                            : std::string());
 
   StitchSummary summary;
   Stopwatch watch;
@@ -237,6 +251,8 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
   std::set<std::string> logged;                // "once" messages already printed
   std::map<std::string, std::vector<double>> timings;
   const int64_t hold_us = static_cast<int64_t>(o.telemetry_hold_s * 1e6);
+  const int64_t tolerance_us =
+      o.sync_tolerance_ms > 0 ? static_cast<int64_t>(o.sync_tolerance_ms * 1000.0) : period_us / 2;
 
   for (int64_t tick = 0; tick < ticks; ++tick) {
     if (o.cancel != nullptr && o.cancel->load()) {
@@ -254,12 +270,13 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
       ScopedTimer timer(&decode_ms);
       pool.parallel_for(sources.size(), [&](size_t s) {
         Source& src = sources[s];
-        // The telemetry row whose capture time is nearest t, within half a period.
+        // The telemetry row whose capture time is nearest t, within the synchronisation tolerance.
         while (src.cursor + 1 < src.telemetry.size() &&
                std::llabs(src.telemetry[src.cursor + 1].t_us - t) <= std::llabs(src.telemetry[src.cursor].t_us - t))
           ++src.cursor;
         const TelemetrySample& row = src.telemetry[src.cursor];
-        if (std::llabs(row.t_us - t) > period_us / 2) return;
+        if (std::llabs(row.t_us - t) > tolerance_us) return;
+        if (row.frame == packets[s].frame && packets[s].frame >= 0) return;  // already shown at the previous instant
         const int64_t frame = row.frame;
         // Advance the decoder to that frame. Frames are identified by their timestamps, so a frame lost
         // to corruption leaves this one missing instead of shifting every later frame.
@@ -312,6 +329,9 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
         present[s] = 1;
       });
     }
+    set.held.assign(sources.size(), nullptr);
+    for (size_t s = 0; s < sources.size(); ++s)
+      if (!present[s] && packets[s].frame >= 0) set.held[s] = &packets[s];  // its last frame, for extrapolation
     for (size_t s = 0; s < sources.size(); ++s) {
       Source& src = sources[s];
       if (src.damaged_frames > 0 && logged.insert("damaged:" + src.uav.id).second)
@@ -348,12 +368,13 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
     // never the run: the frame is composited from the priors, or written black.
     FrameAlignment alignment;
     try {
-      alignment = station.estimate(set);
+      alignment = station.estimate(set, mode == TemporalMode::kStitching ? nullptr : &temporal);
     } catch (const std::exception& e) {
       if (logged.insert("estimate-failed").second)
         spdlog::error("t={} us: alignment failed ({}); this frame set is composited from its priors (logged once)", t,
                       e.what());
       alignment = station.priors_only(set);
+      temporal = TemporalState{};  // nothing of this frame set can carry over
     }
     alignment.timings_ms["decode_and_features"] = decode_ms;
     cv::Mat pano;
@@ -377,6 +398,14 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
     for (size_t s = 0; s < sources.size(); ++s) {
       const SourceState st = alignment.sources[s].state;
       if (st == SourceState::kStitched) ++summary.stitched;
+      if (st == SourceState::kPredicted) ++summary.predicted;
+      if (st == SourceState::kExtrapolated) {
+        ++summary.extrapolated;
+        if (logged.insert("extrapolated:" + sources[s].uav.id).second)
+          spdlog::info("{}: no frame within {:.1f} ms of t={} us: its last frame is shown where its flow extrapolates it "
+                       "(logged once per source)",
+                       sources[s].uav.id, tolerance_us / 1000.0, t);
+      }
       if (st == SourceState::kPrior) {
         ++summary.prior;
         if (logged.insert("prior:" + sources[s].uav.id).second)
@@ -385,7 +414,10 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
       }
       if (st == SourceState::kMissing) ++summary.missing;
     }
+    std::vector<double> radii;
     for (const PairResult& p : alignment.pairs) {
+      radii.push_back(p.search_radius_px);
+      summary.predicted_pairs += p.predicted;
       ++summary.pairs;
       if (p.accepted) {
         ++summary.accepted;
@@ -401,6 +433,12 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
     if (alignment.pairs.empty() && logged.insert("no-pairs").second)
       spdlog::info("t={} us: no two sources' footprints overlap by {:.0f}%: every source is prior-only", t,
                    o.station.min_pair_overlap * 100);
+    if (!radii.empty()) {
+      const double r = median(radii);
+      if (r < o.station.match.radius_px && logged.insert("radius-shrunk").second)
+        spdlog::info("t={} us (frame set {}): drift compensation has shrunk the median search radius to {:.0f} px", t,
+                     tick, r);
+    }
     for (const auto& [k, v] : alignment.timings_ms) timings[k].push_back(v);
     ++summary.frames;
     bar.advance();
@@ -408,10 +446,11 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
   bar.finish();
   if (Status st = (*writer)->close(); !st) return st;
   summary.seconds = watch.elapsed_s();
-  spdlog::info("wrote {} frames to {} in {:.1f} s ({:.2f} frames/s): sources stitched {}, prior-only {}, missing {}; "
-               "pairs accepted {}/{}",
+  spdlog::info("wrote {} frames to {} in {:.1f} s ({:.2f} frames/s): sources stitched {}, predicted {}, extrapolated {}, "
+               "prior-only {}, missing {}; pairs accepted {}/{}, predicted {}",
                summary.frames, out_dir, summary.seconds, summary.frames / std::max(1e-9, summary.seconds),
-               summary.stitched, summary.prior, summary.missing, summary.accepted, summary.pairs);
+               summary.stitched, summary.predicted, summary.extrapolated, summary.prior, summary.missing,
+               summary.accepted, summary.pairs, summary.predicted_pairs);
   for (const auto& [reason, count] : rejections) spdlog::info("  pairs dropped for {}: {}", reason, count);
   for (const Source& src : sources)
     if (src.damaged_frames > 0) spdlog::info("  {}: {} damaged frames skipped", src.uav.id, src.damaged_frames);

@@ -23,6 +23,8 @@ struct StitchRunOptions {
   std::string preset = "veryfast";
   bool progress = true;
   double telemetry_hold_s = 1.0; // a NaN telemetry row reuses the last good one up to this old
+  double sync_tolerance_ms = 0.0; // a frame belongs to an output instant when its capture time is this close
+                                  //   (0: half the frame period); later or earlier ones count as missing there
   const std::atomic<bool>* cancel = nullptr;
   bool check() const;
 };
@@ -30,8 +32,8 @@ struct StitchRunOptions {
 struct StitchSummary {
   int64_t frames = 0;               // written
   int64_t source_frames = 0;        // source frames that were present
-  int64_t stitched = 0, prior = 0, missing = 0;  // source states over all frames
-  int64_t pairs = 0, accepted = 0;
+  int64_t stitched = 0, predicted = 0, extrapolated = 0, prior = 0, missing = 0;  // source states over all frames
+  int64_t pairs = 0, accepted = 0, predicted_pairs = 0;
   double seconds = 0.0;
   bool cancelled = false;
 };
