@@ -31,7 +31,7 @@ struct AlignOptions {
                                    //   share of the footprint's radius
   double pair_sigma_px = 0.3;     // how far an accepted pair's homography may be off in its overlap
   int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
-  double temporal_sigma_px = 0.5; // how far (pano px) a temporal prior may misplace a footprint point
+  double temporal_sigma_px = 0.1; // how far (pano px) a temporal prior may misplace a footprint point
   bool check() const {
     return prior_sigma_px > 0 && prior_shape_sigma > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1 &&
            temporal_sigma_px > 0;

@@ -60,7 +60,12 @@ nlohmann::json EvalReport::to_json() const {
           {"prior_success_rate", prior_success_rate},
           {"true_pairs", true_pairs},
           {"accepted_true_pairs", accepted_pairs},
-          {"sources", {{"stitched", sources_stitched}, {"prior", sources_prior}, {"missing", sources_missing}}},
+          {"sources",
+           {{"stitched", sources_stitched},
+            {"predicted", sources_predicted},
+            {"extrapolated", sources_extrapolated},
+            {"prior", sources_prior},
+            {"missing", sources_missing}}},
           {"inliers_by_true_overlap", bins},
           {"worst_accepted_pairs", worst_pairs},
           {"jitter_px", jitter_px},
@@ -205,6 +210,8 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
       x.id = s.value("id", "");
       x.status = s.value("status", "missing");
       if (x.status == "stitched") ++rep.sources_stitched;
+      if (x.status == "predicted") ++rep.sources_predicted;
+      if (x.status == "extrapolated") ++rep.sources_extrapolated;
       if (x.status == "prior") ++rep.sources_prior;
       if (x.status == "missing") ++rep.sources_missing;
       const int64_t frame = s.value("frame", int64_t{-1});
@@ -443,8 +450,11 @@ Status write_rotation_plot(const std::string& path, const std::vector<RotationSa
 std::string format_eval_table(const EvalReport& r, double success_px) {
   std::string out;
   char buf[256];
-  std::snprintf(buf, sizeof(buf), "frames %d (with overlapping composited pairs: %d); sources stitched %d, prior %d, missing %d\n",
-                r.frames, r.frames_with_pairs, r.sources_stitched, r.sources_prior, r.sources_missing);
+  std::snprintf(buf, sizeof(buf),
+                "frames %d (with overlapping composited pairs: %d); sources stitched %d, predicted %d, extrapolated %d, "
+                "prior %d, missing %d\n",
+                r.frames, r.frames_with_pairs, r.sources_stitched, r.sources_predicted, r.sources_extrapolated,
+                r.sources_prior, r.sources_missing);
   out += buf;
   out += "alignment error, px          pairs    median       p95       max      mean\n";
   auto row = [&](const char* name, const ErrorStats& s) {

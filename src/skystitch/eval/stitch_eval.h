@@ -50,7 +50,7 @@ struct EvalReport {
   double prior_success_rate = 0;  // the same for the priors
   int true_pairs = 0;             // overlapping pairs (true overlap >= min_true_overlap), over all frames
   int accepted_pairs = 0;         // of those, accepted by the pipeline
-  int sources_stitched = 0, sources_prior = 0, sources_missing = 0;
+  int sources_stitched = 0, sources_predicted = 0, sources_extrapolated = 0, sources_prior = 0, sources_missing = 0;
   // Inliers against true overlap: per 20 % overlap bin, pairs and mean inliers of the accepted.
   std::vector<int> overlap_bin_pairs, overlap_bin_accepted;
   std::vector<double> overlap_bin_mean_inliers;

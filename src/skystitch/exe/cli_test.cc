@@ -75,7 +75,7 @@ TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
   collect_options(add_stitch_command(app, stitch), &options);
   collect_options(add_eval_command(app, eval), &options);
   ASSERT_GT(options.size(), 30u);
-  const std::regex unit(R"(\((m|deg|px|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
+  const std::regex unit(R"(\((m|deg|px|ms|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
   expect_units_and_defaults(options, unit);
 }
 
@@ -170,7 +170,8 @@ TEST(Cli, StitchesATexturelessSceneLoggingEachReasonOnce) {
   EXPECT_GE(count("dropped:"), 1u);
   EXPECT_LE(count("dropped:"), 4u);
   EXPECT_EQ(count("composited from its telemetry prior"), 3u);
-  EXPECT_NE(r.output.find("sources stitched 0, prior-only 60, missing 0"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("sources stitched 0, predicted 0, extrapolated 0, prior-only 60, missing 0"), std::string::npos)
+      << r.output;
   EXPECT_NE(r.output.find("success rate"), std::string::npos);
   EXPECT_TRUE(std::filesystem::exists(out + "/eval.json"));
   EXPECT_GT(std::filesystem::file_size(out + "/panorama.mp4"), 1000u);

@@ -72,6 +72,9 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   f->add_option("--flow-points", o.uav.flow.max_points, "Corners tracked for the inter-frame homography (count)")
       ->check(CLI::Range(8, 100000))
       ->capture_default_str();
+  f->add_option("--flow-window", o.uav.flow.window_px, "Lucas-Kanade window side of the flow, odd (px)")
+      ->check(CLI::Range(5, 101))
+      ->capture_default_str();
   f->add_flag("--flow", o.uav.compute_flow,
               "Compute each UAV's inter-frame homography even with --temporal stitch (the other temporal "
               "modes always do); it is recorded in frames.jsonl (flag)");
@@ -145,6 +148,14 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
                 "joint fusion: how far a flow-advanced alignment may be off per footprint point (px)")
       ->check(CLI::Range(0.001, 1000.0))
       ->capture_default_str();
+  t->add_option("--mekf-process", to.mekf_process_deg,
+                "mekf fusion: rotation noise the flow prediction adds per frame, 1 sigma (deg)")
+      ->check(CLI::Range(1e-6, 90.0))
+      ->capture_default_str();
+  t->add_option("--mekf-measurement", to.mekf_measurement_deg,
+                "mekf fusion: rotation noise of one frame set's stitched placement, 1 sigma (deg)")
+      ->check(CLI::Range(1e-6, 90.0))
+      ->capture_default_str();
   t->add_flag("--no-recovery", a.no_recovery, "Do not predict failed pairs from flow (eq. 10) (flag)");
   t->add_option("--max-predicted", to.max_predicted_frames,
                 "Frames a pair may be predicted in a row before it is dropped (count)")
@@ -156,7 +167,7 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
       ->check(CLI::Range(1.0, 10000.0))
       ->capture_default_str();
   t->add_option("--sync-tolerance", o.sync_tolerance_ms,
-                "A frame belongs to an output instant when its capture time is this close, 0 = half a period (ms)")
+                "A frame belongs to an output instant when its capture time is this close; 0 = half a period (ms)")
       ->check(CLI::Range(0.0, 10000.0))
       ->capture_default_str();
   t->add_option("--late", a.late,

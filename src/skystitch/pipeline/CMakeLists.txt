@@ -7,3 +7,6 @@ skystitch_add_module(NAME pipeline
 
 skystitch_add_test(NAME pipeline_test SOURCES stitch_test.cc
   LIBS skystitch_pipeline skystitch_eval skystitch_sim TIMEOUT 600)
+
+skystitch_add_test(NAME temporal_test SOURCES temporal_test.cc
+  LIBS skystitch_pipeline skystitch_eval skystitch_sim TIMEOUT 900)

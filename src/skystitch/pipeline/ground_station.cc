@@ -179,6 +179,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
                                 ? match_search_region(features[c.a], grids[c.b], pr.b_from_a_prior, mo)
                                 : match_brute_force(features[c.a], features[c.b], mo);
       pr.matches = static_cast<int>(m.matches.size());
+      pr.comparisons = m.comparisons;
       for (const FeatureMatch& fm : m.matches) {
         const Keypoint& ka = features[c.a].keypoints[fm.a];
         const Keypoint& kb = features[c.b].keypoints[fm.b];
@@ -337,20 +338,24 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
     } else if (fused && to.fusion == FusionMethod::kMekf) {
       fuse_mekf(set, constraints, have_prediction, prediction, state, &out);
     }
-    // Late or missing frames: the last frame, where its flow extrapolates it.
+    // Late or missing frames: the last frame advanced by its flow. Warping that frame by the flow F
+    // and placing it at the advanced pose X F^-1 puts its ground content exactly where X puts the
+    // unwarped frame (the flow cancels), so the last frame is composited at its own alignment and the
+    // advanced pose is recorded for tools that want where the camera is now.
     for (int s = 0; s < n; ++s) {
       const TemporalSource& ts = state->sources[s];
       if (set.packets[s] != nullptr || to.late != LatePolicy::kExtrapolate || !ts.valid ||
           ts.extrapolated >= to.max_extrapolated_frames || set.held.size() != static_cast<size_t>(n) ||
           set.held[s] == nullptr || set.held[s]->frame != ts.frame)
         continue;
-      Eigen::Matrix3d pano = ts.pano_from_cam;
+      Eigen::Matrix3d advanced = ts.pano_from_cam;
       const Eigen::Matrix3d step = ts.flow_valid ? Eigen::Matrix3d(ts.flow_now_from_prev.inverse())
                                                  : Eigen::Matrix3d::Identity();
-      for (int k = 0; k <= ts.extrapolated; ++k) pano = normalize_homography(pano * step);
+      for (int k = 0; k <= ts.extrapolated; ++k) advanced = normalize_homography(advanced * step);
       SourceResult& r = out.sources[s];
       r.state = SourceState::kExtrapolated;
-      r.pano_from_cam = pano;
+      r.pano_from_cam = ts.pano_from_cam;
+      r.extrapolated_pano_from_cam = advanced;
       r.frame = ts.frame;
     }
     advance_state(set, out, state);
@@ -376,6 +381,7 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
     if (!pose_from_ground_homography(k[s], ground_from_pano * r.pano_from_cam, &measured)) continue;
     TemporalSource& ts = state->sources[s];
     CameraPose predicted, before;
+    centre[s] = measured.position;
     if (ts.filter_valid && have_prediction[s] &&
         pose_from_ground_homography(k[s], ground_from_pano * prediction[s], &predicted) &&
         pose_from_ground_homography(k[s], ground_from_pano * ts.pano_from_cam, &before)) {
@@ -391,7 +397,6 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
     }
     ts.filter_valid = true;
     rotation[s] = ts.rotation;
-    centre[s] = measured.position;
     active[s] = 1;
   }
   // Translations: least squares on the pairs' overlap points with the filtered rotations.
@@ -402,7 +407,7 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
     pairs.push_back(std::move(p));
   }
   const double pair_sigma_m = options_.align.pair_sigma_px * canvas_.gsd_m;
-  if (!solve_centres(k, rotation, active, pairs, pair_sigma_m, options_.prior_sigma_m, &centre)) return;
+  if (!solve_centres(k, rotation, active, pairs, pair_sigma_m, to.mekf_centre_sigma_m, &centre)) return;
   for (int s = 0; s < n; ++s) {
     if (!active[s]) continue;
     const Eigen::Matrix3d g = ground_from_cam(k[s], CameraPose{centre[s], rotation[s]});

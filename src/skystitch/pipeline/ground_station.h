@@ -71,6 +71,7 @@ struct PairResult {
   double search_radius_px = 0.0;   // radius the search-region matcher used
   bool coarse_pass = false;        // the matcher's coarse vote pass ran (the prior was not yet verified)
   double prior_residual_px = -1.0; // accepted pairs: largest offset of the search prior in the overlap (px of b)
+  int64_t comparisons = 0;         // descriptor distances the matcher computed
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated
   Eigen::Matrix3d b_from_a_prior = Eigen::Matrix3d::Identity();
 };
@@ -83,6 +84,9 @@ struct SourceResult {
   int features = 0;
   Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
   Eigen::Matrix3d prior_pano_from_cam = Eigen::Matrix3d::Identity();
+  // kExtrapolated: where the camera is now by its last flow (`frame` is the last frame it sent and
+  // pano_from_cam that frame's alignment).
+  Eigen::Matrix3d extrapolated_pano_from_cam = Eigen::Matrix3d::Identity();
   // The UAV's inter-frame motion as it arrived with the frame (flow_from_frame -1: none sent).
   int64_t flow_from_frame = -1;
   bool flow_valid = false;

@@ -85,6 +85,7 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
     o["prior_pano_from_cam"] = r.prior_valid ? matrix_json(r.prior_pano_from_cam) : nlohmann::json(nullptr);
     o["features"] = r.features;
     if (r.telemetry_held) o["telemetry_held"] = true;
+    if (r.state == SourceState::kExtrapolated) o["extrapolated_pano_from_cam"] = matrix_json(r.extrapolated_pano_from_cam);
     if (r.flow_from_frame >= 0) {
       o["flow"] = {{"from_frame", r.flow_from_frame},
                    {"now_from_prev", r.flow_valid ? matrix_json(r.flow_now_from_prev) : nlohmann::json(nullptr)},
@@ -108,7 +109,8 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
                         {"refined_points", p.refined_points},
                         {"predicted", p.predicted},
                         {"search_radius_px", p.search_radius_px},
-                        {"coarse_pass", p.coarse_pass}};
+                        {"coarse_pass", p.coarse_pass},
+                        {"comparisons", p.comparisons}};
     if (p.prior_residual_px >= 0) o["prior_residual_px"] = p.prior_residual_px;
     if (!p.refine_note.empty()) o["refine_note"] = p.refine_note;
     o["cam_b_from_cam_a"] = p.inliers > 0 || p.predicted ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);

@@ -11,6 +11,7 @@
 #include "skystitch/eval/stitch_eval.h"
 #include "skystitch/io/video.h"
 #include "skystitch/pipeline/offline_stitch.h"
+#include "skystitch/pipeline/testing.h"
 #include "skystitch/sim/simulator.h"
 #include "skystitch/sim/testing.h"
 #include "skystitch/sim/truth.h"
@@ -18,38 +19,10 @@
 namespace skystitch {
 namespace {
 
-SimulatorOptions grid_scene(int rows, int cols, double overlap, double seconds) {
-  SimulatorOptions o = testing::one_uav_options(1280, 1024, false);
-  o.formation.rows = rows;
-  o.formation.cols = cols;
-  o.formation.overlap = overlap;
-  o.seconds = seconds;
-  // The conditions: 2 degrees of tilt noise, 1.5 m GPS error (also the defaults).
-  o.motion.wind_deg = 2.0;
-  o.errors.gps_error_m = 1.5;
-  return o;
-}
-
-void simulate(const SimulatorOptions& o, const std::string& dir) {
-  SimulateRunOptions run;
-  run.progress = false;
-  auto r = simulate_scene(o, dir, run);
-  ASSERT_TRUE(r.ok()) << r.status().message();
-}
-
-StitchRunOptions quiet_run() {
-  StitchRunOptions o;
-  o.progress = false;
-  return o;
-}
-
-std::vector<nlohmann::json> read_jsonl(const std::string& path) {
-  std::vector<nlohmann::json> out;
-  std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line)) out.push_back(nlohmann::json::parse(line));
-  return out;
-}
+using testing::grid_scene;
+using testing::quiet_run;
+using testing::read_jsonl;
+using testing::simulate;
 
 int64_t video_frames(const std::string& path) {
   auto r = VideoReader::open(path);

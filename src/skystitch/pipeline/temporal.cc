@@ -26,7 +26,7 @@ const char* late_policy_name(LatePolicy p) { return p == LatePolicy::kDrop ? "dr
 bool TemporalOptions::check() const {
   return max_predicted_frames >= 1 && predicted_pair_weight > 0 && predicted_pair_weight <= 1 && min_radius_px > 0 &&
          radius_gain >= 1 && radius_margin_px >= 0 && max_extrapolated_frames >= 0 && mekf_process_deg > 0 &&
-         mekf_measurement_deg > 0;
+         mekf_measurement_deg > 0 && mekf_centre_sigma_m > 0;
 }
 
 Eigen::Matrix3d predict_pair(const Eigen::Matrix3d& b_from_a, const Eigen::Matrix3d& flow_a,

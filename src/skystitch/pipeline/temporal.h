@@ -54,6 +54,8 @@ struct TemporalOptions {
   int max_extrapolated_frames = 10;   // a source missing longer than this is left out
   double mekf_process_deg = 0.05;     // MEKF: rotation noise the flow prediction adds per frame (1 sigma)
   double mekf_measurement_deg = 0.2;  // MEKF: rotation noise of one frame set's stitched placement
+  double mekf_centre_sigma_m = 0.1;   // MEKF translation step: pull of each centre to its stitched one (the
+                                      //   pairs fix only relative positions; a common scale and shift are free)
   bool check() const;
 };
 
