@@ -338,6 +338,15 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
     } else if (fused && to.fusion == FusionMethod::kMekf) {
       fuse_mekf(set, constraints, have_prediction, prediction, state, &out);
     }
+    // A source with neither a pair nor a flow (a textureless frame) is still placed by telemetry, but
+    // by its drift-compensated prior, which the last stitched frame verified: a few pixels off
+    // instead of the raw GPS error.
+    if (to.drift_compensation) {
+      for (int s = 0; s < n; ++s) {
+        SourceResult& r = out.sources[s];
+        if (r.state == SourceState::kPrior && r.prior_valid && state->sources[s].correction_valid) r.pano_from_cam = search[s];
+      }
+    }
     // Late or missing frames: the last frame advanced by its flow. Warping that frame by the flow F
     // and placing it at the advanced pose X F^-1 puts its ground content exactly where X puts the
     // unwarped frame (the flow cancels), so the last frame is composited at its own alignment and the
