@@ -71,6 +71,25 @@ void BM_MatchSearchRegion(benchmark::State& state) {
 }
 BENCHMARK(BM_MatchSearchRegion)->Unit(benchmark::kMillisecond);
 
+// After drift compensation: the prior verified to a few pixels (here 3 px off), a 16 px radius and
+// no coarse pass, against the same prior searched the conservative way (200 px plus the coarse pass).
+void BM_MatchDriftCompensated(benchmark::State& state) {
+  const Views& v = views();
+  Eigen::Matrix3d prior = v.b_from_a;
+  prior(0, 2) += 3;
+  const FeatureGrid grid(v.fb, 50, 40);
+  MatchOptions o;
+  if (state.range(0) > 0) {
+    o.radius_px = static_cast<double>(state.range(0));
+    o.coarse_pass = false;
+  }
+  MatchReport r;
+  for (auto _ : state) r = match_search_region(v.fa, grid, prior, o);
+  state.counters["matches"] = static_cast<double>(r.matches.size());
+  state.counters["comparisons"] = static_cast<double>(r.comparisons);
+}
+BENCHMARK(BM_MatchDriftCompensated)->Arg(0)->Arg(16)->Unit(benchmark::kMillisecond);
+
 void BM_MatchBruteForce(benchmark::State& state) {
   const Views& v = views();
   MatchReport r;

@@ -163,11 +163,25 @@ TEST_F(SmallScene, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
   auto lines = telemetry_lines();
   lines.resize(1 + 6);  // header + 6 of 10 rows
   write_telemetry(lines);
+  // Default: uav01's last frame is shown for its 4 missing instants, and uav00, left without a pair,
+  // follows its flow.
   auto r = stitch_scene(scene_, out_, quiet_run());
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(r->frames, 10);
+  EXPECT_EQ(r->extrapolated, 4);
+  EXPECT_EQ(r->missing, 0);
+  auto frames = read_jsonl(out_ + "/frames.jsonl");
+  EXPECT_EQ(frames[9]["sources"][1]["status"], "extrapolated");
+  EXPECT_EQ(frames[9]["sources"][1]["frame"], 5);
+  EXPECT_EQ(frames[9]["sources"][0]["status"], "predicted");
+  // Per-frame stitching with --late drop: missing, and uav00 on its prior.
+  StitchRunOptions o = quiet_run();
+  o.station.temporal.mode = TemporalMode::kStitching;
+  o.station.temporal.late = LatePolicy::kDrop;
+  r = stitch_scene(scene_, out_, o);
+  ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(r->missing, 4);
-  const auto frames = read_jsonl(out_ + "/frames.jsonl");
+  frames = read_jsonl(out_ + "/frames.jsonl");
   EXPECT_EQ(frames[9]["sources"][1]["status"], "missing");
   EXPECT_EQ(frames[9]["sources"][0]["status"], "prior");
 }
@@ -182,7 +196,9 @@ TEST_F(SmallScene, CorruptVideoDataSkipsTheDamagedFramesOnly) {
   ASSERT_GT(bytes.size(), 3000u);
   for (size_t k = 0; k < 60; ++k) bytes[bytes.size() / 2 + 13 * k] ^= 0x5A;
   std::ofstream(path, std::ios::binary | std::ios::trunc) << bytes;
-  auto r = stitch_scene(scene_, out_, quiet_run());
+  StitchRunOptions o = quiet_run();
+  o.station.temporal.late = LatePolicy::kDrop;  // skipped frames stay missing (not extrapolated)
+  auto r = stitch_scene(scene_, out_, o);
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(r->frames, 10);
   EXPECT_GT(r->missing, 0);   // uav01's frames from the damage to the next key frame
