@@ -58,29 +58,17 @@ void BM_FeatureWireRoundTrip(benchmark::State& state) {
 }
 BENCHMARK(BM_FeatureWireRoundTrip)->Unit(benchmark::kMicrosecond);
 
-// Search region with a prior 150 px off (the coarse pass corrects it), against brute force.
+// Search region. Args: how far the prior is off (px), and the radius (0: the conservative 200 px
+// with the coarse pass, which corrects a prior 150 px off; > 0: that radius without the coarse
+// pass, as after drift compensation has verified the prior to a few pixels).
 void BM_MatchSearchRegion(benchmark::State& state) {
   const Views& v = views();
   Eigen::Matrix3d prior = v.b_from_a;
-  prior(0, 2) += 150;
-  const FeatureGrid grid(v.fb, 50, 40);
-  MatchReport r;
-  for (auto _ : state) r = match_search_region(v.fa, grid, prior, MatchOptions{});
-  state.counters["matches"] = static_cast<double>(r.matches.size());
-  state.counters["comparisons"] = static_cast<double>(r.comparisons);
-}
-BENCHMARK(BM_MatchSearchRegion)->Unit(benchmark::kMillisecond);
-
-// After drift compensation: the prior verified to a few pixels (here 3 px off), a 16 px radius and
-// no coarse pass, against the same prior searched the conservative way (200 px plus the coarse pass).
-void BM_MatchDriftCompensated(benchmark::State& state) {
-  const Views& v = views();
-  Eigen::Matrix3d prior = v.b_from_a;
-  prior(0, 2) += 3;
+  prior(0, 2) += static_cast<double>(state.range(0));
   const FeatureGrid grid(v.fb, 50, 40);
   MatchOptions o;
-  if (state.range(0) > 0) {
-    o.radius_px = static_cast<double>(state.range(0));
+  if (state.range(1) > 0) {
+    o.radius_px = static_cast<double>(state.range(1));
     o.coarse_pass = false;
   }
   MatchReport r;
@@ -88,7 +76,7 @@ void BM_MatchDriftCompensated(benchmark::State& state) {
   state.counters["matches"] = static_cast<double>(r.matches.size());
   state.counters["comparisons"] = static_cast<double>(r.comparisons);
 }
-BENCHMARK(BM_MatchDriftCompensated)->Arg(0)->Arg(16)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MatchSearchRegion)->Args({150, 0})->Args({3, 0})->Args({3, 16})->Unit(benchmark::kMillisecond);
 
 void BM_MatchBruteForce(benchmark::State& state) {
   const Views& v = views();
