@@ -347,5 +347,29 @@ TEST(Temporal, RecoveryDeliversFramesThroughBlurBursts) {
   EXPECT_GT(predicted_pairs, 0);
 }
 
+// Flat grey bursts leave nothing to track: no flow, no prediction. The source is placed by its
+// drift-compensated prior instead of the raw GPS prior: a pixel or so off instead of a hundred.
+TEST(Temporal, FlatFramesFallBackToTheDriftCompensatedPrior) {
+  testing::TempDir dir("temporal_flat");
+  SimulatorOptions o = testing::one_uav_options(640, 512, false);
+  o.formation.rows = 1;
+  o.formation.cols = 2;
+  o.formation.overlap = 0.7;
+  o.seconds = 1.5;
+  o.failures.bursts = 1;
+  o.failures.burst_frames = 5;
+  o.failures.kind = FailureKind::kFlat;
+  const std::string scene = (dir.path() / "scene").string();
+  simulate(o, scene);
+  const StitchRun stitch = stitch_and_eval(scene, (dir.path() / "stitch").string(), mode(TemporalMode::kStitching, true));
+  const StitchRun fused = stitch_and_eval(scene, (dir.path() / "fused").string(), mode(TemporalMode::kFused, true));
+  print("flat burst, per-frame stitching", stitch.eval);
+  print("flat burst, fused", fused.eval);
+  EXPECT_EQ(fused.eval.sources_prior, 5);  // honestly marked: placed by telemetry
+  EXPECT_GT(stitch.eval.composited.max, 10.0);
+  EXPECT_LT(fused.eval.composited.max, 2.0);
+  EXPECT_EQ(fused.eval.success_rate, 1.0);
+}
+
 }  // namespace
 }  // namespace skystitch
