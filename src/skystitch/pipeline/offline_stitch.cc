@@ -404,8 +404,8 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
       if (st == SourceState::kExtrapolated) {
         ++summary.extrapolated;
         if (logged.insert("extrapolated:" + sources[s].uav.id).second)
-          spdlog::info("{}: no frame within {:.1f} ms of t={} us: its last frame is shown where its flow extrapolates it "
-                       "(logged once per source)",
+          spdlog::info("{}: no frame within {:.1f} ms of t={} us: its last frame is shown, extrapolated (--late drop "
+                       "leaves it out; logged once per source)",
                        sources[s].uav.id, tolerance_us / 1000.0, t);
       }
       if (st == SourceState::kPrior) {
