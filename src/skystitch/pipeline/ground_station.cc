@@ -382,6 +382,7 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
   std::vector<Eigen::Matrix3d> k(n), rotation(n, Eigen::Matrix3d::Identity());
   std::vector<Eigen::Vector3d> centre(n, Eigen::Vector3d::Zero());
   std::vector<char> active(n, 0);
+  std::vector<CameraPose> stitched(n);
   for (int s = 0; s < n; ++s) {
     k[s] = sources_[s].calibration.intrinsics.camera_matrix;
     SourceResult& r = out->sources[s];
@@ -406,6 +407,7 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
     }
     ts.filter_valid = true;
     rotation[s] = ts.rotation;
+    stitched[s] = measured;
     active[s] = 1;
   }
   // Translations: least squares on the pairs' overlap points with the filtered rotations.
@@ -417,10 +419,14 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
   }
   const double pair_sigma_m = options_.align.pair_sigma_px * canvas_.gsd_m;
   if (!solve_centres(k, rotation, active, pairs, pair_sigma_m, to.mekf_centre_sigma_m, &centre)) return;
+  // The filtered pose replaces the stitched one as a correction of the stitched placement, so that
+  // what a rigid camera cannot express of the 8-parameter fit (the sub-pixel detail) is kept.
   for (int s = 0; s < n; ++s) {
     if (!active[s]) continue;
-    const Eigen::Matrix3d g = ground_from_cam(k[s], CameraPose{centre[s], rotation[s]});
-    const Eigen::Matrix3d pano = normalize_homography(canvas_.pano_from_ground() * g);
+    const Eigen::Matrix3d filtered = ground_from_cam(k[s], CameraPose{centre[s], rotation[s]});
+    const Eigen::Matrix3d rigid = ground_from_cam(k[s], stitched[s]);
+    const Eigen::Matrix3d pano = normalize_homography(canvas_.pano_from_ground() * filtered * rigid.inverse() *
+                                                      ground_from_pano * out->sources[s].pano_from_cam);
     if (pano.allFinite()) out->sources[s].pano_from_cam = pano;
   }
 }
