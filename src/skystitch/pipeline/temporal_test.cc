@@ -241,6 +241,21 @@ TEST_F(WindScene, FusionHelpsEvenSubpixelStitchingAndFlowAloneDrifts) {
   for (const nlohmann::json& j : flow.frames) EXPECT_EQ(j["temporal"]["mode"], "flow");
 }
 
+// The paper's fusion (MEKF on rotation, least-squares translation) as the option: it must stay
+// accurate and smooth (a translation step pulled only by the GPS once gave 7 px of jitter here).
+TEST_F(WindScene, MekfFusionStaysAccurateAndSmooth) {
+  StitchRunOptions o = mode(TemporalMode::kFused, true);
+  o.station.temporal.fusion = FusionMethod::kMekf;
+  const StitchRun mekf = stitch_and_eval(scene(), out("mekf"), o);
+  print("fused, mekf", mekf.eval);
+  // Recomposing a rigid camera instead of correcting the stitched placement gave 0.087 / 0.44 px.
+  EXPECT_LT(mekf.eval.composited.median, 0.08);
+  EXPECT_LT(mekf.eval.composited.max, 0.35);
+  EXPECT_LT(mekf.eval.jitter_px, 0.25);
+  EXPECT_EQ(mekf.eval.delivery_rate, 1.0);
+  for (const nlohmann::json& j : mekf.frames) EXPECT_EQ(j["temporal"]["fusion"], "mekf");
+}
+
 // Drift compensation: the median search radius falls from 200 px to under 30 px within 50 frames,
 // and the matcher compares correspondingly fewer descriptors than without it.
 TEST_F(WindScene, DriftCompensationShrinksTheSearchRadius) {
