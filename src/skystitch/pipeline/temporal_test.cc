@@ -99,7 +99,7 @@ TEST(Temporal, CentresFromPairsWithKnownRotations) {
   std::vector<Eigen::Matrix3d> k(3, kCamera.camera_matrix), r;
   for (const CameraPose& p : truth) r.push_back(p.enu_from_cam);
   std::vector<CentrePair> pairs;
-  for (const auto [a, b] : {std::pair{0, 1}, std::pair{0, 2}, std::pair{1, 2}}) {
+  for (const auto& [a, b] : {std::pair{0, 1}, std::pair{0, 2}, std::pair{1, 2}}) {
     CentrePair p{a, b, {}, {}, 1.0};
     const Eigen::Matrix3d h = pair_of(truth[a], truth[b]);
     for (int y = 100; y < 1024; y += 200)

@@ -44,4 +44,11 @@ class TempDir {
 // The bundled data directory of the source tree.
 inline std::string source_data_dir() { return std::string(SKYSTITCH_SOURCE_DIR) + "/data"; }
 
+// The shared test data beside the checkout (../shared/data), or $SKYSTITCH_SHARED_DATA. Tests that
+// need it skip with a message naming the path when it is absent.
+inline std::string shared_data_dir() {
+  if (const char* env = std::getenv("SKYSTITCH_SHARED_DATA"); env != nullptr && *env != 0) return env;
+  return std::string(SKYSTITCH_SOURCE_DIR) + "/../shared/data";
+}
+
 }  // namespace skystitch::testing

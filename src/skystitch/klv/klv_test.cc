@@ -1,0 +1,133 @@
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+
+#include "skystitch/io/data_stream.h"
+#include "skystitch/klv/klv.h"
+#include "skystitch/klv/st0601.h"
+#include "skystitch/util/testing.h"
+
+namespace skystitch::klv {
+namespace {
+
+TEST(Klv, BerLengthsAndTagsRoundTrip) {
+  for (size_t n : {size_t{0}, size_t{1}, size_t{127}, size_t{128}, size_t{255}, size_t{256}, size_t{70000}}) {
+    std::vector<uint8_t> b;
+    append_ber_length(n, &b);
+    EXPECT_EQ(b.size(), n < 128 ? 1u : n < 256 ? 2u : n < 65536 ? 3u : 4u) << n;
+    size_t pos = 0, back = 0;
+    ASSERT_TRUE(read_ber_length(b, &pos, &back));
+    EXPECT_EQ(back, n);
+    EXPECT_EQ(pos, b.size());
+  }
+  for (uint64_t t : {uint64_t{1}, uint64_t{127}, uint64_t{128}, uint64_t{16383}, uint64_t{16384}}) {
+    std::vector<uint8_t> b;
+    append_ber_oid(t, &b);
+    size_t pos = 0;
+    uint64_t back = 0;
+    ASSERT_TRUE(read_ber_oid(b, &pos, &back));
+    EXPECT_EQ(back, t);
+  }
+  // 128 as BER-OID is 0x81 0x00 (ST 0107).
+  std::vector<uint8_t> b;
+  append_ber_oid(128, &b);
+  EXPECT_EQ(b, (std::vector<uint8_t>{0x81, 0x00}));
+  // Truncated inputs are refused, never read past.
+  const std::vector<uint8_t> cut = {0x82, 0x01};
+  size_t pos = 0, n = 0;
+  EXPECT_FALSE(read_ber_length(cut, &pos, &n));
+  EXPECT_EQ(read_int(std::vector<uint8_t>{0xFD, 0x3D}), -707);
+}
+
+TEST(Klv, St0601RoundTripsWithinItsQuantisation) {
+  Uas0601 v;
+  v.precision_time_us = 1767225600123456ULL;
+  v.mission_id = "skystitch";
+  v.platform_heading_deg = 159.9744;
+  v.platform_pitch_deg = -0.4315;
+  v.platform_roll_deg = 3.4058;
+  v.sensor_latitude_deg = 1.2966;
+  v.sensor_longitude_deg = 103.7764;
+  v.sensor_altitude_m = 120.5;
+  v.sensor_hfov_deg = 55.2;
+  v.sensor_vfov_deg = 45.1;
+  v.version = 17;
+  v.corners_deg = std::array<double, 8>{1.30, 103.77, 1.30, 103.78, 1.29, 103.78, 1.29, 103.77};
+  const std::vector<uint8_t> packet = encode_0601(v);
+  auto back = decode_0601(packet);
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(*back->precision_time_us, *v.precision_time_us);
+  EXPECT_EQ(*back->mission_id, "skystitch");
+  EXPECT_NEAR(*back->platform_heading_deg, 159.9744, 360.0 / 65535);
+  EXPECT_NEAR(*back->platform_pitch_deg, -0.4315, 40.0 / 65534);
+  EXPECT_NEAR(*back->platform_roll_deg, 3.4058, 100.0 / 65534);
+  EXPECT_NEAR(*back->sensor_latitude_deg, 1.2966, 1e-7);
+  EXPECT_NEAR(*back->sensor_longitude_deg, 103.7764, 1e-7);
+  EXPECT_NEAR(*back->sensor_altitude_m, 120.5, 19900.0 / 65535);
+  EXPECT_NEAR(*back->sensor_hfov_deg, 55.2, 180.0 / 65535);
+  EXPECT_EQ(*back->version, 17);
+  ASSERT_TRUE(back->corners_deg.has_value());
+  for (int k = 0; k < 8; ++k) EXPECT_NEAR((*back->corners_deg)[k], (*v.corners_deg)[k], 1e-7) << k;
+  // The checksum is the last item and covers everything before its value.
+  EXPECT_EQ(packet[packet.size() - 4], 0x01);
+  EXPECT_EQ(packet[packet.size() - 3], 0x02);
+  // One flipped bit anywhere is caught; truncation is an error, not a crash.
+  for (size_t k = 0; k < packet.size(); k += 7) {
+    std::vector<uint8_t> bad = packet;
+    bad[k] ^= 0x10;
+    EXPECT_FALSE(decode_0601(bad).ok()) << "byte " << k;
+  }
+  for (size_t n = 0; n < packet.size(); n += 5)
+    EXPECT_FALSE(decode_0601(std::span<const uint8_t>(packet.data(), n)).ok()) << n;
+}
+
+// The shared MISB sample: H.264 plus a KLV stream of ST 0601 packets with the standard's example
+// values (ST 0601's example table).
+TEST(Klv, DecodesTheSharedSt0601SampleWithTheStandardsExampleValues) {
+  const std::string path = testing::shared_data_dir() + "/klv/h264_klv.ts";
+  if (!std::filesystem::exists(path)) GTEST_SKIP() << path << " is absent (../shared/data not beside the checkout)";
+  auto info = read_data_stream(path);
+  ASSERT_TRUE(info.ok()) << info.status().message();
+  EXPECT_EQ(info->video_streams, 1);
+  EXPECT_EQ(info->data_codec, "klv");
+  ASSERT_FALSE(info->packets.empty());
+  int decoded = 0;
+  for (const DataPacket& d : info->packets) {
+    std::string error;
+    for (const Packet& p : split_packets(d.bytes, &error)) {
+      if (p.key != kUasLocalSetKey) continue;
+      auto v = decode_0601(std::span<const uint8_t>(d.bytes).subspan(p.offset, p.size()));
+      ASSERT_TRUE(v.ok()) << v.status().message();
+      ++decoded;
+      if (decoded > 1) continue;
+      // The example values of ST 0601's table (within each item's quantisation).
+      EXPECT_EQ(v->precision_time_us.value_or(0), 1224807209913000ULL);
+      EXPECT_EQ(v->mission_id.value_or(""), "MISSION01");
+      EXPECT_NEAR(v->platform_heading_deg.value_or(NAN), 159.9744, 1e-3);
+      EXPECT_NEAR(v->platform_pitch_deg.value_or(NAN), -0.4315, 1e-3);
+      EXPECT_NEAR(v->platform_roll_deg.value_or(NAN), 3.4058, 1e-3);
+      EXPECT_NEAR(v->sensor_latitude_deg.value_or(NAN), 60.17682296, 1e-6);
+      EXPECT_NEAR(v->sensor_longitude_deg.value_or(NAN), 128.42675904, 1e-6);
+      EXPECT_NEAR(v->sensor_altitude_m.value_or(NAN), 14190.72, 0.2);
+      EXPECT_NEAR(v->sensor_hfov_deg.value_or(NAN), 144.5713, 1e-3);
+      EXPECT_NEAR(v->sensor_vfov_deg.value_or(NAN), 152.6436, 1e-3);
+      EXPECT_FALSE(v->other_tags.empty());  // the sample carries many more items, kept by tag
+    }
+    EXPECT_TRUE(error.empty()) << error;
+  }
+  EXPECT_EQ(decoded, static_cast<int>(info->packets.size()));
+}
+
+TEST(Klv, DataStreamErrorsNameTheFile) {
+  auto missing = read_data_stream("/nonexistent/stream.ts");
+  ASSERT_FALSE(missing.ok());
+  EXPECT_NE(missing.status().message().find("/nonexistent/stream.ts"), std::string::npos);
+  // A file FFmpeg opens but that carries no data stream.
+  auto photo = read_data_stream(testing::source_data_dir() + "/brighton_DJI_0018.jpg");
+  ASSERT_FALSE(photo.ok());
+  EXPECT_NE(photo.status().message().find("brighton_DJI_0018.jpg"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace skystitch::klv
