@@ -43,6 +43,7 @@ struct VideoWriter::Impl {
   AVFormatContext* format = nullptr;
   AVCodecContext* codec = nullptr;
   AVStream* stream = nullptr;
+  AVStream* klv = nullptr;  // the KLV data stream, when asked for
   AVFrame* frame = nullptr;
   AVPacket* packet = nullptr;
   SwsContext* sws = nullptr;
@@ -97,7 +98,12 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
   impl->path = path;
   impl->width = width;
   impl->height = height;
-  int ret = avformat_alloc_output_context2(&impl->format, nullptr, nullptr, path.c_str());
+  std::string container = options.container;
+  if (container.empty() && (path.rfind("udp://", 0) == 0 || (path.size() > 3 && path.substr(path.size() - 3) == ".ts")))
+    container = "mpegts";
+  if (path.find("://") != std::string::npos) avformat_network_init();
+  int ret = avformat_alloc_output_context2(&impl->format, nullptr, container.empty() ? nullptr : container.c_str(),
+                                           path.c_str());
   if (ret < 0 || !impl->format) {
     return Status::error(path + ": no container format for this file name: " + av_error_text(ret));
   }
@@ -133,6 +139,13 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
   }
   impl->stream->time_base = c->time_base;
   impl->stream->avg_frame_rate = c->framerate;
+  if (options.klv_stream) {
+    impl->klv = avformat_new_stream(impl->format, nullptr);
+    if (!impl->klv) return Status::error(path + ": out of memory");
+    impl->klv->codecpar->codec_type = AVMEDIA_TYPE_DATA;
+    impl->klv->codecpar->codec_id = AV_CODEC_ID_SMPTE_KLV;
+    impl->klv->time_base = c->time_base;
+  }
   if (!(impl->format->oformat->flags & AVFMT_NOFILE)) {
     if ((ret = avio_open(&impl->format->pb, path.c_str(), AVIO_FLAG_WRITE)) < 0) {
       return Status::error(path + ": cannot create file: " + av_error_text(ret));
@@ -157,7 +170,7 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
   return std::unique_ptr<VideoWriter>(new VideoWriter(std::move(impl)));
 }
 
-Status VideoWriter::write(const cv::Mat& bgr) {
+Status VideoWriter::write(const cv::Mat& bgr, std::span<const uint8_t> klv) {
   Impl& m = *impl_;
   if (m.closed) return Status::error(m.path + ": write after close");
   if (bgr.type() != CV_8UC3 || bgr.cols != m.width || bgr.rows != m.height) {
@@ -170,6 +183,21 @@ Status VideoWriter::write(const cv::Mat& bgr) {
   const int src_stride[1] = {static_cast<int>(bgr.step[0])};
   sws_scale(m.sws, src, src_stride, 0, m.height, m.frame->data, m.frame->linesize);
   m.frame->pts = frames_;
+  if (m.klv != nullptr && !klv.empty()) {
+    // The frame's metadata first, stamped with the frame's presentation time.
+    AVPacket* p = av_packet_alloc();
+    if (p == nullptr || av_new_packet(p, static_cast<int>(klv.size())) < 0) {
+      av_packet_free(&p);
+      return Status::error(m.path + ": out of memory");
+    }
+    std::copy(klv.begin(), klv.end(), p->data);
+    p->pts = p->dts = av_rescale_q(frames_, m.codec->time_base, m.klv->time_base);
+    p->stream_index = m.klv->index;
+    p->flags |= AV_PKT_FLAG_KEY;
+    ret = av_interleaved_write_frame(m.format, p);
+    av_packet_free(&p);
+    if (ret < 0) return Status::error(m.path + ": KLV write failed: " + av_error_text(ret));
+  }
   if (Status s = m.encode(m.frame); !s) return s;
   ++frames_;
   return Status();

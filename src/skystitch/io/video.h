@@ -4,6 +4,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <span>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -18,6 +19,9 @@ struct VideoWriterOptions {
   std::string preset = "veryfast";   // x264 speed/size trade-off
   int gop = 20;                      // frames between key frames
   int threads = 1;                   // encoder threads; 1 keeps output bit-exact across machines
+  std::string container;             // FFmpeg muxer name ("mpegts", "mp4"); empty: from the file name
+                                     //   (a udp:// or .ts target: MPEG-TS)
+  bool klv_stream = false;           // also a KLV data stream (SMPTE 336M), filled by write(frame, klv)
 
   bool check() const;
 };
@@ -31,8 +35,9 @@ class VideoWriter {
   // Opens `path` for frames of width x height (both even, as 4:2:0 needs).
   static Result<std::unique_ptr<VideoWriter>> open(const std::string& path, int width, int height,
                                                    const VideoWriterOptions& options);
-  // Encodes one CV_8UC3 BGR frame of the opened size.
-  Status write(const cv::Mat& bgr);
+  // Encodes one CV_8UC3 BGR frame of the opened size; with a KLV stream, `klv` (whole KLV packets,
+  // may be empty) is written to it with the frame's presentation time.
+  Status write(const cv::Mat& bgr, std::span<const uint8_t> klv = {});
   // Flushes the encoder and finalises the file; write() after close() fails. Also done on destruction.
   Status close();
   int64_t frames_written() const { return frames_; }

@@ -1,9 +1,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 
 #include "skystitch/io/data_stream.h"
+#include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
 #include "skystitch/util/testing.h"
@@ -117,6 +119,56 @@ TEST(Klv, DecodesTheSharedSt0601SampleWithTheStandardsExampleValues) {
     EXPECT_TRUE(error.empty()) << error;
   }
   EXPECT_EQ(decoded, static_cast<int>(info->packets.size()));
+}
+
+std::string run_command(const std::string& command) {
+  std::string out;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return out;
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) out.append(buffer, n);
+  pclose(pipe);
+  return out;
+}
+
+// H.264 with a KLV data stream in MPEG-TS, as a UAV node will send it: ffprobe (a reader we did not
+// write) sees one H.264 and one KLV stream, and every KLV packet comes back with a valid checksum and
+// its frame's time.
+TEST(Klv, MpegTsWithKlvIsReadByFfprobeAndByUs) {
+  testing::TempDir dir("klv_ts");
+  const std::string path = (dir.path() / "uav.ts").string();
+  VideoWriterOptions o;
+  o.klv_stream = true;
+  auto writer = VideoWriter::open(path, 160, 128, o);
+  ASSERT_TRUE(writer.ok()) << writer.status().message();
+  const int frames = 12;
+  for (int k = 0; k < frames; ++k) {
+    cv::Mat img(128, 160, CV_8UC3, cv::Scalar(20 * k % 255, 80, 160));
+    Uas0601 v;
+    v.precision_time_us = 1767225600000000ULL + 50000ULL * k;
+    v.platform_heading_deg = 10.0 + k;
+    v.sensor_latitude_deg = 1.2966;
+    v.sensor_longitude_deg = 103.7764;
+    ASSERT_TRUE((*writer)->write(img, encode_0601(v)).ok());
+  }
+  ASSERT_TRUE((*writer)->close().ok());
+  const std::string probe = run_command("ffprobe -v error -show_entries stream=codec_type,codec_name -of csv=p=0 " + path);
+  if (probe.find("not found") != std::string::npos) GTEST_SKIP() << "ffprobe is not installed (apt-get install ffmpeg)";
+  EXPECT_NE(probe.find("h264,video"), std::string::npos) << probe;
+  EXPECT_NE(probe.find("klv,data"), std::string::npos) << probe;
+  auto info = read_data_stream(path);
+  ASSERT_TRUE(info.ok()) << info.status().message();
+  EXPECT_EQ(info->video_streams, 1);
+  ASSERT_EQ(info->packets.size(), static_cast<size_t>(frames));
+  for (int k = 0; k < frames; ++k) {
+    auto v = decode_0601(info->packets[k].bytes);
+    ASSERT_TRUE(v.ok()) << v.status().message();
+    EXPECT_EQ(*v->precision_time_us, 1767225600000000ULL + 50000ULL * k);
+    EXPECT_NEAR(*v->platform_heading_deg, 10.0 + k, 0.01);
+  }
+  // Presentation times: one frame period (50 ms) apart.
+  EXPECT_NEAR(static_cast<double>(info->packets[5].pts_us - info->packets[4].pts_us), 50000.0, 1.0);
 }
 
 TEST(Klv, DataStreamErrorsNameTheFile) {
