@@ -8,6 +8,7 @@
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
+#include "skystitch/klv/uav_set.h"
 #include "skystitch/util/testing.h"
 
 namespace skystitch::klv {
@@ -121,6 +122,45 @@ TEST(Klv, DecodesTheSharedSt0601SampleWithTheStandardsExampleValues) {
   EXPECT_EQ(decoded, static_cast<int>(info->packets.size()));
 }
 
+TEST(Klv, UavSetRoundTripsAndRefusesDamage) {
+  // CRC-32 check value of the IEEE polynomial.
+  const std::string nine = "123456789";
+  EXPECT_EQ(crc32(std::span<const uint8_t>(reinterpret_cast<const uint8_t*>(nine.data()), nine.size())), 0xCBF43926u);
+  UavSet s;
+  s.frame = 1234;
+  s.t_us = 1767225600050000ULL;
+  for (int k = 0; k < 5000; ++k) s.features.push_back(static_cast<uint8_t>(k * 31));
+  s.flow_valid = true;
+  s.flow_from_frame = 1233;
+  s.flow_now_from_prev = {1.001, -0.002, 3.5, 0.002, 0.999, -1.25, 1e-6, -2e-6, 1.0};
+  s.flow_inliers = 287;
+  const std::vector<uint8_t> packet = encode_uav_set(s);
+  auto back = decode_uav_set(packet);
+  ASSERT_TRUE(back.ok()) << back.status().message();
+  EXPECT_EQ(back->frame, 1234);
+  EXPECT_EQ(back->t_us, s.t_us);
+  EXPECT_EQ(back->features, s.features);
+  EXPECT_TRUE(back->flow_valid);
+  EXPECT_EQ(back->flow_from_frame, 1233);
+  EXPECT_EQ(back->flow_now_from_prev, s.flow_now_from_prev);  // doubles bit-exact
+  EXPECT_EQ(back->flow_inliers, 287u);
+  // Without flow the item is absent, not zero.
+  s.flow_valid = false;
+  auto no_flow = decode_uav_set(encode_uav_set(s));
+  ASSERT_TRUE(no_flow.ok());
+  EXPECT_FALSE(no_flow->flow_valid);
+  // Damage anywhere and truncation are refused.
+  for (size_t k = 0; k < packet.size(); k += 97) {
+    std::vector<uint8_t> bad = packet;
+    bad[k] ^= 0x01;
+    EXPECT_FALSE(decode_uav_set(bad).ok()) << "byte " << k;
+  }
+  EXPECT_FALSE(decode_uav_set(std::span<const uint8_t>(packet.data(), packet.size() - 1)).ok());
+  // An ST 0601 packet is not a UAV set, and the other way round.
+  EXPECT_FALSE(decode_uav_set(encode_0601(Uas0601{})).ok());
+  EXPECT_FALSE(decode_0601(packet).ok());
+}
+
 std::string run_command(const std::string& command) {
   std::string out;
   FILE* pipe = popen((command + " 2>&1").c_str(), "r");
@@ -150,7 +190,14 @@ TEST(Klv, MpegTsWithKlvIsReadByFfprobeAndByUs) {
     v.platform_heading_deg = 10.0 + k;
     v.sensor_latitude_deg = 1.2966;
     v.sensor_longitude_deg = 103.7764;
-    ASSERT_TRUE((*writer)->write(img, encode_0601(v)).ok());
+    // Both packets of a frame in one data unit, the private one as large as 1000 features' wire form.
+    std::vector<uint8_t> klv = encode_0601(v);
+    UavSet u;
+    u.frame = k;
+    u.features.assign(49000, static_cast<uint8_t>(k));
+    const std::vector<uint8_t> private_set = encode_uav_set(u);
+    klv.insert(klv.end(), private_set.begin(), private_set.end());
+    ASSERT_TRUE((*writer)->write(img, klv).ok());
   }
   ASSERT_TRUE((*writer)->close().ok());
   const std::string probe = run_command("ffprobe -v error -show_entries stream=codec_type,codec_name -of csv=p=0 " + path);
@@ -162,10 +209,18 @@ TEST(Klv, MpegTsWithKlvIsReadByFfprobeAndByUs) {
   EXPECT_EQ(info->video_streams, 1);
   ASSERT_EQ(info->packets.size(), static_cast<size_t>(frames));
   for (int k = 0; k < frames; ++k) {
-    auto v = decode_0601(info->packets[k].bytes);
+    const std::vector<uint8_t>& bytes = info->packets[k].bytes;
+    std::string error;
+    const std::vector<Packet> units = split_packets(bytes, &error);
+    ASSERT_EQ(units.size(), 2u) << error;
+    auto v = decode_0601(std::span<const uint8_t>(bytes).subspan(units[0].offset, units[0].size()));
     ASSERT_TRUE(v.ok()) << v.status().message();
     EXPECT_EQ(*v->precision_time_us, 1767225600000000ULL + 50000ULL * k);
     EXPECT_NEAR(*v->platform_heading_deg, 10.0 + k, 0.01);
+    auto u = decode_uav_set(std::span<const uint8_t>(bytes).subspan(units[1].offset, units[1].size()));
+    ASSERT_TRUE(u.ok()) << u.status().message();
+    EXPECT_EQ(u->frame, k);
+    EXPECT_EQ(u->features.size(), 49000u);
   }
   // Presentation times: one frame period (50 ms) apart.
   EXPECT_NEAR(static_cast<double>(info->packets[5].pts_us - info->packets[4].pts_us), 50000.0, 1.0);

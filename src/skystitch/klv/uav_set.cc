@@ -1,0 +1,115 @@
+#include "skystitch/klv/uav_set.h"
+
+#include <algorithm>
+#include <bit>
+#include <cstring>
+
+namespace skystitch::klv {
+
+const Key kUavSetKey = {'s', 'k', 'y', 's', 't', 'i', 't', 'c', 'h', '.', 'u', 'a', 'v', '.', 'v', '1'};
+
+namespace {
+
+enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6 };
+
+void append_item(uint64_t tag, std::span<const uint8_t> value, std::vector<uint8_t>* out) {
+  append_ber_oid(tag, out);
+  append_ber_length(value.size(), out);
+  out->insert(out->end(), value.begin(), value.end());
+}
+
+std::vector<uint8_t> be(uint64_t v, int bytes) {
+  std::vector<uint8_t> b;
+  append_uint(v, bytes, &b);
+  return b;
+}
+
+}  // namespace
+
+uint32_t crc32(std::span<const uint8_t> bytes) {
+  static const auto table = [] {
+    std::array<uint32_t, 256> t{};
+    for (uint32_t i = 0; i < 256; ++i) {
+      uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  uint32_t c = 0xFFFFFFFFu;
+  for (uint8_t b : bytes) c = table[(c ^ b) & 0xFF] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+std::vector<uint8_t> encode_uav_set(const UavSet& s) {
+  std::vector<uint8_t> items;
+  append_item(kFrame, be(static_cast<uint64_t>(s.frame), 8), &items);
+  append_item(kTime, be(s.t_us, 8), &items);
+  append_item(kFeatures, s.features, &items);
+  if (s.flow_valid) {
+    std::vector<uint8_t> flow = be(static_cast<uint64_t>(s.flow_from_frame), 8);
+    for (double d : s.flow_now_from_prev) append_uint(std::bit_cast<uint64_t>(d), 8, &flow);
+    append_item(kFlow, flow, &items);
+    append_item(kFlowInliers, be(s.flow_inliers, 4), &items);
+  }
+  std::vector<uint8_t> out(kUavSetKey.begin(), kUavSetKey.end());
+  append_ber_length(items.size() + 6, &out);
+  out.insert(out.end(), items.begin(), items.end());
+  out.push_back(static_cast<uint8_t>(kCrc));
+  out.push_back(4);
+  append_uint(crc32(out), 4, &out);
+  return out;
+}
+
+Result<UavSet> decode_uav_set(std::span<const uint8_t> packet) {
+  if (packet.size() < 17 || !std::equal(kUavSetKey.begin(), kUavSetKey.end(), packet.begin()))
+    return Status::error("skystitch UAV set: not a skystitch.uav.v1 packet");
+  size_t pos = 16, length = 0;
+  if (!read_ber_length(packet, &pos, &length) || length > packet.size() - pos)
+    return Status::error("skystitch UAV set: length runs past the packet");
+  const std::span<const uint8_t> value = packet.subspan(pos, length);
+  auto items = parse_local_set(value);
+  if (!items.ok()) return Status::error("skystitch UAV set: " + items.status().message());
+  UavSet out;
+  bool crc_ok = false, have_frame = false, have_features = false;
+  for (const Item& it : *items) {
+    const std::span<const uint8_t> v = value.subspan(it.value_offset, it.length);
+    switch (it.tag) {
+      case kCrc:
+        if (it.length != 4) return Status::error("skystitch UAV set: CRC item is not 4 bytes");
+        if (crc32(packet.first(pos + it.value_offset)) != static_cast<uint32_t>(read_uint(v)))
+          return Status::error("skystitch UAV set: CRC mismatch (damaged packet)");
+        crc_ok = true;
+        break;
+      case kFrame:
+        if (it.length != 8) return Status::error("skystitch UAV set: frame item is not 8 bytes");
+        out.frame = read_int(v);
+        have_frame = true;
+        break;
+      case kTime:
+        if (it.length != 8) return Status::error("skystitch UAV set: time item is not 8 bytes");
+        out.t_us = read_uint(v);
+        break;
+      case kFeatures:
+        out.features.assign(v.begin(), v.end());
+        have_features = true;
+        break;
+      case kFlow:
+        if (it.length != 80) return Status::error("skystitch UAV set: flow item is not 80 bytes");
+        out.flow_from_frame = read_int(v.first(8));
+        for (int k = 0; k < 9; ++k) out.flow_now_from_prev[k] = std::bit_cast<double>(read_uint(v.subspan(8 + 8 * k, 8)));
+        out.flow_valid = true;
+        break;
+      case kFlowInliers:
+        if (it.length != 4) return Status::error("skystitch UAV set: inliers item is not 4 bytes");
+        out.flow_inliers = static_cast<uint32_t>(read_uint(v));
+        break;
+      default: break;  // a newer writer's item: skipped
+    }
+  }
+  if (!crc_ok) return Status::error("skystitch UAV set: no CRC item");
+  if (!have_frame || !have_features) return Status::error("skystitch UAV set: frame or features missing");
+  return out;
+}
+
+}  // namespace skystitch::klv

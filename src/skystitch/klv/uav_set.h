@@ -1,0 +1,37 @@
+// skystitch's private KLV packet, sent by a UAV node next to its ST 0601 packet for every frame:
+// the frame's ORB features (their checksummed wire form, feature/feature_set.h) and its inter-frame
+// flow homography. The key is the 16 ASCII bytes "skystitch.uav.v1": not a SMPTE universal label,
+// so it cannot collide with a registered one, and readers that do not know it skip it by its length.
+// Items (BER-OID tag, BER length, value; integers and doubles big-endian):
+//   2 frame index (int64), 3 capture time (uint64 us since 1970), 4 features (bytes),
+//   5 flow (int64 from_frame, then 9 IEEE doubles of cam_now_from_cam_prev, row-major),
+//   6 flow inliers (uint32), and last 1 CRC-32 (IEEE 802.3) of every byte before its value.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "skystitch/klv/klv.h"
+#include "skystitch/util/status.h"
+
+namespace skystitch::klv {
+
+extern const Key kUavSetKey;
+
+struct UavSet {
+  int64_t frame = -1;
+  uint64_t t_us = 0;
+  std::vector<uint8_t> features;  // serialize_features() bytes
+  bool flow_valid = false;
+  int64_t flow_from_frame = -1;
+  std::array<double, 9> flow_now_from_prev{1, 0, 0, 0, 1, 0, 0, 0, 1};
+  uint32_t flow_inliers = 0;
+};
+
+uint32_t crc32(std::span<const uint8_t> bytes);
+std::vector<uint8_t> encode_uav_set(const UavSet& set);
+Result<UavSet> decode_uav_set(std::span<const uint8_t> packet);
+
+}  // namespace skystitch::klv
