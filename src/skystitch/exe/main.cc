@@ -5,6 +5,7 @@
 
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
+#include "skystitch/exe/uav_command.h"
 #include "skystitch/util/log.h"
 
 int main(int argc, char** argv) {
@@ -21,6 +22,8 @@ int main(int argc, char** argv) {
   CLI::App* stitch_cmd = skystitch::add_stitch_command(app, stitch);
   skystitch::EvalCommandArgs eval;
   CLI::App* eval_cmd = skystitch::add_eval_command(app, eval);
+  skystitch::UavCommandArgs uav;
+  CLI::App* uav_cmd = skystitch::add_uav_command(app, uav);
 
   try {
     app.parse(argc, argv);
@@ -34,5 +37,6 @@ int main(int argc, char** argv) {
   if (simulate_cmd->parsed()) return skystitch::run_simulate_command(simulate);
   if (stitch_cmd->parsed()) return skystitch::run_stitch_command(stitch);
   if (eval_cmd->parsed()) return skystitch::run_eval_command(eval);
+  if (uav_cmd->parsed()) return skystitch::run_uav_command(uav);
   return 0;
 }

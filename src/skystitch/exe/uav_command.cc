@@ -1,0 +1,63 @@
+#include "skystitch/exe/uav_command.h"
+
+#include <atomic>
+#include <csignal>
+#include <cstdio>
+
+namespace skystitch {
+
+namespace {
+std::atomic<bool> g_cancel{false};
+void on_signal(int) { g_cancel = true; }
+}  // namespace
+
+CLI::App* add_uav_command(CLI::App& app, UavCommandArgs& a) {
+  CLI::App* sub = app.add_subcommand(
+      "uav",
+      "Run one UAV node: play one UAV of a recorded scene, extract its features and flow on board and send "
+      "H.264 + KLV (MISB ST 0601 and skystitch's features/flow packet) as MPEG-TS to a UDP address or a file.");
+  UavStreamOptions& o = a.options;
+  sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
+  sub->add_option("--uav", a.uav_id, "Which UAV of the scene, by id, e.g. uav00 (name)")->required();
+  sub->add_option("--out", a.target, "udp://HOST:PORT (unicast or multicast) or a .ts file (path)")->required();
+  sub->add_flag("--fast", a.fast, "Send as fast as possible instead of in real time (flag)");
+  sub->add_option("--max-rate", o.max_rate_fps,
+                  "Send at most this many frames per second of capture time, dropping the rest; 0 = all (Hz)")
+      ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
+  sub->add_option("--frames", o.max_frames, "Frames to send, 0 = all (count)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--features", o.node.orb.max_features, "ORB features per frame (count)")
+      ->check(CLI::Range(10, 100000))
+      ->capture_default_str();
+  sub->add_option("--crf", o.crf, "x264 quality of the link, 0 lossless .. 51 worst (CRF)")
+      ->check(CLI::Range(0, 51))
+      ->capture_default_str();
+  sub->add_flag("--quiet", a.quiet, "No progress bar (flag)");
+  return sub;
+}
+
+int run_uav_command(UavCommandArgs& a) {
+  UavStreamOptions& o = a.options;
+  o.realtime = !a.fast;
+  o.progress = !a.quiet;
+  if (!o.check()) {
+    std::fprintf(stderr, "skystitch uav: error: an option is out of range (see --help)\n");
+    return 2;
+  }
+  g_cancel = false;
+  o.cancel = &g_cancel;
+  auto previous_int = std::signal(SIGINT, on_signal);
+  auto previous_term = std::signal(SIGTERM, on_signal);
+  auto summary = stream_uav(a.scene_dir, a.uav_id, a.target, o);
+  std::signal(SIGINT, previous_int);
+  std::signal(SIGTERM, previous_term);
+  if (!summary.ok()) {
+    std::fprintf(stderr, "skystitch uav: error: %s\n", summary.status().message().c_str());
+    return 1;
+  }
+  return summary->cancelled ? 130 : 0;
+}
+
+}  // namespace skystitch

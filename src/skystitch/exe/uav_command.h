@@ -1,0 +1,23 @@
+// `skystitch uav`: command-line front end of pipeline/uav_stream.h.
+#pragma once
+
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "skystitch/pipeline/uav_stream.h"
+
+namespace skystitch {
+
+struct UavCommandArgs {
+  std::string scene_dir;
+  std::string uav_id;
+  std::string target;
+  bool fast = false;
+  bool quiet = false;
+  UavStreamOptions options;
+};
+CLI::App* add_uav_command(CLI::App& app, UavCommandArgs& args);
+int run_uav_command(UavCommandArgs& args);
+
+}  // namespace skystitch

@@ -1,0 +1,44 @@
+// `skystitch uav`: one UAV node. It plays one UAV of a recorded scene (its video and telemetry, in
+// real time or as fast as it can), runs the on-board part of SkyStitch on every frame (ORB features
+// and the inter-frame flow, pipeline/uav_node.h), and sends H.264 video plus a KLV data stream in
+// MPEG-TS: per frame an ST 0601 packet (time, attitude, position, field of view) and skystitch's
+// private packet (features, flow), klv/. The target is a udp:// address or a file.
+// The node keeps no queue: each frame is read, processed and sent before the next is read, so a
+// slow link slows the node instead of growing its memory; --max-rate drops frames (by capture time)
+// to stay under a frame rate, and the drops are counted.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <string>
+
+#include "skystitch/pipeline/uav_node.h"
+#include "skystitch/util/status.h"
+
+namespace skystitch {
+
+struct UavStreamOptions {
+  UavNodeOptions node;
+  bool realtime = true;       // pace frames by their capture times; false: as fast as possible
+  double max_rate_fps = 0.0;  // send at most this many frames per second of capture time, 0: all
+  int64_t max_frames = 0;     // frames to send, 0: all
+  int crf = 23;               // H.264 quality of the link (x264 CRF)
+  std::string preset = "veryfast";
+  bool progress = true;
+  const std::atomic<bool>* cancel = nullptr;
+  bool check() const { return node.check() && max_rate_fps >= 0 && max_frames >= 0 && crf >= 0 && crf <= 51; }
+};
+
+struct UavStreamSummary {
+  int64_t sent = 0;               // frames sent
+  int64_t dropped_rate = 0;       // dropped by --max-rate
+  int64_t without_telemetry = 0;  // frames with no (finite) telemetry row: not sent
+  int64_t damaged = 0;            // frames the decoder had to conceal errors in: not sent
+  double seconds = 0.0;
+  bool cancelled = false;
+};
+
+Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::string& uav_id, const std::string& target,
+                                    const UavStreamOptions& options);
+
+}  // namespace skystitch

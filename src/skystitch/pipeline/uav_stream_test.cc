@@ -1,0 +1,96 @@
+// The UAV node (`skystitch uav`): what it sends is H.264 + KLV in MPEG-TS that decodes back to the
+// scene's telemetry, its features and its flow.
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "skystitch/feature/feature_set.h"
+#include "skystitch/io/data_stream.h"
+#include "skystitch/klv/st0601.h"
+#include "skystitch/klv/uav_set.h"
+#include "skystitch/pipeline/testing.h"
+#include "skystitch/pipeline/uav_stream.h"
+#include "skystitch/sensor/telemetry.h"
+
+namespace skystitch {
+namespace {
+
+class UavStream : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    SimulatorOptions o = testing::one_uav_options(320, 256, false);
+    o.formation.cols = 2;
+    o.formation.overlap = 0.6;
+    o.seconds = 0.5;
+    scene_ = (dir_.path() / "scene").string();
+    testing::simulate(o, scene_);
+  }
+  UavStreamOptions fast() const {
+    UavStreamOptions o;
+    o.realtime = false;
+    o.progress = false;
+    return o;
+  }
+  testing::TempDir dir_{"uav_stream"};
+  std::string scene_;
+};
+
+TEST_F(UavStream, SendsEveryFrameWithItsTelemetryFeaturesAndFlow) {
+  const std::string out = (dir_.path() / "uav01.ts").string();
+  auto summary = stream_uav(scene_, "uav01", out, fast());
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_EQ(summary->sent, 10);
+  auto telemetry = read_telemetry_csv(scene_ + "/uav01.csv");
+  ASSERT_TRUE(telemetry.ok());
+  auto info = read_data_stream(out);
+  ASSERT_TRUE(info.ok()) << info.status().message();
+  EXPECT_EQ(info->video_streams, 1);
+  EXPECT_EQ(info->data_codec, "klv");
+  ASSERT_EQ(info->packets.size(), 10u);
+  for (size_t k = 0; k < info->packets.size(); ++k) {
+    const std::vector<uint8_t>& bytes = info->packets[k].bytes;
+    std::string error;
+    const auto units = klv::split_packets(bytes, &error);
+    ASSERT_EQ(units.size(), 2u) << error;
+    auto m = klv::decode_0601(std::span<const uint8_t>(bytes).subspan(units[0].offset, units[0].size()));
+    ASSERT_TRUE(m.ok()) << m.status().message();
+    const TelemetrySample& t = (*telemetry)[k];
+    EXPECT_EQ(*m->precision_time_us, static_cast<uint64_t>(t.t_us));
+    EXPECT_NEAR(*m->sensor_latitude_deg, t.lat_deg, 1e-7);
+    EXPECT_NEAR(*m->sensor_longitude_deg, t.lon_deg, 1e-7);
+    EXPECT_NEAR(*m->platform_roll_deg, t.attitude.roll_deg, 0.002);
+    EXPECT_NEAR(*m->platform_pitch_deg, t.attitude.pitch_deg, 0.001);
+    EXPECT_GT(*m->sensor_hfov_deg, *m->sensor_vfov_deg);  // 320 x 256
+    auto u = klv::decode_uav_set(std::span<const uint8_t>(bytes).subspan(units[1].offset, units[1].size()));
+    ASSERT_TRUE(u.ok()) << u.status().message();
+    EXPECT_EQ(u->frame, static_cast<int64_t>(k));
+    auto features = deserialize_features(u->features);
+    ASSERT_TRUE(features.ok()) << features.status().message();
+    EXPECT_GT(features->size(), 50u);
+    if (k == 0) {
+      EXPECT_FALSE(u->flow_valid);
+    } else {
+      EXPECT_TRUE(u->flow_valid);
+      EXPECT_EQ(u->flow_from_frame, static_cast<int64_t>(k) - 1);
+      EXPECT_GT(u->flow_inliers, 20u);
+    }
+  }
+}
+
+TEST_F(UavStream, MaxRateDropsFramesByCaptureTimeAndErrorsNameWhatIsWrong) {
+  UavStreamOptions o = fast();
+  o.max_rate_fps = 5.0;  // every 4th frame of 20 fps
+  auto summary = stream_uav(scene_, "uav00", (dir_.path() / "slow.ts").string(), o);
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_EQ(summary->sent, 3);
+  EXPECT_EQ(summary->dropped_rate, 7);
+  auto bad = stream_uav(scene_, "uav07", (dir_.path() / "x.ts").string(), fast());
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("uav00, uav01"), std::string::npos) << bad.status().message();
+  auto no_scene = stream_uav((dir_.path() / "nothing").string(), "uav00", (dir_.path() / "x.ts").string(), fast());
+  ASSERT_FALSE(no_scene.ok());
+  EXPECT_NE(no_scene.status().message().find("scene.json"), std::string::npos) << no_scene.status().message();
+}
+
+}  // namespace
+}  // namespace skystitch
