@@ -13,6 +13,7 @@
 
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
+#include "skystitch/exe/uav_command.h"
 #include "skystitch/util/testing.h"
 
 namespace skystitch {
@@ -74,8 +75,10 @@ TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
   std::vector<const CLI::Option*> options;
   collect_options(add_stitch_command(app, stitch), &options);
   collect_options(add_eval_command(app, eval), &options);
+  UavCommandArgs uav;
+  collect_options(add_uav_command(app, uav), &options);
   ASSERT_GT(options.size(), 30u);
-  const std::regex unit(R"(\((m|deg|px|ms|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
+  const std::regex unit(R"(\((m|deg|px|ms|Hz|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
   expect_units_and_defaults(options, unit);
 }
 
@@ -129,6 +132,36 @@ TEST(Cli, SimulatesATinySceneEndToEnd) {
                                dir.file("scene"));
   EXPECT_NE(again.exit_code, 0);
   EXPECT_NE(again.output.find("--force"), std::string::npos);
+}
+
+// The issue's check: ffprobe, a client we did not write, opens a UAV node's UDP stream and sees one
+// H.264 video stream and one KLV data stream.
+TEST(Cli, FfprobeReadsAUavNodesUdpStream) {
+  skystitch::testing::TempDir dir("cli_uav");
+  const CommandResult sim = run_binary("simulate --rows 1 --cols 2 --width 320 --height 256 --seconds 1 --quiet --out " +
+                                       dir.file("scene"));
+  ASSERT_EQ(sim.exit_code, 0) << sim.output;
+  if (std::system("command -v ffprobe > /dev/null 2>&1") != 0) GTEST_SKIP() << "ffprobe is not installed (apt-get install ffmpeg)";
+  const int port = 40000 + static_cast<int>(::getpid() % 20000);
+  const std::string url = "udp://127.0.0.1:" + std::to_string(port);
+  // ffprobe listens first; the node then sends 20 frames in real time (1 s); ffprobe reports after
+  // half a second of stream.
+  const std::string script =
+      "timeout 30 ffprobe -v error -analyzeduration 500000 -probesize 100000 -show_entries stream=codec_type,codec_name "
+      "-of csv=p=0 '" + url + "' > " + dir.file("probe.txt") + " 2>&1 & P=$!; sleep 1; " + SKYSTITCH_BINARY + " uav " +
+      dir.file("scene") + " --uav uav01 --quiet --out '" + url + "'; wait $P";
+  FILE* pipe = popen(("bash -c \"" + script + "\" 2>&1").c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string node_output;
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) node_output.append(buffer, n);
+  pclose(pipe);
+  EXPECT_NE(node_output.find("sent 20 frames"), std::string::npos) << node_output;
+  std::ifstream probe(dir.file("probe.txt"));
+  const std::string seen((std::istreambuf_iterator<char>(probe)), {});
+  EXPECT_NE(seen.find("h264,video"), std::string::npos) << seen;
+  EXPECT_NE(seen.find("klv,data"), std::string::npos) << seen;
 }
 
 TEST(Cli, StitchAndEvalRefuseBadInputWithAClearMessage) {
