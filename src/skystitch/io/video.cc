@@ -1,6 +1,7 @@
 #include "skystitch/io/video.h"
 
 #include <algorithm>
+#include <deque>
 #include <cmath>
 
 extern "C" {
@@ -231,6 +232,8 @@ struct VideoReader::Impl {
   int64_t last_index = -1;
   bool damaged_until_key = false;  // an error was concealed since the last clean key frame
   int consecutive_errors = 0;
+  int klv_index = -1;                                        // the KLV data stream, if any
+  std::deque<std::pair<int64_t, std::vector<uint8_t>>> klv;  // (pts us, bytes) waiting for their frame
 
   ~Impl() {
     sws_freeContext(sws);
@@ -257,6 +260,9 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path) 
   ret = av_find_best_stream(impl->format, AVMEDIA_TYPE_VIDEO, -1, -1, &decoder, 0);
   if (ret < 0 || !decoder) return Status::error(path + ": no decodable video stream");
   impl->stream_index = ret;
+  for (unsigned k = 0; k < impl->format->nb_streams; ++k)
+    if (impl->format->streams[k]->codecpar->codec_id == AV_CODEC_ID_SMPTE_KLV && impl->klv_index < 0)
+      impl->klv_index = static_cast<int>(k);
   impl->codec = avcodec_alloc_context3(decoder);
   if (!impl->codec) return Status::error(path + ": out of memory");
   avcodec_parameters_to_context(impl->codec, impl->format->streams[ret]->codecpar);
@@ -280,7 +286,9 @@ int64_t VideoReader::frame_count() const { return impl_->format->streams[impl_->
 int64_t VideoReader::corrupt_packets() const { return impl_->corrupt; }
 int64_t VideoReader::frames_read() const { return impl_->frames; }
 
-bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged) {
+bool VideoReader::has_klv_stream() const { return impl_->klv_index >= 0; }
+
+bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<uint8_t>* klv) {
   Impl& m = *impl_;
   while (!m.finished) {
     int ret = avcodec_receive_frame(m.codec, m.frame);
@@ -316,6 +324,18 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged) {
         }
         m.last_index = *index;
       }
+      if (klv != nullptr) {
+        klv->clear();
+        const int64_t ts = m.frame->best_effort_timestamp;
+        if (ts != AV_NOPTS_VALUE) {
+          const int64_t us = av_rescale_q(ts, m.format->streams[m.stream_index]->time_base, AVRational{1, 1000000});
+          while (!m.klv.empty() && m.klv.front().first < us - 1000) m.klv.pop_front();  // older: their frame is gone
+          if (!m.klv.empty() && std::llabs(m.klv.front().first - us) <= 1000) {
+            *klv = std::move(m.klv.front().second);
+            m.klv.pop_front();
+          }
+        }
+      }
       if (m.frame->key_frame && m.frame->decode_error_flags == 0) m.damaged_until_key = false;
       if (m.frame->decode_error_flags != 0 || (m.frame->flags & AV_FRAME_FLAG_CORRUPT)) m.damaged_until_key = true;
       if (damaged != nullptr) *damaged = m.damaged_until_key;
@@ -350,6 +370,11 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged) {
       m.draining = true;
       avcodec_send_packet(m.codec, nullptr);
       continue;
+    }
+    if (m.packet->stream_index == m.klv_index && m.packet->pts != AV_NOPTS_VALUE) {
+      const int64_t us = av_rescale_q(m.packet->pts, m.format->streams[m.klv_index]->time_base, AVRational{1, 1000000});
+      m.klv.emplace_back(us, std::vector<uint8_t>(m.packet->data, m.packet->data + m.packet->size));
+      if (m.klv.size() > 64) m.klv.pop_front();
     }
     if (m.packet->stream_index == m.stream_index) {
       ret = avcodec_send_packet(m.codec, m.packet);

@@ -6,6 +6,7 @@
 #include <memory>
 #include <span>
 #include <string>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -68,7 +69,11 @@ class VideoReader {
   // is the count of frames returned before this one.
   // `damaged`, when given, is set for a frame the decoder had to conceal errors in, or that predicts
   // from such a frame (until the next key frame): its pixels may be displaced.
-  bool read(cv::Mat* bgr, int64_t* index = nullptr, bool* damaged = nullptr);
+  // `klv`, when given, receives the bytes of the KLV data stream's packet with the frame's
+  // presentation time (empty when there is none); KLV packets waiting for their frame are bounded
+  // (the oldest are dropped past 64).
+  bool read(cv::Mat* bgr, int64_t* index = nullptr, bool* damaged = nullptr, std::vector<uint8_t>* klv = nullptr);
+  bool has_klv_stream() const;
   int64_t corrupt_packets() const;
   int64_t frames_read() const;
 

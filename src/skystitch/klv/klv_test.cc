@@ -134,6 +134,8 @@ TEST(Klv, UavSetRoundTripsAndRefusesDamage) {
   s.flow_from_frame = 1233;
   s.flow_now_from_prev = {1.001, -0.002, 3.5, 0.002, 0.999, -1.25, 1e-6, -2e-6, 1.0};
   s.flow_inliers = 287;
+  s.telemetry_valid = true;
+  s.telemetry = {1.2966123456789, 103.7764987654321, 20.123, 2.5, -1.25, 359.5};
   const std::vector<uint8_t> packet = encode_uav_set(s);
   auto back = decode_uav_set(packet);
   ASSERT_TRUE(back.ok()) << back.status().message();
@@ -144,6 +146,8 @@ TEST(Klv, UavSetRoundTripsAndRefusesDamage) {
   EXPECT_EQ(back->flow_from_frame, 1233);
   EXPECT_EQ(back->flow_now_from_prev, s.flow_now_from_prev);  // doubles bit-exact
   EXPECT_EQ(back->flow_inliers, 287u);
+  EXPECT_TRUE(back->telemetry_valid);
+  EXPECT_EQ(back->telemetry, s.telemetry);
   // Without flow the item is absent, not zero.
   s.flow_valid = false;
   auto no_flow = decode_uav_set(encode_uav_set(s));

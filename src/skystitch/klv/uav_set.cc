@@ -10,7 +10,7 @@ const Key kUavSetKey = {'s', 'k', 'y', 's', 't', 'i', 't', 'c', 'h', '.', 'u', '
 
 namespace {
 
-enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6 };
+enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6, kTelemetry = 7 };
 
 void append_item(uint64_t tag, std::span<const uint8_t> value, std::vector<uint8_t>* out) {
   append_ber_oid(tag, out);
@@ -51,6 +51,11 @@ std::vector<uint8_t> encode_uav_set(const UavSet& s) {
     for (double d : s.flow_now_from_prev) append_uint(std::bit_cast<uint64_t>(d), 8, &flow);
     append_item(kFlow, flow, &items);
     append_item(kFlowInliers, be(s.flow_inliers, 4), &items);
+  }
+  if (s.telemetry_valid) {
+    std::vector<uint8_t> t;
+    for (double d : s.telemetry) append_uint(std::bit_cast<uint64_t>(d), 8, &t);
+    append_item(kTelemetry, t, &items);
   }
   std::vector<uint8_t> out(kUavSetKey.begin(), kUavSetKey.end());
   append_ber_length(items.size() + 6, &out);
@@ -103,6 +108,11 @@ Result<UavSet> decode_uav_set(std::span<const uint8_t> packet) {
       case kFlowInliers:
         if (it.length != 4) return Status::error("skystitch UAV set: inliers item is not 4 bytes");
         out.flow_inliers = static_cast<uint32_t>(read_uint(v));
+        break;
+      case kTelemetry:
+        if (it.length != 48) return Status::error("skystitch UAV set: telemetry item is not 48 bytes");
+        for (int k = 0; k < 6; ++k) out.telemetry[k] = std::bit_cast<double>(read_uint(v.subspan(8 * k, 8)));
+        out.telemetry_valid = true;
         break;
       default: break;  // a newer writer's item: skipped
     }

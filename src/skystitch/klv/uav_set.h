@@ -5,7 +5,9 @@
 // Items (BER-OID tag, BER length, value; integers and doubles big-endian):
 //   2 frame index (int64), 3 capture time (uint64 us since 1970), 4 features (bytes),
 //   5 flow (int64 from_frame, then 9 IEEE doubles of cam_now_from_cam_prev, row-major),
-//   6 flow inliers (uint32), and last 1 CRC-32 (IEEE 802.3) of every byte before its value.
+//   6 flow inliers (uint32), 7 telemetry at full precision (6 IEEE doubles: latitude, longitude,
+//   altitude above ground, roll, pitch, yaw; ST 0601's 16-bit altitude steps 0.3 m), and last
+//   1 CRC-32 (IEEE 802.3) of every byte before its value.
 #pragma once
 
 #include <array>
@@ -28,6 +30,8 @@ struct UavSet {
   int64_t flow_from_frame = -1;
   std::array<double, 9> flow_now_from_prev{1, 0, 0, 0, 1, 0, 0, 0, 1};
   uint32_t flow_inliers = 0;
+  bool telemetry_valid = false;
+  std::array<double, 6> telemetry{};  // lat_deg, lon_deg, alt_agl_m, roll_deg, pitch_deg, yaw_deg
 };
 
 uint32_t crc32(std::span<const uint8_t> bytes);

@@ -1,5 +1,5 @@
 skystitch_add_module(NAME pipeline
-  SOURCES uav_node.cc uav_stream.cc temporal.cc ground_station.cc offline_stitch.cc
+  SOURCES uav_node.cc uav_stream.cc uav_link.cc temporal.cc ground_station.cc offline_stitch.cc
   PUBLIC_LIBS skystitch_align skystitch_compose skystitch_track skystitch_estimate skystitch_match skystitch_feature
               skystitch_io skystitch_klv skystitch_sensor skystitch_geometry skystitch_geo skystitch_util
               opencv_core nlohmann_json::nlohmann_json

@@ -108,6 +108,8 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     u.flow_from_frame = p.flow_from_frame;
     for (int k = 0; k < 9; ++k) u.flow_now_from_prev[k] = p.flow_now_from_prev(k / 3, k % 3);
     u.flow_inliers = static_cast<uint32_t>(std::max(0, p.flow_inliers));
+    u.telemetry_valid = true;
+    u.telemetry = {t.lat_deg, t.lon_deg, t.alt_agl_m, t.attitude.roll_deg, t.attitude.pitch_deg, t.attitude.yaw_deg};
     const std::vector<uint8_t> private_set = klv::encode_uav_set(u);
     klv.insert(klv.end(), private_set.begin(), private_set.end());
     if (Status s = (*writer)->write(frame, klv); !s) return s;

@@ -8,7 +8,9 @@
 #include "skystitch/io/data_stream.h"
 #include "skystitch/klv/st0601.h"
 #include "skystitch/klv/uav_set.h"
+#include "skystitch/io/video.h"
 #include "skystitch/pipeline/testing.h"
+#include "skystitch/pipeline/uav_link.h"
 #include "skystitch/pipeline/uav_stream.h"
 #include "skystitch/sensor/telemetry.h"
 
@@ -75,6 +77,52 @@ TEST_F(UavStream, SendsEveryFrameWithItsTelemetryFeaturesAndFlow) {
       EXPECT_GT(u->flow_inliers, 20u);
     }
   }
+}
+
+// What the ground station gets back from the stream is exactly what the UAV computed: the same
+// feature bytes and flow as a node run here on the recording, and the telemetry rows unrounded.
+TEST_F(UavStream, TheReceivingSideRecoversTheNodesPacketsExactly) {
+  const std::string out = (dir_.path() / "uav00.ts").string();
+  ASSERT_TRUE(stream_uav(scene_, "uav00", out, fast()).ok());
+  auto telemetry = read_telemetry_csv(scene_ + "/uav00.csv");
+  ASSERT_TRUE(telemetry.ok());
+  auto recording = VideoReader::open(scene_ + "/uav00.mp4");
+  auto link = VideoReader::open(out);
+  ASSERT_TRUE(recording.ok() && link.ok());
+  EXPECT_TRUE((*link)->has_klv_stream());
+  UavNodeOptions no;
+  no.compute_flow = true;
+  UavNode local(no);
+  cv::Mat original, received;
+  std::vector<uint8_t> klv;
+  int frames = 0;
+  int64_t index = -1;
+  while ((*recording)->read(&original, &index)) {
+    ASSERT_TRUE((*link)->read(&received, nullptr, nullptr, &klv)) << "frame " << index;
+    const TelemetrySample& t = (*telemetry)[static_cast<size_t>(index)];
+    const FramePacket expected = local.process(index, original, t);
+    auto got = packet_from_link(received, klv, 0.0);
+    ASSERT_TRUE(got.ok()) << got.status().message();
+    EXPECT_EQ(got->frame, index);
+    EXPECT_EQ(got->t_us, t.t_us);
+    EXPECT_EQ(got->features, expected.features);
+    EXPECT_EQ(got->flow_valid, expected.flow_valid);
+    if (expected.flow_valid) {
+      EXPECT_EQ(got->flow_from_frame, expected.flow_from_frame);
+      EXPECT_EQ(got->flow_now_from_prev, expected.flow_now_from_prev);
+    }
+    EXPECT_EQ(got->telemetry.lat_deg, t.lat_deg);
+    EXPECT_EQ(got->telemetry.alt_agl_m, t.alt_agl_m);
+    EXPECT_EQ(got->telemetry.attitude.yaw_deg, t.attitude.yaw_deg);
+    EXPECT_EQ(got->image.size(), original.size());
+    ++frames;
+  }
+  EXPECT_EQ(frames, 10);
+  // A frame without its KLV, or with damaged KLV, is refused with a reason.
+  EXPECT_FALSE(packet_from_link(received, {}, 0.0).ok());
+  std::vector<uint8_t> bad = klv;
+  bad[bad.size() / 2] ^= 0x40;
+  EXPECT_FALSE(packet_from_link(received, bad, 0.0).ok());
 }
 
 TEST_F(UavStream, MaxRateDropsFramesByCaptureTimeAndErrorsNameWhatIsWrong) {
