@@ -98,6 +98,21 @@ Result<std::vector<Item>> parse_local_set(std::span<const uint8_t> value) {
   return items;
 }
 
+Result<LocalSetPacket> open_local_set(std::span<const uint8_t> packet, const Key& key, const std::string& name) {
+  if (packet.size() < 17) return Status::error(name + ": packet of " + std::to_string(packet.size()) + " bytes is too short");
+  if (!std::equal(key.begin(), key.end(), packet.begin())) return Status::error(name + ": not this packet's key");
+  size_t pos = 16, length = 0;
+  if (!read_ber_length(packet, &pos, &length) || length > packet.size() - pos)
+    return Status::error(name + ": length runs past the packet");
+  LocalSetPacket out;
+  out.value_offset = pos;
+  out.value = packet.subspan(pos, length);
+  auto items = parse_local_set(out.value);
+  if (!items.ok()) return Status::error(name + ": " + items.status().message());
+  out.items = std::move(*items);
+  return out;
+}
+
 uint64_t read_uint(std::span<const uint8_t> bytes) {
   uint64_t v = 0;
   for (uint8_t b : bytes.first(std::min<size_t>(bytes.size(), 8))) v = (v << 8) | b;

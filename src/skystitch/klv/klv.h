@@ -48,6 +48,15 @@ struct Item {
 };
 Result<std::vector<Item>> parse_local_set(std::span<const uint8_t> value);
 
+// One whole packet (key through value) that must carry `key` and hold a local set: where its value
+// starts in the packet, the value, and its items. Errors start with `name`.
+struct LocalSetPacket {
+  size_t value_offset = 0;
+  std::span<const uint8_t> value;
+  std::vector<Item> items;
+};
+Result<LocalSetPacket> open_local_set(std::span<const uint8_t> packet, const Key& key, const std::string& name);
+
 // Big-endian unsigned and two's-complement integers of 1-8 bytes.
 uint64_t read_uint(std::span<const uint8_t> bytes);
 int64_t read_int(std::span<const uint8_t> bytes);

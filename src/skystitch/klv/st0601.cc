@@ -106,18 +106,13 @@ std::vector<uint8_t> encode_0601(const Uas0601& v) {
 }
 
 Result<Uas0601> decode_0601(std::span<const uint8_t> packet) {
-  if (packet.size() < 17) return Status::error("ST 0601: packet of " + std::to_string(packet.size()) + " bytes is too short");
-  if (!std::equal(kUasLocalSetKey.begin(), kUasLocalSetKey.end(), packet.begin()))
-    return Status::error("ST 0601: not a UAS Datalink Local Set key");
-  size_t pos = 16, length = 0;
-  if (!read_ber_length(packet, &pos, &length) || length > packet.size() - pos)
-    return Status::error("ST 0601: length runs past the packet");
-  const std::span<const uint8_t> value = packet.subspan(pos, length);
-  auto items = parse_local_set(value);
-  if (!items.ok()) return Status::error("ST 0601: " + items.status().message());
+  auto set = open_local_set(packet, kUasLocalSetKey, "ST 0601");
+  if (!set.ok()) return set.status();
+  const size_t pos = set->value_offset;
+  const std::span<const uint8_t> value = set->value;
   Uas0601 out;
   bool checksum_seen = false;
-  for (const Item& it : *items) {
+  for (const Item& it : set->items) {
     const std::span<const uint8_t> v = value.subspan(it.value_offset, it.length);
     switch (it.tag) {
       case tag0601::kChecksum: {

@@ -67,17 +67,13 @@ std::vector<uint8_t> encode_uav_set(const UavSet& s) {
 }
 
 Result<UavSet> decode_uav_set(std::span<const uint8_t> packet) {
-  if (packet.size() < 17 || !std::equal(kUavSetKey.begin(), kUavSetKey.end(), packet.begin()))
-    return Status::error("skystitch UAV set: not a skystitch.uav.v1 packet");
-  size_t pos = 16, length = 0;
-  if (!read_ber_length(packet, &pos, &length) || length > packet.size() - pos)
-    return Status::error("skystitch UAV set: length runs past the packet");
-  const std::span<const uint8_t> value = packet.subspan(pos, length);
-  auto items = parse_local_set(value);
-  if (!items.ok()) return Status::error("skystitch UAV set: " + items.status().message());
+  auto set = open_local_set(packet, kUavSetKey, "skystitch UAV set");
+  if (!set.ok()) return set.status();
+  const size_t pos = set->value_offset;
+  const std::span<const uint8_t> value = set->value;
   UavSet out;
   bool crc_ok = false, have_frame = false, have_features = false;
-  for (const Item& it : *items) {
+  for (const Item& it : set->items) {
     const std::span<const uint8_t> v = value.subspan(it.value_offset, it.length);
     switch (it.tag) {
       case kCrc:
