@@ -103,6 +103,10 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
   if (container.empty() && (path.rfind("udp://", 0) == 0 || (path.size() > 3 && path.substr(path.size() - 3) == ".ts")))
     container = "mpegts";
   if (path.find("://") != std::string::npos) avformat_network_init();
+  // MPEG-TS over UDP: 7 transport packets (1316 bytes) per datagram, so no packet straddles two.
+  std::string url = path;
+  if (path.rfind("udp://", 0) == 0 && path.find("pkt_size") == std::string::npos)
+    url += (path.find('?') == std::string::npos ? "?" : "&") + std::string("pkt_size=1316");
   int ret = avformat_alloc_output_context2(&impl->format, nullptr, container.empty() ? nullptr : container.c_str(),
                                            path.c_str());
   if (ret < 0 || !impl->format) {
@@ -148,7 +152,7 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
     impl->klv->time_base = c->time_base;
   }
   if (!(impl->format->oformat->flags & AVFMT_NOFILE)) {
-    if ((ret = avio_open(&impl->format->pb, path.c_str(), AVIO_FLAG_WRITE)) < 0) {
+    if ((ret = avio_open(&impl->format->pb, url.c_str(), AVIO_FLAG_WRITE)) < 0) {
       return Status::error(path + ": cannot create file: " + av_error_text(ret));
     }
   }
