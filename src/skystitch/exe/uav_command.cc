@@ -34,6 +34,13 @@ CLI::App* add_uav_command(CLI::App& app, UavCommandArgs& a) {
   sub->add_option("--crf", o.crf, "x264 quality of the link, 0 lossless .. 51 worst (CRF)")
       ->check(CLI::Range(0, 51))
       ->capture_default_str();
+  sub->add_option("--drop", o.drop_share, "Fault injection: share of MPEG-TS packets dropped (fraction)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  sub->add_option("--corrupt", o.corrupt_share, "Fault injection: share of MPEG-TS packets damaged (fraction)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+  sub->add_option("--fault-seed", o.fault_seed, "Seed of the injected faults (integer)")->capture_default_str();
   sub->add_flag("--quiet", a.quiet, "No progress bar (flag)");
   return sub;
 }

@@ -13,6 +13,7 @@ extern "C" {
 }
 
 #include <mutex>
+#include <random>
 
 #include <spdlog/spdlog.h>
 
@@ -35,11 +36,48 @@ std::string av_error_text(int code) {
 }  // namespace
 
 bool VideoWriterOptions::check() const {
-  return fps > 0 && fps <= 1000 && crf >= 0 && crf <= 51 && gop > 0 && threads >= 0 && !preset.empty();
+  return fps > 0 && fps <= 1000 && crf >= 0 && crf <= 51 && gop > 0 && threads >= 0 && !preset.empty() &&
+         drop_share >= 0 && corrupt_share >= 0 && drop_share + corrupt_share <= 1;
 }
 
 // ---------------------------------------------------------------------------------------------------
+// A lossy link for tests: sits between the muxer and the real output, and drops or damages whole
+// 188-byte transport packets at the configured rates.
+struct FaultSink {
+  AVIOContext* inner = nullptr;
+  std::vector<uint8_t> partial;
+  std::mt19937_64 rng;
+  double drop = 0.0, corrupt = 0.0;
+  int64_t total = 0, dropped = 0, corrupted = 0;
+
+  static int write(void* opaque, uint8_t* buf, int size) {  // FFmpeg 5 signature (not const)
+    auto* f = static_cast<FaultSink*>(opaque);
+    f->partial.insert(f->partial.end(), buf, buf + size);
+    constexpr size_t kTs = 188;
+    size_t used = 0;
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    while (f->partial.size() - used >= kTs) {
+      uint8_t* p = f->partial.data() + used;
+      used += kTs;
+      ++f->total;
+      const double r = u(f->rng);
+      if (r < f->drop) {
+        ++f->dropped;
+        continue;
+      }
+      if (r < f->drop + f->corrupt) {
+        ++f->corrupted;
+        for (int k = 0; k < 8; ++k) p[4 + f->rng() % (kTs - 4)] = static_cast<uint8_t>(f->rng());
+      }
+      avio_write(f->inner, p, kTs);
+    }
+    f->partial.erase(f->partial.begin(), f->partial.begin() + static_cast<std::ptrdiff_t>(used));
+    return size;
+  }
+};
+
 struct VideoWriter::Impl {
+  std::unique_ptr<FaultSink> fault;
   std::string path;
   AVFormatContext* format = nullptr;
   AVCodecContext* codec = nullptr;
@@ -58,7 +96,15 @@ struct VideoWriter::Impl {
     av_frame_free(&frame);
     avcodec_free_context(&codec);
     if (format) {
-      if (!(format->oformat->flags & AVFMT_NOFILE) && format->pb) avio_closep(&format->pb);
+      if (fault) {
+        if (format->pb) {
+          av_freep(&format->pb->buffer);
+          avio_context_free(&format->pb);
+        }
+        if (fault->inner) avio_closep(&fault->inner);
+      } else if (!(format->oformat->flags & AVFMT_NOFILE) && format->pb) {
+        avio_closep(&format->pb);
+      }
       avformat_free_context(format);
     }
   }
@@ -151,9 +197,30 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
     impl->klv->codecpar->codec_id = AV_CODEC_ID_SMPTE_KLV;
     impl->klv->time_base = c->time_base;
   }
+  const bool faults = options.drop_share > 0 || options.corrupt_share > 0;
+  if (faults && std::string(impl->format->oformat->name) != "mpegts")
+    return Status::error(path + ": fault injection needs MPEG-TS output (a .ts file or udp://)");
   if (!(impl->format->oformat->flags & AVFMT_NOFILE)) {
-    if ((ret = avio_open(&impl->format->pb, url.c_str(), AVIO_FLAG_WRITE)) < 0) {
+    AVIOContext** target = &impl->format->pb;
+    if (faults) {
+      impl->fault = std::make_unique<FaultSink>();
+      impl->fault->rng.seed(options.fault_seed);
+      impl->fault->drop = options.drop_share;
+      impl->fault->corrupt = options.corrupt_share;
+      target = &impl->fault->inner;
+    }
+    if ((ret = avio_open(target, url.c_str(), AVIO_FLAG_WRITE)) < 0) {
       return Status::error(path + ": cannot create file: " + av_error_text(ret));
+    }
+    if (faults) {
+      constexpr int kBuffer = 188 * 64;
+      auto* buffer = static_cast<unsigned char*>(av_malloc(kBuffer));
+      impl->format->pb = buffer ? avio_alloc_context(buffer, kBuffer, 1, impl->fault.get(), nullptr, &FaultSink::write, nullptr)
+                                : nullptr;
+      if (!impl->format->pb) {
+        av_free(buffer);
+        return Status::error(path + ": out of memory");
+      }
     }
   }
   // Bit-exact output: no encoder version string that would differ between builds' timestamps.
@@ -214,10 +281,18 @@ Status VideoWriter::close() {
   m.closed = true;
   Status flushed = m.encode(nullptr);
   const int ret = av_write_trailer(m.format);
+  if (m.fault) {
+    avio_flush(m.format->pb);
+    avio_flush(m.fault->inner);
+  }
   if (!flushed) return flushed;
   if (ret < 0) return Status::error(m.path + ": cannot finalise the file: " + av_error_text(ret));
   return Status();
 }
+
+int64_t VideoWriter::transport_packets() const { return impl_->fault ? impl_->fault->total : 0; }
+int64_t VideoWriter::transport_packets_dropped() const { return impl_->fault ? impl_->fault->dropped : 0; }
+int64_t VideoWriter::transport_packets_corrupted() const { return impl_->fault ? impl_->fault->corrupted : 0; }
 
 // ---------------------------------------------------------------------------------------------------
 struct VideoReader::Impl {

@@ -23,6 +23,11 @@ struct VideoWriterOptions {
   std::string container;             // FFmpeg muxer name ("mpegts", "mp4"); empty: from the file name
                                      //   (a udp:// or .ts target: MPEG-TS)
   bool klv_stream = false;           // also a KLV data stream (SMPTE 336M), filled by write(frame, klv)
+  // Fault injection (MPEG-TS only): this share of the 188-byte transport packets is dropped, and
+  // this share has bytes overwritten, drawn from fault_seed: a lossy link, reproducibly.
+  double drop_share = 0.0;
+  double corrupt_share = 0.0;
+  uint64_t fault_seed = 1;
 
   bool check() const;
 };
@@ -42,6 +47,10 @@ class VideoWriter {
   // Flushes the encoder and finalises the file; write() after close() fails. Also done on destruction.
   Status close();
   int64_t frames_written() const { return frames_; }
+  // Fault injection counts: transport packets written in all, dropped, corrupted.
+  int64_t transport_packets() const;
+  int64_t transport_packets_dropped() const;
+  int64_t transport_packets_corrupted() const;
 
  private:
   struct Impl;

@@ -45,6 +45,9 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
   vo.crf = o.crf;
   vo.preset = o.preset;
   vo.klv_stream = true;
+  vo.drop_share = o.drop_share;
+  vo.corrupt_share = o.corrupt_share;
+  vo.fault_seed = o.fault_seed;
   auto writer = VideoWriter::open(target, width, height, vo);
   if (!writer.ok()) return writer.status();
 
@@ -119,6 +122,12 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
   }
   bar.finish();
   if (Status s = (*writer)->close(); !s) return s;
+  summary.transport_packets = (*writer)->transport_packets();
+  summary.transport_dropped = (*writer)->transport_packets_dropped();
+  summary.transport_corrupted = (*writer)->transport_packets_corrupted();
+  if (o.drop_share > 0 || o.corrupt_share > 0)
+    spdlog::info("uav {}: fault injection dropped {} and damaged {} of {} transport packets", uav_id,
+                 summary.transport_dropped, summary.transport_corrupted, summary.transport_packets);
   summary.seconds = watch.elapsed_s();
   spdlog::info("uav {}: sent {} frames to {} in {:.1f} s; dropped by --max-rate {}, without telemetry {}, damaged {}",
                uav_id, summary.sent, target, summary.seconds, summary.dropped_rate, summary.without_telemetry,

@@ -24,9 +24,15 @@ struct UavStreamOptions {
   int64_t max_frames = 0;     // frames to send, 0: all
   int crf = 23;               // H.264 quality of the link (x264 CRF)
   std::string preset = "veryfast";
+  double drop_share = 0.0;     // fault injection: share of transport packets dropped
+  double corrupt_share = 0.0;  // ... and damaged (reproducible from fault_seed)
+  uint64_t fault_seed = 1;
   bool progress = true;
   const std::atomic<bool>* cancel = nullptr;
-  bool check() const { return node.check() && max_rate_fps >= 0 && max_frames >= 0 && crf >= 0 && crf <= 51; }
+  bool check() const {
+    return node.check() && max_rate_fps >= 0 && max_frames >= 0 && crf >= 0 && crf <= 51 && drop_share >= 0 &&
+           corrupt_share >= 0 && drop_share + corrupt_share <= 1;
+  }
 };
 
 struct UavStreamSummary {
@@ -34,6 +40,7 @@ struct UavStreamSummary {
   int64_t dropped_rate = 0;       // dropped by --max-rate
   int64_t without_telemetry = 0;  // frames with no (finite) telemetry row: not sent
   int64_t damaged = 0;            // frames the decoder had to conceal errors in: not sent
+  int64_t transport_packets = 0, transport_dropped = 0, transport_corrupted = 0;  // fault injection
   double seconds = 0.0;
   bool cancelled = false;
 };

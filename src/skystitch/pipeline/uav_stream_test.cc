@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
 
 #include "skystitch/feature/feature_set.h"
 #include "skystitch/io/data_stream.h"
@@ -123,6 +124,64 @@ TEST_F(UavStream, TheReceivingSideRecoversTheNodesPacketsExactly) {
   std::vector<uint8_t> bad = klv;
   bad[bad.size() / 2] ^= 0x40;
   EXPECT_FALSE(packet_from_link(received, bad, 0.0).ok());
+}
+
+// A lossy link (fault injection on the node): reading it never crashes, and damaged metadata is
+// refused by its checksums, never accepted with wrong values.
+TEST(UavLink, InjectedLossIsDetectedNeverMisread) {
+  // 3 s, so that the stream has three key frames to recover at.
+  testing::TempDir dir("uav_lossy");
+  SimulatorOptions so = testing::one_uav_options(320, 256, false);
+  so.seconds = 3.0;
+  const std::string scene = (dir.path() / "scene").string();
+  testing::simulate(so, scene);
+  UavStreamOptions base;
+  base.realtime = false;
+  base.progress = false;
+  const std::string clean_path = (dir.path() / "clean.ts").string(), lossy_path = (dir.path() / "lossy.ts").string();
+  ASSERT_TRUE(stream_uav(scene, "uav00", clean_path, base).ok());
+  UavStreamOptions o = base;
+  o.drop_share = 0.03;
+  o.corrupt_share = 0.02;
+  auto lossy = stream_uav(scene, "uav00", lossy_path, o);
+  ASSERT_TRUE(lossy.ok()) << lossy.status().message();
+  ASSERT_GT(lossy->transport_packets, 100);
+  EXPECT_NEAR(static_cast<double>(lossy->transport_dropped) / lossy->transport_packets, 0.03, 0.02);
+  EXPECT_NEAR(static_cast<double>(lossy->transport_corrupted) / lossy->transport_packets, 0.02, 0.015);
+  // The clean stream's packets, by frame.
+  std::map<int64_t, FramePacket> truth;
+  {
+    auto r = VideoReader::open(clean_path);
+    ASSERT_TRUE(r.ok());
+    cv::Mat img;
+    std::vector<uint8_t> klv;
+    while ((*r)->read(&img, nullptr, nullptr, &klv)) {
+      auto p = packet_from_link(img, klv, 0.0);
+      ASSERT_TRUE(p.ok()) << p.status().message();
+      truth[p->frame] = *p;
+    }
+  }
+  ASSERT_EQ(truth.size(), 60u);
+  auto r = VideoReader::open(lossy_path);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  cv::Mat img;
+  std::vector<uint8_t> klv;
+  int frames = 0, accepted = 0, refused = 0;
+  while ((*r)->read(&img, nullptr, nullptr, &klv)) {
+    ++frames;
+    auto p = packet_from_link(img, klv, 0.0);
+    if (!p.ok()) {
+      ++refused;
+      continue;
+    }
+    ++accepted;
+    ASSERT_TRUE(truth.count(p->frame)) << p->frame;
+    EXPECT_EQ(p->features, truth[p->frame].features);
+    EXPECT_EQ(p->telemetry.lat_deg, truth[p->frame].telemetry.lat_deg);
+  }
+  std::printf("[ lossy link ] %d frames decoded, metadata accepted %d, refused %d\n", frames, accepted, refused);
+  EXPECT_GT(frames, 0);
+  EXPECT_GT(refused, 0);
 }
 
 TEST_F(UavStream, MaxRateDropsFramesByCaptureTimeAndErrorsNameWhatIsWrong) {
