@@ -1,18 +1,13 @@
 #include "skystitch/exe/simulate_command.h"
 
-#include <csignal>
 #include <cstdio>
 
 #include <spdlog/spdlog.h>
 
+#include "skystitch/exe/cancel_on_signal.h"
 #include "skystitch/exe/data_paths.h"
 
 namespace skystitch {
-
-namespace {
-std::atomic<bool> g_cancel{false};
-void on_signal(int) { g_cancel = true; }
-}  // namespace
 
 CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
@@ -139,12 +134,11 @@ int run_simulate_command(SimulateCommandArgs& a) {
   a.options.ground.uniform = a.terrain == "uniform";
   a.options.failures.kind = a.failure_kind == "flat" ? FailureKind::kFlat : FailureKind::kBlur;
   a.run.progress = !a.quiet;
-  a.run.cancel = &g_cancel;
-  std::signal(SIGINT, on_signal);
-  std::signal(SIGTERM, on_signal);
-  auto report = simulate_scene(a.options, a.out_dir, a.run);
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
+  auto report = [&] {
+    const CancelOnSignal cancel({SIGINT, SIGTERM});
+    a.run.cancel = cancel.cancelled();
+    return simulate_scene(a.options, a.out_dir, a.run);
+  }();
   if (!report.ok()) {
     std::fprintf(stderr, "skystitch simulate: error: %s\n", report.status().message().c_str());
     return 2;

@@ -1,17 +1,15 @@
 #include "skystitch/exe/stitch_command.h"
 
-#include <atomic>
-#include <csignal>
 #include <cstdio>
 #include <fstream>
 
 #include <spdlog/spdlog.h>
 
+#include "skystitch/exe/cancel_on_signal.h"
+
 namespace skystitch {
 
 namespace {
-std::atomic<bool> g_cancel{false};
-void on_signal(int) { g_cancel = true; }
 
 int print_eval(const std::string& scene_dir, const std::string& out_dir, const std::string& json_path,
                const EvalOptions& options) {
@@ -227,11 +225,11 @@ int run_stitch_command(StitchCommandArgs& a) {
     std::fprintf(stderr, "skystitch stitch: error: an option is out of range (see --help)\n");
     return 2;
   }
-  g_cancel = false;
-  o.cancel = &g_cancel;
-  auto previous = std::signal(SIGINT, on_signal);
-  auto summary = stitch_scene(a.scene_dir, a.out_dir, o);
-  std::signal(SIGINT, previous);
+  auto summary = [&] {
+    const CancelOnSignal cancel({SIGINT});
+    o.cancel = cancel.cancelled();
+    return stitch_scene(a.scene_dir, a.out_dir, o);
+  }();
   if (!summary.ok()) {
     std::fprintf(stderr, "skystitch stitch: error: %s\n", summary.status().message().c_str());
     return 1;

@@ -1,15 +1,10 @@
 #include "skystitch/exe/uav_command.h"
 
-#include <atomic>
-#include <csignal>
 #include <cstdio>
 
-namespace skystitch {
+#include "skystitch/exe/cancel_on_signal.h"
 
-namespace {
-std::atomic<bool> g_cancel{false};
-void on_signal(int) { g_cancel = true; }
-}  // namespace
+namespace skystitch {
 
 CLI::App* add_uav_command(CLI::App& app, UavCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
@@ -53,13 +48,11 @@ int run_uav_command(UavCommandArgs& a) {
     std::fprintf(stderr, "skystitch uav: error: an option is out of range (see --help)\n");
     return 2;
   }
-  g_cancel = false;
-  o.cancel = &g_cancel;
-  auto previous_int = std::signal(SIGINT, on_signal);
-  auto previous_term = std::signal(SIGTERM, on_signal);
-  auto summary = stream_uav(a.scene_dir, a.uav_id, a.target, o);
-  std::signal(SIGINT, previous_int);
-  std::signal(SIGTERM, previous_term);
+  auto summary = [&] {
+    const CancelOnSignal cancel({SIGINT, SIGTERM});
+    o.cancel = cancel.cancelled();
+    return stream_uav(a.scene_dir, a.uav_id, a.target, o);
+  }();
   if (!summary.ok()) {
     std::fprintf(stderr, "skystitch uav: error: %s\n", summary.status().message().c_str());
     return 1;
