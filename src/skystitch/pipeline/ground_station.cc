@@ -357,9 +357,10 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
           ts.extrapolated >= to.max_extrapolated_frames || set.held.size() != static_cast<size_t>(n) ||
           set.held[s] == nullptr || set.held[s]->frame != ts.frame)
         continue;
+      const FramePacket& last = *set.held[s];  // the frame the state is at, with the flow it came with
       Eigen::Matrix3d advanced = ts.pano_from_cam;
-      const Eigen::Matrix3d step = ts.flow_valid ? Eigen::Matrix3d(ts.flow_now_from_prev.inverse())
-                                                 : Eigen::Matrix3d::Identity();
+      const Eigen::Matrix3d step = last.flow_valid ? Eigen::Matrix3d(last.flow_now_from_prev.inverse())
+                                                   : Eigen::Matrix3d::Identity();
       for (int k = 0; k <= ts.extrapolated; ++k) advanced = normalize_homography(advanced * step);
       SourceResult& r = out.sources[s];
       r.state = SourceState::kExtrapolated;
@@ -385,16 +386,17 @@ void GroundStation::fuse_mekf(const FrameSet& set, const std::vector<PairConstra
   std::vector<CameraPose> stitched(n);
   for (int s = 0; s < n; ++s) {
     k[s] = sources_[s].calibration.intrinsics.camera_matrix;
+    auto pose_of = [&](const Eigen::Matrix3d& pano_from_cam, CameraPose* pose) {
+      return pose_from_ground_homography(k[s], ground_from_pano * pano_from_cam, pose);
+    };
     SourceResult& r = out->sources[s];
     if (set.packets[s] == nullptr || (r.state != SourceState::kStitched && r.state != SourceState::kPredicted)) continue;
     CameraPose measured;
-    if (!pose_from_ground_homography(k[s], ground_from_pano * r.pano_from_cam, &measured)) continue;
+    if (!pose_of(r.pano_from_cam, &measured)) continue;
     TemporalSource& ts = state->sources[s];
     CameraPose predicted, before;
     centre[s] = measured.position;
-    if (ts.filter_valid && have_prediction[s] &&
-        pose_from_ground_homography(k[s], ground_from_pano * prediction[s], &predicted) &&
-        pose_from_ground_homography(k[s], ground_from_pano * ts.pano_from_cam, &before)) {
+    if (ts.filter_valid && have_prediction[s] && pose_of(prediction[s], &predicted) && pose_of(ts.pano_from_cam, &before)) {
       // The flow turned the camera as it moved its placement: apply that turn to the filtered rotation.
       const Eigen::Matrix3d turn = predicted.enu_from_cam * before.enu_from_cam.transpose();
       const RotationFilterStep step = rotation_filter(turn * ts.rotation, ts.covariance, to.mekf_process_deg * deg,
@@ -445,8 +447,6 @@ void GroundStation::advance_state(const FrameSet& set, const FrameAlignment& out
     ts.valid = placed;
     ts.frame = p->frame;
     ts.extrapolated = 0;
-    ts.flow_valid = p->flow_valid;
-    ts.flow_now_from_prev = p->flow_now_from_prev;
     if (!placed) {
       ts.filter_valid = false;
       continue;

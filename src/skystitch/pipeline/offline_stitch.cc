@@ -435,7 +435,7 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
     if (alignment.pairs.empty() && logged.insert("no-pairs").second)
       spdlog::info("t={} us: no two sources' footprints overlap by {:.0f}%: every source is prior-only", t,
                    o.station.min_pair_overlap * 100);
-    if (!radii.empty()) {
+    if (!radii.empty() && !logged.count("radius-shrunk")) {
       const double r = median(radii);
       if (r < o.station.match.radius_px && logged.insert("radius-shrunk").second)
         spdlog::info("t={} us (frame set {}): drift compensation has shrunk the median search radius to {:.0f} px", t,

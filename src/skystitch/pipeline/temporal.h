@@ -65,8 +65,6 @@ struct TemporalSource {
   int64_t frame = -1;  // the source's video frame the state is at
   Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
   int extrapolated = 0;  // frame sets since then shown extrapolated
-  bool flow_valid = false;  // the flow that arrived with `frame` (for extrapolation)
-  Eigen::Matrix3d flow_now_from_prev = Eigen::Matrix3d::Identity();
   bool correction_valid = false;  // drift compensation: pano_from_cam * prior^-1 at `frame`
   Eigen::Matrix3d correction = Eigen::Matrix3d::Identity();
   // MEKF: the filtered enu_from_cam and its error covariance (rad^2, world-frame rotation vector).
