@@ -1,6 +1,7 @@
 #include "skystitch/io/video.h"
 
 #include <algorithm>
+#include <chrono>
 #include <deque>
 #include <cmath>
 
@@ -20,11 +21,12 @@ extern "C" {
 namespace skystitch {
 namespace {
 
-// FFmpeg's own log goes to stderr at its default level (info): keep only its errors, the rest
-// reaches the user through our Status messages.
+// FFmpeg's own log goes to stderr at its default level (info), and a lossy live stream makes its
+// decoder print a line per damaged slice: keep only fatal messages. What goes wrong reaches the
+// user through our Status messages and counters (corrupt_packets(), damaged frames).
 void quiet_ffmpeg_logging() {
   static std::once_flag once;
-  std::call_once(once, [] { av_log_set_level(AV_LOG_ERROR); });
+  std::call_once(once, [] { av_log_set_level(AV_LOG_FATAL); });
 }
 
 std::string av_error_text(int code) {
@@ -225,7 +227,15 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
   }
   // Bit-exact output: no encoder version string that would differ between builds' timestamps.
   impl->format->flags |= AVFMT_FLAG_BITEXACT;
-  if ((ret = avformat_write_header(impl->format, nullptr)) < 0) {
+  AVDictionary* muxer_options = nullptr;
+  if (options.fragmented) {
+    if (std::string(impl->format->oformat->name) != "mp4" && std::string(impl->format->oformat->name) != "mov")
+      return Status::error(path + ": fragmented output needs an MP4 file");
+    av_dict_set(&muxer_options, "movflags", "frag_keyframe+empty_moov+default_base_moof", 0);
+  }
+  ret = avformat_write_header(impl->format, &muxer_options);
+  av_dict_free(&muxer_options);
+  if (ret < 0) {
     return Status::error(path + ": cannot write the container header: " + av_error_text(ret));
   }
   impl->header_written = true;
@@ -243,6 +253,12 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
 }
 
 Status VideoWriter::write(const cv::Mat& bgr, std::span<const uint8_t> klv) {
+  if (klv.empty()) return write(bgr, std::span<const std::vector<uint8_t>>());
+  const std::vector<uint8_t> unit(klv.begin(), klv.end());
+  return write(bgr, std::span<const std::vector<uint8_t>>(&unit, 1));
+}
+
+Status VideoWriter::write(const cv::Mat& bgr, std::span<const std::vector<uint8_t>> klv_units) {
   Impl& m = *impl_;
   if (m.closed) return Status::error(m.path + ": write after close");
   if (bgr.type() != CV_8UC3 || bgr.cols != m.width || bgr.rows != m.height) {
@@ -255,7 +271,8 @@ Status VideoWriter::write(const cv::Mat& bgr, std::span<const uint8_t> klv) {
   const int src_stride[1] = {static_cast<int>(bgr.step[0])};
   sws_scale(m.sws, src, src_stride, 0, m.height, m.frame->data, m.frame->linesize);
   m.frame->pts = frames_;
-  if (m.klv != nullptr && !klv.empty()) {
+  for (const std::vector<uint8_t>& klv : klv_units) {
+    if (m.klv == nullptr || klv.empty()) continue;
     // The frame's metadata first, stamped with the frame's presentation time.
     AVPacket* p = av_packet_alloc();
     if (p == nullptr || av_new_packet(p, static_cast<int>(klv.size())) < 0) {
@@ -313,6 +330,26 @@ struct VideoReader::Impl {
   int consecutive_errors = 0;
   int klv_index = -1;                                        // the KLV data stream, if any
   std::deque<std::pair<int64_t, std::vector<uint8_t>>> klv;  // (pts us, bytes) waiting for their frame
+  VideoReaderOptions options;
+  bool seen_key = false;
+  bool timed_out = false;
+  std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
+
+  // Blocking calls into FFmpeg poll this: give up when cancelled or past the deadline.
+  static int interrupt(void* opaque) {
+    auto* m = static_cast<Impl*>(opaque);
+    if ((m->options.cancel != nullptr && m->options.cancel->load()) || std::chrono::steady_clock::now() > m->deadline) {
+      m->timed_out = true;
+      return 1;
+    }
+    return 0;
+  }
+  void arm() {
+    timed_out = false;
+    deadline = options.timeout_s > 0 ? std::chrono::steady_clock::now() +
+                                           std::chrono::microseconds(static_cast<int64_t>(options.timeout_s * 1e6))
+                                     : std::chrono::steady_clock::time_point::max();
+  }
 
   ~Impl() {
     sws_freeContext(sws);
@@ -326,14 +363,23 @@ struct VideoReader::Impl {
 VideoReader::VideoReader(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 VideoReader::~VideoReader() = default;
 
-Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path) {
+Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, const VideoReaderOptions& options) {
   quiet_ffmpeg_logging();
   auto impl = std::make_unique<Impl>();
   impl->path = path;
+  impl->options = options;
+  if (path.find("://") != std::string::npos) avformat_network_init();
+  impl->format = avformat_alloc_context();
+  if (!impl->format) return Status::error(path + ": out of memory");
+  impl->format->interrupt_callback = {&Impl::interrupt, impl.get()};
+  impl->arm();
   int ret = avformat_open_input(&impl->format, path.c_str(), nullptr, nullptr);
-  if (ret < 0) return Status::error(path + ": cannot open video: " + av_error_text(ret));
+  if (ret < 0) {
+    return Status::error(path + (impl->timed_out ? ": no data within the timeout" : ": cannot open video: " + av_error_text(ret)));
+  }
   if ((ret = avformat_find_stream_info(impl->format, nullptr)) < 0) {
-    return Status::error(path + ": cannot read stream information: " + av_error_text(ret));
+    return Status::error(path + (impl->timed_out ? ": no stream information within the timeout"
+                                                 : ": cannot read stream information: " + av_error_text(ret)));
   }
   const AVCodec* decoder = nullptr;
   ret = av_find_best_stream(impl->format, AVMEDIA_TYPE_VIDEO, -1, -1, &decoder, 0);
@@ -366,8 +412,10 @@ int64_t VideoReader::corrupt_packets() const { return impl_->corrupt; }
 int64_t VideoReader::frames_read() const { return impl_->frames; }
 
 bool VideoReader::has_klv_stream() const { return impl_->klv_index >= 0; }
+bool VideoReader::seen_key_frame() const { return impl_->seen_key; }
+bool VideoReader::timed_out() const { return impl_->timed_out; }
 
-bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<uint8_t>* klv) {
+bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<std::vector<uint8_t>>* klv) {
   Impl& m = *impl_;
   while (!m.finished) {
     int ret = avcodec_receive_frame(m.codec, m.frame);
@@ -408,14 +456,23 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
         const int64_t ts = m.frame->best_effort_timestamp;
         if (ts != AV_NOPTS_VALUE) {
           const int64_t us = av_rescale_q(ts, m.format->streams[m.stream_index]->time_base, AVRational{1, 1000000});
-          while (!m.klv.empty() && m.klv.front().first < us - 1000) m.klv.pop_front();  // older: their frame is gone
-          if (!m.klv.empty() && std::llabs(m.klv.front().first - us) <= 1000) {
-            *klv = std::move(m.klv.front().second);
-            m.klv.pop_front();
+          // This frame's units go out; older ones (their frame is gone) and ones stamped far ahead (a
+          // damaged PES header) are dropped; the rest wait for their frames.
+          std::deque<std::pair<int64_t, std::vector<uint8_t>>> later;
+          for (auto& [pts, bytes] : m.klv) {
+            if (std::llabs(pts - us) <= 1000) {
+              klv->push_back(std::move(bytes));
+            } else if (pts > us && pts < us + 10'000'000) {
+              later.emplace_back(pts, std::move(bytes));
+            }
           }
+          m.klv = std::move(later);
         }
       }
-      if (m.frame->key_frame && m.frame->decode_error_flags == 0) m.damaged_until_key = false;
+      if (m.frame->key_frame && m.frame->decode_error_flags == 0) {
+        m.damaged_until_key = false;
+        m.seen_key = true;
+      }
       if (m.frame->decode_error_flags != 0 || (m.frame->flags & AV_FRAME_FLAG_CORRUPT)) m.damaged_until_key = true;
       if (damaged != nullptr) *damaged = m.damaged_until_key;
       av_frame_unref(m.frame);
@@ -443,8 +500,13 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
       return false;
     }
     // The decoder needs input.
+    m.arm();
     ret = av_read_frame(m.format, m.packet);
     if (ret < 0) {
+      if (m.timed_out) {
+        m.finished = true;  // no data within the timeout (or cancelled): the caller reopens or stops
+        return false;
+      }
       if (ret != AVERROR_EOF) spdlog::warn("{}: read error, treating as end of stream: {}", m.path, av_error_text(ret));
       m.draining = true;
       avcodec_send_packet(m.codec, nullptr);
@@ -453,7 +515,7 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
     if (m.packet->stream_index == m.klv_index && m.packet->pts != AV_NOPTS_VALUE) {
       const int64_t us = av_rescale_q(m.packet->pts, m.format->streams[m.klv_index]->time_base, AVRational{1, 1000000});
       m.klv.emplace_back(us, std::vector<uint8_t>(m.packet->data, m.packet->data + m.packet->size));
-      if (m.klv.size() > 64) m.klv.pop_front();
+      while (m.klv.size() > std::max<size_t>(1, m.options.max_klv_units)) m.klv.pop_front();
     }
     if (m.packet->stream_index == m.stream_index) {
       ret = avcodec_send_packet(m.codec, m.packet);

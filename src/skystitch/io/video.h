@@ -2,6 +2,7 @@
 // container FFmpeg knows by extension) and a decoder that reads any video FFmpeg opens into BGR frames.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <span>
@@ -28,6 +29,9 @@ struct VideoWriterOptions {
   double drop_share = 0.0;
   double corrupt_share = 0.0;
   uint64_t fault_seed = 1;
+  // MP4 only: write fragments (a moof per key frame after an empty moov), so the file stays playable
+  // up to its last fragment even when the process is killed before close().
+  bool fragmented = false;
 
   bool check() const;
 };
@@ -44,6 +48,9 @@ class VideoWriter {
   // Encodes one CV_8UC3 BGR frame of the opened size; with a KLV stream, `klv` (whole KLV packets,
   // may be empty) is written to it with the frame's presentation time.
   Status write(const cv::Mat& bgr, std::span<const uint8_t> klv = {});
+  // The same with several KLV units, each its own data packet (its own PES packet in MPEG-TS, so
+  // a lost transport packet damages one unit only).
+  Status write(const cv::Mat& bgr, std::span<const std::vector<uint8_t>> klv_units);
   // Flushes the encoder and finalises the file; write() after close() fails. Also done on destruction.
   Status close();
   int64_t frames_written() const { return frames_; }
@@ -59,13 +66,21 @@ class VideoWriter {
   int64_t frames_ = 0;
 };
 
+struct VideoReaderOptions {
+  // Network streams: a blocking open or read gives up after this long without data (0: never), so
+  // a sender that stops is noticed instead of hanging the reader.
+  double timeout_s = 0.0;
+  const std::atomic<bool>* cancel = nullptr;  // set: pending opens and reads return at once
+  size_t max_klv_units = 4096;                // KLV units waiting for their frame (the oldest go first)
+};
+
 class VideoReader {
  public:
   ~VideoReader();
   VideoReader(const VideoReader&) = delete;
   VideoReader& operator=(const VideoReader&) = delete;
 
-  static Result<std::unique_ptr<VideoReader>> open(const std::string& path);
+  static Result<std::unique_ptr<VideoReader>> open(const std::string& path, const VideoReaderOptions& options = {});
   int width() const;
   int height() const;
   double fps() const;            // from the container; 0 when unknown
@@ -78,11 +93,16 @@ class VideoReader {
   // is the count of frames returned before this one.
   // `damaged`, when given, is set for a frame the decoder had to conceal errors in, or that predicts
   // from such a frame (until the next key frame): its pixels may be displaced.
-  // `klv`, when given, receives the bytes of the KLV data stream's packet with the frame's
-  // presentation time (empty when there is none); KLV packets waiting for their frame are bounded
-  // (the oldest are dropped past 64).
-  bool read(cv::Mat* bgr, int64_t* index = nullptr, bool* damaged = nullptr, std::vector<uint8_t>* klv = nullptr);
+  // `klv`, when given, receives the KLV data stream's packets with the frame's presentation time,
+  // one entry per data packet (empty when there is none); packets waiting for their frame are
+  // bounded (VideoReaderOptions::max_klv_units).
+  bool read(cv::Mat* bgr, int64_t* index = nullptr, bool* damaged = nullptr,
+            std::vector<std::vector<uint8_t>>* klv = nullptr);
   bool has_klv_stream() const;
+  // A clean key frame has been decoded: frames before it (a stream joined mid-GOP) are not pictures.
+  bool seen_key_frame() const;
+  // read() returned false because of the timeout or the cancel flag rather than the end of the stream.
+  bool timed_out() const;
   int64_t corrupt_packets() const;
   int64_t frames_read() const;
 

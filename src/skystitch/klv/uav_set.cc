@@ -10,7 +10,7 @@ const Key kUavSetKey = {'s', 'k', 'y', 's', 't', 'i', 't', 'c', 'h', '.', 'u', '
 
 namespace {
 
-enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6, kTelemetry = 7 };
+enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6, kTelemetry = 7, kChunk = 8, kWallTime = 9 };
 
 void append_item(uint64_t tag, std::span<const uint8_t> value, std::vector<uint8_t>* out) {
   append_ber_oid(tag, out);
@@ -45,7 +45,13 @@ std::vector<uint8_t> encode_uav_set(const UavSet& s) {
   std::vector<uint8_t> items;
   append_item(kFrame, be(static_cast<uint64_t>(s.frame), 8), &items);
   append_item(kTime, be(s.t_us, 8), &items);
-  append_item(kFeatures, s.features, &items);
+  if (s.chunk_index >= 0) {
+    std::vector<uint8_t> c = be(static_cast<uint64_t>(s.chunk_index), 2);
+    append_uint(static_cast<uint64_t>(s.chunk_count), 2, &c);
+    append_item(kChunk, c, &items);
+  }
+  if (s.chunk_index != UavSet::kHeaderChunk) append_item(kFeatures, s.features, &items);
+  if (s.wall_us != 0) append_item(kWallTime, be(s.wall_us, 8), &items);
   if (s.flow_valid) {
     std::vector<uint8_t> flow = be(static_cast<uint64_t>(s.flow_from_frame), 8);
     for (double d : s.flow_now_from_prev) append_uint(std::bit_cast<uint64_t>(d), 8, &flow);
@@ -110,11 +116,25 @@ Result<UavSet> decode_uav_set(std::span<const uint8_t> packet) {
         for (int k = 0; k < 6; ++k) out.telemetry[k] = std::bit_cast<double>(read_uint(v.subspan(8 * k, 8)));
         out.telemetry_valid = true;
         break;
+      case kChunk:
+        if (it.length != 4) return Status::error("skystitch UAV set: chunk item is not 4 bytes");
+        out.chunk_index = static_cast<int>(read_uint(v.first(2)));
+        out.chunk_count = static_cast<int>(read_uint(v.subspan(2, 2)));
+        break;
+      case kWallTime:
+        if (it.length != 8) return Status::error("skystitch UAV set: wall time item is not 8 bytes");
+        out.wall_us = read_uint(v);
+        break;
       default: break;  // a newer writer's item: skipped
     }
   }
   if (!crc_ok) return Status::error("skystitch UAV set: no CRC item");
-  if (!have_frame || !have_features) return Status::error("skystitch UAV set: frame or features missing");
+  if (!have_frame) return Status::error("skystitch UAV set: frame missing");
+  if (!have_features && out.chunk_index != UavSet::kHeaderChunk)
+    return Status::error("skystitch UAV set: features missing");
+  if (out.chunk_index >= 0 && out.chunk_index != UavSet::kHeaderChunk && out.chunk_index >= out.chunk_count)
+    return Status::error("skystitch UAV set: chunk " + std::to_string(out.chunk_index) + " of " +
+                         std::to_string(out.chunk_count));
   return out;
 }
 

@@ -6,8 +6,13 @@
 //   2 frame index (int64), 3 capture time (uint64 us since 1970), 4 features (bytes),
 //   5 flow (int64 from_frame, then 9 IEEE doubles of cam_now_from_cam_prev, row-major),
 //   6 flow inliers (uint32), 7 telemetry at full precision (6 IEEE doubles: latitude, longitude,
-//   altitude above ground, roll, pitch, yaw; ST 0601's 16-bit altitude steps 0.3 m), and last
-//   1 CRC-32 (IEEE 802.3) of every byte before its value.
+//   altitude above ground, roll, pitch, yaw; ST 0601's 16-bit altitude steps 0.3 m),
+//   8 chunk (uint16 index, uint16 count), 9 capture wall-clock time (uint64 us since 1970, for
+//   latency), and last 1 CRC-32 (IEEE 802.3) of every byte before its value.
+// A frame travels as one header packet (no chunk item: flow, telemetry, wall time, the chunk count
+// in item 8 with index 0xFFFF) and `count` feature chunks (items 2, 3, 8 and 4, each a self-contained
+// serialize_features() subset), each its own KLV packet in its own PES packet: a lost transport
+// packet costs one chunk, not the frame's metadata. Frame and time are in every packet.
 #pragma once
 
 #include <array>
@@ -32,6 +37,12 @@ struct UavSet {
   uint32_t flow_inliers = 0;
   bool telemetry_valid = false;
   std::array<double, 6> telemetry{};  // lat_deg, lon_deg, alt_agl_m, roll_deg, pitch_deg, yaw_deg
+  // Chunking: -1 = no chunk item (a whole frame in one packet); kHeaderChunk = the frame's header
+  // packet, chunk_count the number of feature chunks; 0..count-1 = a feature chunk.
+  int chunk_index = -1;
+  int chunk_count = 0;
+  uint64_t wall_us = 0;  // capture wall-clock time, 0: not sent
+  static constexpr int kHeaderChunk = 0xFFFF;
 };
 
 uint32_t crc32(std::span<const uint8_t> bytes);

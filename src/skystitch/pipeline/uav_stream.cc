@@ -9,7 +9,7 @@
 #include "skystitch/io/scene.h"
 #include "skystitch/io/video.h"
 #include "skystitch/klv/st0601.h"
-#include "skystitch/klv/uav_set.h"
+#include "skystitch/pipeline/uav_link.h"
 #include "skystitch/sensor/calibration.h"
 #include "skystitch/util/progress.h"
 #include "skystitch/util/timer.h"
@@ -57,23 +57,41 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
   UavNodeOptions node_options = o.node;
   node_options.compute_flow = true;
   UavNode node(node_options);
+  if (o.realtime && o.epoch_us > 0 && wall_clock_us() > o.epoch_us + 1000000)
+    spdlog::info("uav {}: joining {:.1f} s after the swarm's start: frames whose time has passed are skipped", uav_id,
+                 (wall_clock_us() - o.epoch_us) / 1e6);
   UavStreamSummary summary;
-  const int64_t total = o.max_frames > 0 ? std::min<int64_t>(o.max_frames, telemetry->size())
-                                         : static_cast<int64_t>(telemetry->size());
+  const int64_t rows = static_cast<int64_t>(telemetry->size());
+  const int64_t total = o.max_frames > 0 ? (o.loop ? o.max_frames : std::min<int64_t>(o.max_frames, rows))
+                                         : (o.loop ? 0 : rows);
   ProgressBar bar("uav " + uav_id, total, "frames", o.progress);
   Stopwatch watch;
-  const auto start = std::chrono::steady_clock::now();
   const int64_t t_first = telemetry->front().t_us;
+  const int64_t period_us = static_cast<int64_t>(std::llround(1e6 / vo.fps));
+  const int64_t loop_us = telemetry->back().t_us - t_first + period_us;  // one playback's length
+  const int64_t epoch_us = o.epoch_us > 0 ? o.epoch_us : wall_clock_us();
   int64_t last_sent_us = INT64_MIN;
   const int64_t min_gap_us = o.max_rate_fps > 0 ? static_cast<int64_t>(1e6 / o.max_rate_fps) : 0;
+  int64_t round = 0;  // playbacks completed (--loop)
+  if (o.realtime && o.loop && o.epoch_us > 0 && loop_us > 0) round = std::max<int64_t>(0, (wall_clock_us() - epoch_us) / loop_us);
   size_t cursor = 0;
   cv::Mat frame;
   int64_t index = -1;
   bool damaged = false;
-  while ((o.max_frames == 0 || summary.sent < o.max_frames) && (*reader)->read(&frame, &index, &damaged)) {
+  while (o.max_frames == 0 || summary.sent < o.max_frames) {
     if (o.cancel != nullptr && o.cancel->load()) {
       summary.cancelled = true;
       break;
+    }
+    if (!(*reader)->read(&frame, &index, &damaged)) {
+      if (!o.loop || summary.sent == 0) break;
+      auto again = VideoReader::open(SceneInfo::resolve(scene_dir, uav->video));
+      if (!again.ok()) return again.status();
+      *reader = std::move(*again);
+      node = UavNode(node_options);  // no flow across the jump back to the first frame
+      cursor = 0;
+      ++round;
+      continue;
     }
     while (cursor < telemetry->size() && (*telemetry)[cursor].frame < index) ++cursor;
     if (cursor >= telemetry->size() || (*telemetry)[cursor].frame != index || !(*telemetry)[cursor].is_finite()) {
@@ -84,15 +102,26 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
       ++summary.damaged;
       continue;
     }
-    const TelemetrySample& t = (*telemetry)[cursor];
+    TelemetrySample t = (*telemetry)[cursor];
+    t.t_us += round * loop_us;  // capture times keep increasing across playbacks
+    t.frame += round * rows;
     if (min_gap_us > 0 && last_sent_us != INT64_MIN && t.t_us - last_sent_us < min_gap_us) {
       ++summary.dropped_rate;
       continue;
     }
-    if (o.realtime) std::this_thread::sleep_until(start + std::chrono::microseconds(t.t_us - t_first));
-    const FramePacket p = node.process(index, frame, t);
+    const int64_t due_us = epoch_us + (t.t_us - t_first);
+    if (o.realtime) {
+      const int64_t now = wall_clock_us();
+      if (now > due_us + period_us) {  // its time has passed (a restarted node): catch up, do not queue
+        ++summary.skipped_late;
+        continue;
+      }
+      if (due_us > now) std::this_thread::sleep_for(std::chrono::microseconds(due_us - now));
+    }
+    const FramePacket p = node.process(t.frame, frame, t);
     klv::Uas0601 m;
     m.precision_time_us = static_cast<uint64_t>(t.t_us);
+    m.mission_id = uav_id;
     m.platform_heading_deg = std::fmod(std::fmod(t.attitude.yaw_deg, 360.0) + 360.0, 360.0);
     m.platform_pitch_deg = t.attitude.pitch_deg;
     m.platform_roll_deg = t.attitude.roll_deg;
@@ -102,20 +131,9 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     m.sensor_hfov_deg = hfov;
     m.sensor_vfov_deg = vfov;
     m.version = 17;
-    std::vector<uint8_t> klv = klv::encode_0601(m);
-    klv::UavSet u;
-    u.frame = index;
-    u.t_us = static_cast<uint64_t>(t.t_us);
-    u.features = p.features;
-    u.flow_valid = p.flow_valid;
-    u.flow_from_frame = p.flow_from_frame;
-    for (int k = 0; k < 9; ++k) u.flow_now_from_prev[k] = p.flow_now_from_prev(k / 3, k % 3);
-    u.flow_inliers = static_cast<uint32_t>(std::max(0, p.flow_inliers));
-    u.telemetry_valid = true;
-    u.telemetry = {t.lat_deg, t.lon_deg, t.alt_agl_m, t.attitude.roll_deg, t.attitude.pitch_deg, t.attitude.yaw_deg};
-    const std::vector<uint8_t> private_set = klv::encode_uav_set(u);
-    klv.insert(klv.end(), private_set.begin(), private_set.end());
-    if (Status s = (*writer)->write(frame, klv); !s) return s;
+    const uint64_t wall = static_cast<uint64_t>(o.realtime ? std::max(due_us, int64_t{0}) : wall_clock_us());
+    const std::vector<std::vector<uint8_t>> units = link_units(p, m, wall, o.features_per_chunk);
+    if (Status s = (*writer)->write(frame, units); !s) return s;
     last_sent_us = t.t_us;
     ++summary.sent;
     bar.advance();
@@ -129,9 +147,10 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     spdlog::info("uav {}: fault injection dropped {} and damaged {} of {} transport packets", uav_id,
                  summary.transport_dropped, summary.transport_corrupted, summary.transport_packets);
   summary.seconds = watch.elapsed_s();
-  spdlog::info("uav {}: sent {} frames to {} in {:.1f} s; dropped by --max-rate {}, without telemetry {}, damaged {}",
+  spdlog::info("uav {}: sent {} frames to {} in {:.1f} s; dropped by --max-rate {}, without telemetry {}, damaged {}, "
+               "skipped (late start) {}",
                uav_id, summary.sent, target, summary.seconds, summary.dropped_rate, summary.without_telemetry,
-               summary.damaged);
+               summary.damaged, summary.skipped_late);
   return summary;
 }
 

@@ -49,13 +49,15 @@ TEST_F(UavStream, SendsEveryFrameWithItsTelemetryFeaturesAndFlow) {
   ASSERT_TRUE(info.ok()) << info.status().message();
   EXPECT_EQ(info->video_streams, 1);
   EXPECT_EQ(info->data_codec, "klv");
-  ASSERT_EQ(info->packets.size(), 10u);
-  for (size_t k = 0; k < info->packets.size(); ++k) {
-    const std::vector<uint8_t>& bytes = info->packets[k].bytes;
-    std::string error;
-    const auto units = klv::split_packets(bytes, &error);
-    ASSERT_EQ(units.size(), 2u) << error;
-    auto m = klv::decode_0601(std::span<const uint8_t>(bytes).subspan(units[0].offset, units[0].size()));
+  // Per frame (by presentation time): one ST 0601 packet, skystitch's header and the feature chunks,
+  // each a data packet of its own.
+  std::map<int64_t, std::vector<const DataPacket*>> by_pts;
+  for (const DataPacket& d : info->packets) by_pts[d.pts_us].push_back(&d);
+  ASSERT_EQ(by_pts.size(), 10u);
+  size_t k = 0;
+  for (const auto& [pts, packets] : by_pts) {
+    ASSERT_GE(packets.size(), 3u);
+    auto m = klv::decode_0601(packets[0]->bytes);
     ASSERT_TRUE(m.ok()) << m.status().message();
     const TelemetrySample& t = (*telemetry)[k];
     EXPECT_EQ(*m->precision_time_us, static_cast<uint64_t>(t.t_us));
@@ -64,12 +66,24 @@ TEST_F(UavStream, SendsEveryFrameWithItsTelemetryFeaturesAndFlow) {
     EXPECT_NEAR(*m->platform_roll_deg, t.attitude.roll_deg, 0.002);
     EXPECT_NEAR(*m->platform_pitch_deg, t.attitude.pitch_deg, 0.001);
     EXPECT_GT(*m->sensor_hfov_deg, *m->sensor_vfov_deg);  // 320 x 256
-    auto u = klv::decode_uav_set(std::span<const uint8_t>(bytes).subspan(units[1].offset, units[1].size()));
+    EXPECT_EQ(*m->mission_id, "uav01");
+    auto u = klv::decode_uav_set(packets[1]->bytes);
     ASSERT_TRUE(u.ok()) << u.status().message();
     EXPECT_EQ(u->frame, static_cast<int64_t>(k));
-    auto features = deserialize_features(u->features);
-    ASSERT_TRUE(features.ok()) << features.status().message();
-    EXPECT_GT(features->size(), 50u);
+    EXPECT_EQ(u->chunk_index, klv::UavSet::kHeaderChunk);
+    EXPECT_EQ(u->chunk_count, static_cast<int>(packets.size()) - 2);
+    EXPECT_GT(u->wall_us, 1'600'000'000'000'000u);  // a wall-clock time (after 2020)
+    size_t features = 0;
+    for (size_t c = 2; c < packets.size(); ++c) {
+      EXPECT_LE(packets[c]->bytes.size(), 4u * 184u - 14u) << "a chunk fits four transport packets";
+      auto chunk = klv::decode_uav_set(packets[c]->bytes);
+      ASSERT_TRUE(chunk.ok()) << chunk.status().message();
+      EXPECT_EQ(chunk->chunk_index, static_cast<int>(c) - 2);
+      auto f = deserialize_features(chunk->features);
+      ASSERT_TRUE(f.ok()) << f.status().message();
+      features += f->size();
+    }
+    EXPECT_GT(features, 50u);
     if (k == 0) {
       EXPECT_FALSE(u->flow_valid);
     } else {
@@ -77,6 +91,7 @@ TEST_F(UavStream, SendsEveryFrameWithItsTelemetryFeaturesAndFlow) {
       EXPECT_EQ(u->flow_from_frame, static_cast<int64_t>(k) - 1);
       EXPECT_GT(u->flow_inliers, 20u);
     }
+    ++k;
   }
 }
 
@@ -95,7 +110,7 @@ TEST_F(UavStream, TheReceivingSideRecoversTheNodesPacketsExactly) {
   no.compute_flow = true;
   UavNode local(no);
   cv::Mat original, received;
-  std::vector<uint8_t> klv;
+  std::vector<std::vector<uint8_t>> klv;
   int frames = 0;
   int64_t index = -1;
   while ((*recording)->read(&original, &index)) {
@@ -119,10 +134,22 @@ TEST_F(UavStream, TheReceivingSideRecoversTheNodesPacketsExactly) {
     ++frames;
   }
   EXPECT_EQ(frames, 10);
-  // A frame without its KLV, or with damaged KLV, is refused with a reason.
+  // A frame without its KLV is refused with a reason. A damaged chunk is dropped alone, the rest of
+  // the frame kept; with every skystitch packet and the ST 0601 packet damaged the frame is refused.
   EXPECT_FALSE(packet_from_link(received, {}, 0.0).ok());
-  std::vector<uint8_t> bad = klv;
-  bad[bad.size() / 2] ^= 0x40;
+  ASSERT_GE(klv.size(), 4u);
+  std::vector<std::vector<uint8_t>> bad = klv;
+  bad[3][bad[3].size() / 2] ^= 0x40;
+  LinkReport report;
+  auto partial = packet_from_link(received, bad, 0.0, &report);
+  ASSERT_TRUE(partial.ok()) << partial.status().message();
+  EXPECT_EQ(report.damaged_units, 1);
+  EXPECT_EQ(report.chunks_received, report.chunks_expected - 1);
+  auto all = deserialize_features(packet_from_link(received, klv, 0.0)->features);
+  auto some = deserialize_features(partial->features);
+  ASSERT_TRUE(all.ok() && some.ok());
+  EXPECT_EQ(some->size() + kDefaultFeaturesPerChunk, all->size());
+  for (auto& unit : bad) unit[unit.size() / 2] ^= 0x40;
   EXPECT_FALSE(packet_from_link(received, bad, 0.0).ok());
 }
 
@@ -154,7 +181,7 @@ TEST(UavLink, InjectedLossIsDetectedNeverMisread) {
     auto r = VideoReader::open(clean_path);
     ASSERT_TRUE(r.ok());
     cv::Mat img;
-    std::vector<uint8_t> klv;
+    std::vector<std::vector<uint8_t>> klv;
     while ((*r)->read(&img, nullptr, nullptr, &klv)) {
       auto p = packet_from_link(img, klv, 0.0);
       ASSERT_TRUE(p.ok()) << p.status().message();
@@ -165,23 +192,50 @@ TEST(UavLink, InjectedLossIsDetectedNeverMisread) {
   auto r = VideoReader::open(lossy_path);
   ASSERT_TRUE(r.ok()) << r.status().message();
   cv::Mat img;
-  std::vector<uint8_t> klv;
-  int frames = 0, accepted = 0, refused = 0;
+  std::vector<std::vector<uint8_t>> klv;
+  int frames = 0, accepted = 0, refused = 0, with_features = 0;
+  size_t features_received = 0, features_sent = 0;
   while ((*r)->read(&img, nullptr, nullptr, &klv)) {
     ++frames;
     auto p = packet_from_link(img, klv, 0.0);
     if (!p.ok()) {
+      if (refused < 3) std::printf("refused: %s (%zu units)\n", p.status().message().c_str(), klv.size());
       ++refused;
       continue;
     }
     ++accepted;
     ASSERT_TRUE(truth.count(p->frame)) << p->frame;
-    EXPECT_EQ(p->features, truth[p->frame].features);
-    EXPECT_EQ(p->telemetry.lat_deg, truth[p->frame].telemetry.lat_deg);
+    const FramePacket& want = truth[p->frame];
+    // Telemetry: exactly the node's (its header arrived) or ST 0601's rounding of it.
+    EXPECT_NEAR(p->telemetry.lat_deg, want.telemetry.lat_deg, 1e-6);
+    EXPECT_NEAR(p->telemetry.alt_agl_m, want.telemetry.alt_agl_m, 0.5);
+    auto sent = deserialize_features(want.features);
+    ASSERT_TRUE(sent.ok());
+    features_sent += sent->size();
+    if (p->features.empty()) continue;
+    ++with_features;
+    // The features that arrived are the node's, in its order, with whole chunks missing: never altered.
+    auto got = deserialize_features(p->features);
+    ASSERT_TRUE(got.ok()) << got.status().message();
+    features_received += got->size();
+    size_t j = 0;
+    for (size_t i = 0; i < got->size(); ++i) {
+      while (j < sent->size() && (sent->keypoints[j].x != got->keypoints[i].x || sent->keypoints[j].y != got->keypoints[i].y ||
+                                  cv::norm(sent->descriptors.row(static_cast<int>(j)), got->descriptors.row(static_cast<int>(i)),
+                                           cv::NORM_HAMMING) != 0))
+        ++j;
+      ASSERT_LT(j, sent->size()) << "frame " << p->frame << ": feature " << i << " is not one the node sent";
+      ++j;
+    }
   }
-  std::printf("[ lossy link ] %d frames decoded, metadata accepted %d, refused %d\n", frames, accepted, refused);
-  EXPECT_GT(frames, 0);
-  EXPECT_GT(refused, 0);
+  const double share = static_cast<double>(features_received) / std::max<size_t>(1, features_sent);
+  std::printf("[ lossy link ] %d frames decoded, metadata accepted %d (%d with features), refused %d; %.1f%% of the "
+              "features of accepted frames arrived\n",
+              frames, accepted, with_features, refused, 100.0 * share);
+  EXPECT_GT(frames, 30);  // a key frame lost costs its whole GOP of pictures
+  // Chunks of four transport packets at 5 % loss: about 80 % arrive (whole-frame packets: none).
+  EXPECT_GT(accepted, frames * 8 / 10);
+  EXPECT_GT(share, 0.6);
 }
 
 TEST_F(UavStream, MaxRateDropsFramesByCaptureTimeAndErrorsNameWhatIsWrong) {

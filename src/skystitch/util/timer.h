@@ -2,8 +2,16 @@
 #pragma once
 
 #include <chrono>
+#include <cstdint>
 
 namespace skystitch {
+
+// Wall-clock time in microseconds since 1970 (UTC): capture and output instants that two processes
+// on one machine compare (latency). Durations use Stopwatch.
+inline int64_t wall_clock_us() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
 
 class Stopwatch {
  public:
