@@ -3,6 +3,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "skystitch/exe/ground_command.h"
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
 #include "skystitch/exe/uav_command.h"
@@ -24,6 +25,10 @@ int main(int argc, char** argv) {
   CLI::App* eval_cmd = skystitch::add_eval_command(app, eval);
   skystitch::UavCommandArgs uav;
   CLI::App* uav_cmd = skystitch::add_uav_command(app, uav);
+  skystitch::GroundCommandArgs ground;
+  CLI::App* ground_cmd = skystitch::add_ground_command(app, ground);
+  skystitch::SwarmCommandArgs swarm;
+  CLI::App* swarm_cmd = skystitch::add_swarm_command(app, swarm);
 
   try {
     app.parse(argc, argv);
@@ -38,5 +43,7 @@ int main(int argc, char** argv) {
   if (stitch_cmd->parsed()) return skystitch::run_stitch_command(stitch);
   if (eval_cmd->parsed()) return skystitch::run_eval_command(eval);
   if (uav_cmd->parsed()) return skystitch::run_uav_command(uav);
+  if (ground_cmd->parsed()) return skystitch::run_ground_command(ground);
+  if (swarm_cmd->parsed()) return skystitch::run_swarm_command(swarm);
   return 0;
 }

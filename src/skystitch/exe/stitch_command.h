@@ -11,9 +11,9 @@
 
 namespace skystitch {
 
-struct StitchCommandArgs {
-  std::string scene_dir;
-  std::string out_dir;
+// The ground station's options, shared by `stitch` and `ground`: matching, estimation, temporal
+// stage and compositing, as option groups of `sub`.
+struct StationArgs {
   std::string matcher = "search";
   std::string score = "spread";
   std::string align = "joint-ls";
@@ -25,6 +25,15 @@ struct StitchCommandArgs {
   bool no_drift_compensation = false;
   bool no_subpixel = false;
   bool no_gain = false;
+};
+void add_station_options(CLI::App* sub, StationArgs* args, GroundStationOptions* station, CanvasOptions* canvas,
+                         double* sync_tolerance_ms, int* crf);
+void apply_station_args(const StationArgs& args, GroundStationOptions* station);
+
+struct StitchCommandArgs {
+  std::string scene_dir;
+  std::string out_dir;
+  StationArgs station;
   bool quiet = false;
   bool eval = false;
   StitchRunOptions options;
@@ -39,6 +48,10 @@ struct EvalCommandArgs {
   EvalOptions options;
 };
 CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& args);
+// Evaluates OUT_DIR against SCENE_DIR's truth, prints the table and writes eval.json (json_path or
+// OUT_DIR/eval.json) and the rotation plot; returns the exit code.
+int print_eval(const std::string& scene_dir, const std::string& out_dir, const std::string& json_path,
+               const EvalOptions& options);
 int run_eval_command(EvalCommandArgs& args);
 
 }  // namespace skystitch

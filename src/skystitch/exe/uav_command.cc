@@ -36,6 +36,19 @@ CLI::App* add_uav_command(CLI::App& app, UavCommandArgs& a) {
       ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
   sub->add_option("--fault-seed", o.fault_seed, "Seed of the injected faults (integer)")->capture_default_str();
+  sub->add_option("--epoch-us", o.epoch_us,
+                  "Wall-clock time the scene's first frame is due, us since 1970; nodes given one epoch play in "
+                  "step, a node started later skips the frames whose time has passed; 0 = now (us)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  sub->add_option("--speed", o.speed, "Playback speed in real time, e.g. 0.5 = half speed (factor)")
+      ->check(CLI::Range(0.001, 1000.0))
+      ->capture_default_str();
+  sub->add_flag("--loop", o.loop, "Play the recording again from the start when it ends (flag)");
+  sub->add_option("--features-per-chunk", o.features_per_chunk,
+                  "ORB features per KLV chunk; each chunk is its own checksummed PES packet (count)")
+      ->check(CLI::Range(1, 10000))
+      ->capture_default_str();
   sub->add_flag("--quiet", a.quiet, "No progress bar (flag)");
   return sub;
 }

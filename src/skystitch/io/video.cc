@@ -121,7 +121,9 @@ struct VideoWriter::Impl {
       if (ret < 0) return Status::error(path + ": encoding failed: " + av_error_text(ret));
       av_packet_rescale_ts(packet, codec->time_base, stream->time_base);
       packet->stream_index = stream->index;
-      ret = av_interleaved_write_frame(format, packet);
+      // Not interleaved: write() already hands packets over in order (a frame's KLV, then its
+      // video), and the interleaver would hold each video packet back until the next frame's KLV.
+      ret = klv != nullptr ? av_write_frame(format, packet) : av_interleaved_write_frame(format, packet);
       av_packet_unref(packet);
       if (ret < 0) return Status::error(path + ": write failed: " + av_error_text(ret));
     }
@@ -183,6 +185,7 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
   if (std::string(encoder->name) == "libx264") {
     av_opt_set(c->priv_data, "preset", options.preset.c_str(), 0);
     av_opt_set(c->priv_data, "crf", std::to_string(options.crf).c_str(), 0);
+    if (options.zero_latency) av_opt_set(c->priv_data, "tune", "zerolatency", 0);
   }
   if ((ret = avcodec_open2(c, encoder, nullptr)) < 0) {
     return Status::error(path + ": cannot open the H.264 encoder: " + av_error_text(ret));
@@ -233,6 +236,9 @@ Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, 
       return Status::error(path + ": fragmented output needs an MP4 file");
     av_dict_set(&muxer_options, "movflags", "frag_keyframe+empty_moov+default_base_moof", 0);
   }
+  // MPEG-TS: give video PES packets their length (when under 64 kB), so that a demultiplexer can
+  // hand a frame on when it is complete instead of when the next one starts (a frame of latency).
+  if (std::string(impl->format->oformat->name) == "mpegts") av_dict_set(&muxer_options, "omit_video_pes_length", "0", 0);
   ret = avformat_write_header(impl->format, &muxer_options);
   av_dict_free(&muxer_options);
   if (ret < 0) {
@@ -283,12 +289,17 @@ Status VideoWriter::write(const cv::Mat& bgr, std::span<const std::vector<uint8_
     p->pts = p->dts = av_rescale_q(frames_, m.codec->time_base, m.klv->time_base);
     p->stream_index = m.klv->index;
     p->flags |= AV_PKT_FLAG_KEY;
-    ret = av_interleaved_write_frame(m.format, p);
+    ret = av_write_frame(m.format, p);
     av_packet_free(&p);
     if (ret < 0) return Status::error(m.path + ": KLV write failed: " + av_error_text(ret));
   }
   if (Status s = m.encode(m.frame); !s) return s;
   ++frames_;
+  if (m.klv != nullptr && m.format->pb != nullptr) {
+    // A live link: the frame's last datagram goes now, not when the next frame fills it.
+    avio_flush(m.format->pb);
+    if (m.fault) avio_flush(m.fault->inner);
+  }
   return Status();
 }
 
@@ -344,11 +355,10 @@ struct VideoReader::Impl {
     }
     return 0;
   }
-  void arm() {
+  void arm(double seconds) {
     timed_out = false;
-    deadline = options.timeout_s > 0 ? std::chrono::steady_clock::now() +
-                                           std::chrono::microseconds(static_cast<int64_t>(options.timeout_s * 1e6))
-                                     : std::chrono::steady_clock::time_point::max();
+    deadline = seconds > 0 ? std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6))
+                           : std::chrono::steady_clock::time_point::max();
   }
 
   ~Impl() {
@@ -372,14 +382,35 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   impl->format = avformat_alloc_context();
   if (!impl->format) return Status::error(path + ": out of memory");
   impl->format->interrupt_callback = {&Impl::interrupt, impl.get()};
-  impl->arm();
-  int ret = avformat_open_input(&impl->format, path.c_str(), nullptr, nullptr);
+  impl->arm(options.open_timeout_s > 0 ? options.open_timeout_s : options.timeout_s);
+  // A live network stream: probe briefly (a key frame and the stream table), not FFmpeg's default
+  // 5 s, which would delay the first frame by as much and queue that much video.
+  AVDictionary* format_options = nullptr;
+  if (path.find("://") != std::string::npos) {
+    av_dict_set(&format_options, "analyzeduration", "400000", 0);
+    av_dict_set(&format_options, "probesize", "2000000", 0);
+    av_dict_set(&format_options, "fpsprobesize", "0", 0);
+  }
+  int ret = avformat_open_input(&impl->format, path.c_str(), nullptr, &format_options);
+  av_dict_free(&format_options);
   if (ret < 0) {
     return Status::error(path + (impl->timed_out ? ": no data within the timeout" : ": cannot open video: " + av_error_text(ret)));
   }
-  if ((ret = avformat_find_stream_info(impl->format, nullptr)) < 0) {
-    return Status::error(path + (impl->timed_out ? ": no stream information within the timeout"
-                                                 : ": cannot read stream information: " + av_error_text(ret)));
+  // A live stream: no parser on the video. The sender puts one frame in each PES packet, and the
+  // H.264 parser would hold every frame back until the next one starts (a frame of latency). Nor
+  // a probe: the transport stream's program table already names the codecs, and the decoder takes
+  // the picture size from the stream; probing would hold the first frames back.
+  const bool live = path.find("://") != std::string::npos;
+  if (live) impl->format->flags |= AVFMT_FLAG_NOPARSE | AVFMT_FLAG_NOFILLIN;
+  bool has_video = false;
+  for (unsigned k = 0; k < impl->format->nb_streams; ++k)
+    has_video |= impl->format->streams[k]->codecpar->codec_type == AVMEDIA_TYPE_VIDEO &&
+                 impl->format->streams[k]->codecpar->codec_id != AV_CODEC_ID_NONE;
+  if (!live || !has_video) {
+    if ((ret = avformat_find_stream_info(impl->format, nullptr)) < 0) {
+      return Status::error(path + (impl->timed_out ? ": no stream information within the timeout"
+                                                   : ": cannot read stream information: " + av_error_text(ret)));
+    }
   }
   const AVCodec* decoder = nullptr;
   ret = av_find_best_stream(impl->format, AVMEDIA_TYPE_VIDEO, -1, -1, &decoder, 0);
@@ -391,7 +422,10 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   impl->codec = avcodec_alloc_context3(decoder);
   if (!impl->codec) return Status::error(path + ": out of memory");
   avcodec_parameters_to_context(impl->codec, impl->format->streams[ret]->codecpar);
-  impl->codec->thread_count = 0;  // decoder picks
+  // Files: the decoder picks its threads. Live streams: one thread, since frame threads hold back
+  // a frame each (latency) and a ground station decodes several streams side by side anyway.
+  impl->codec->thread_count = path.find("://") != std::string::npos ? 1 : 0;
+  if (path.find("://") != std::string::npos) impl->codec->flags |= AV_CODEC_FLAG_LOW_DELAY;  // no reorder wait
   if ((ret = avcodec_open2(impl->codec, decoder, nullptr)) < 0) {
     return Status::error(path + ": cannot open decoder: " + av_error_text(ret));
   }
@@ -500,10 +534,11 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
       return false;
     }
     // The decoder needs input.
-    m.arm();
+    m.arm(m.options.timeout_s);
     ret = av_read_frame(m.format, m.packet);
     if (ret < 0) {
-      if (m.timed_out) {
+      if (m.timed_out || ret == AVERROR_EXIT) {
+        m.timed_out = true;
         m.finished = true;  // no data within the timeout (or cancelled): the caller reopens or stops
         return false;
       }

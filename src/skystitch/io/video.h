@@ -32,6 +32,9 @@ struct VideoWriterOptions {
   // MP4 only: write fragments (a moof per key frame after an empty moov), so the file stays playable
   // up to its last fragment even when the process is killed before close().
   bool fragmented = false;
+  // A live link: x264's zerolatency tuning (no look-ahead, no frame delay), so each frame leaves
+  // the encoder as it is written instead of ~10 frames later.
+  bool zero_latency = false;
 
   bool check() const;
 };
@@ -70,6 +73,7 @@ struct VideoReaderOptions {
   // Network streams: a blocking open or read gives up after this long without data (0: never), so
   // a sender that stops is noticed instead of hanging the reader.
   double timeout_s = 0.0;
+  double open_timeout_s = 0.0;                // the same for opening and probing the stream (0: timeout_s)
   const std::atomic<bool>* cancel = nullptr;  // set: pending opens and reads return at once
   size_t max_klv_units = 4096;                // KLV units waiting for their frame (the oldest go first)
 };

@@ -59,6 +59,37 @@ struct Source {
 
 }  // namespace
 
+Result<Canvas> telemetry_canvas(const LocalEnu& enu, const std::vector<SourceSetup>& setups,
+                                const std::vector<std::vector<TelemetrySample>>& telemetry, const CanvasOptions& options) {
+  std::vector<Polygon> footprints;
+  std::vector<double> gsds;
+  for (size_t s = 0; s < setups.size() && s < telemetry.size(); ++s) {
+    const auto& tel = telemetry[s];
+    const size_t step = std::max<size_t>(1, tel.size() / 50);
+    const CameraIntrinsics& in = setups[s].calibration.intrinsics;
+    for (size_t k = 0; k < tel.size(); k += step) {
+      CameraPose pose;
+      if (!telemetry_pose(enu, setups[s].calibration, tel[k], &pose)) continue;
+      const Eigen::Matrix3d g = ground_from_cam(in.camera_matrix, pose);
+      // The footprint on the ground, limited to 3 altitudes from the nadir (near-horizon corners).
+      Polygon poly = transform_polygon(g, rectangle(0, 0, in.width - 1, in.height - 1));
+      if (poly.empty() || !g.allFinite()) continue;
+      const Eigen::Vector2d centre = apply_homography(g, {(in.width - 1) / 2.0, (in.height - 1) / 2.0});
+      const double limit = 3.0 * tel[k].alt_agl_m;
+      for (Eigen::Vector2d& q : poly) {
+        const Eigen::Vector2d d = q - centre;
+        if (d.norm() > limit) q = centre + d * (limit / d.norm());
+      }
+      footprints.push_back(poly);
+      gsds.push_back(tel[k].alt_agl_m / in.camera_matrix(0, 0));
+    }
+  }
+  if (footprints.empty()) return Status::error("no telemetry row of any UAV is usable (all NaN?): nothing to place");
+  const Canvas canvas = make_canvas(footprints, median(gsds), options);
+  if (!canvas.check()) return Status::error("the footprints give an empty canvas");
+  return canvas;
+}
+
 nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& station, const LocalEnu& enu) {
   const Canvas& c = station.canvas();
   nlohmann::json j;
@@ -173,33 +204,11 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
 
   // Canvas: the ground every source's footprint covers over the whole recording.
   const LocalEnu enu(scene->reference);
-  std::vector<Polygon> footprints;
-  std::vector<double> gsds;
-  for (size_t s = 0; s < sources.size(); ++s) {
-    const auto& tel = sources[s].telemetry;
-    const size_t step = std::max<size_t>(1, tel.size() / 50);
-    const CameraIntrinsics& in = setups[s].calibration.intrinsics;
-    for (size_t k = 0; k < tel.size(); k += step) {
-      CameraPose pose;
-      if (!telemetry_pose(enu, setups[s].calibration, tel[k], &pose)) continue;
-      const Eigen::Matrix3d g = ground_from_cam(in.camera_matrix, pose);
-      // The footprint on the ground, limited to 3 altitudes from the nadir (near-horizon corners).
-      Polygon poly = transform_polygon(g, rectangle(0, 0, in.width - 1, in.height - 1));
-      if (poly.empty() || !g.allFinite()) continue;
-      const Eigen::Vector2d centre = apply_homography(g, {(in.width - 1) / 2.0, (in.height - 1) / 2.0});
-      const double limit = 3.0 * tel[k].alt_agl_m;
-      for (Eigen::Vector2d& q : poly) {
-        const Eigen::Vector2d d = q - centre;
-        if (d.norm() > limit) q = centre + d * (limit / d.norm());
-      }
-      footprints.push_back(poly);
-      gsds.push_back(tel[k].alt_agl_m / in.camera_matrix(0, 0));
-    }
-  }
-  if (footprints.empty())
-    return Status::error(scene_dir + ": no telemetry row of any UAV is usable (all NaN?): nothing to place");
-  const Canvas canvas = make_canvas(footprints, median(gsds), o.canvas);
-  if (!canvas.check()) return Status::error(scene_dir + ": the footprints give an empty canvas");
+  std::vector<std::vector<TelemetrySample>> rows;
+  for (const Source& src : sources) rows.push_back(src.telemetry);
+  auto canvas_or = telemetry_canvas(enu, setups, rows, o.canvas);
+  if (!canvas_or.ok()) return Status::error(scene_dir + ": " + canvas_or.status().message());
+  const Canvas canvas = *canvas_or;
 
   // Timeline: one output frame per nominal period, from the median first capture time to the median
   // last (UAV clocks differ by milliseconds; the median keeps every source within half a period).

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -37,6 +38,11 @@ struct StitchSummary {
   double seconds = 0.0;
   bool cancelled = false;
 };
+
+// The canvas covering every footprint the telemetry rows give (`stitch` passes a whole recording,
+// the live ground station the first frames). Errors: no usable row.
+Result<Canvas> telemetry_canvas(const LocalEnu& enu, const std::vector<SourceSetup>& setups,
+                                const std::vector<std::vector<TelemetrySample>>& telemetry, const CanvasOptions& options);
 
 // Per output frame, one JSON object (frames.jsonl, docs/FORMATS.md).
 nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& station, const LocalEnu& enu);

@@ -12,6 +12,7 @@
 #include "skystitch/pipeline/uav_link.h"
 #include "skystitch/sensor/calibration.h"
 #include "skystitch/util/progress.h"
+#include "skystitch/util/statistics.h"
 #include "skystitch/util/timer.h"
 
 namespace skystitch {
@@ -45,6 +46,7 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
   vo.crf = o.crf;
   vo.preset = o.preset;
   vo.klv_stream = true;
+  vo.zero_latency = true;
   vo.drop_share = o.drop_share;
   vo.corrupt_share = o.corrupt_share;
   vo.fault_seed = o.fault_seed;
@@ -73,8 +75,10 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
   int64_t last_sent_us = INT64_MIN;
   const int64_t min_gap_us = o.max_rate_fps > 0 ? static_cast<int64_t>(1e6 / o.max_rate_fps) : 0;
   int64_t round = 0;  // playbacks completed (--loop)
-  if (o.realtime && o.loop && o.epoch_us > 0 && loop_us > 0) round = std::max<int64_t>(0, (wall_clock_us() - epoch_us) / loop_us);
+  if (o.realtime && o.loop && o.epoch_us > 0 && loop_us > 0)
+    round = std::max<int64_t>(0, static_cast<int64_t>((wall_clock_us() - epoch_us) * o.speed) / loop_us);
   size_t cursor = 0;
+  std::vector<double> onboard_ms;
   cv::Mat frame;
   int64_t index = -1;
   bool damaged = false;
@@ -109,15 +113,16 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
       ++summary.dropped_rate;
       continue;
     }
-    const int64_t due_us = epoch_us + (t.t_us - t_first);
+    const int64_t due_us = epoch_us + static_cast<int64_t>(std::llround((t.t_us - t_first) / o.speed));
     if (o.realtime) {
       const int64_t now = wall_clock_us();
-      if (now > due_us + period_us) {  // its time has passed (a restarted node): catch up, do not queue
+      if (now > due_us + static_cast<int64_t>(period_us / o.speed)) {  // its time has passed (a restarted node): catch up, do not queue
         ++summary.skipped_late;
         continue;
       }
       if (due_us > now) std::this_thread::sleep_for(std::chrono::microseconds(due_us - now));
     }
+    const uint64_t wall = static_cast<uint64_t>(o.realtime ? std::max(due_us, int64_t{0}) : wall_clock_us());
     const FramePacket p = node.process(t.frame, frame, t);
     klv::Uas0601 m;
     m.precision_time_us = static_cast<uint64_t>(t.t_us);
@@ -131,9 +136,9 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     m.sensor_hfov_deg = hfov;
     m.sensor_vfov_deg = vfov;
     m.version = 17;
-    const uint64_t wall = static_cast<uint64_t>(o.realtime ? std::max(due_us, int64_t{0}) : wall_clock_us());
     const std::vector<std::vector<uint8_t>> units = link_units(p, m, wall, o.features_per_chunk);
     if (Status s = (*writer)->write(frame, units); !s) return s;
+    onboard_ms.push_back((wall_clock_us() - static_cast<int64_t>(wall)) / 1000.0);
     last_sent_us = t.t_us;
     ++summary.sent;
     bar.advance();
@@ -147,10 +152,11 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     spdlog::info("uav {}: fault injection dropped {} and damaged {} of {} transport packets", uav_id,
                  summary.transport_dropped, summary.transport_corrupted, summary.transport_packets);
   summary.seconds = watch.elapsed_s();
-  spdlog::info("uav {}: sent {} frames to {} in {:.1f} s; dropped by --max-rate {}, without telemetry {}, damaged {}, "
-               "skipped (late start) {}",
-               uav_id, summary.sent, target, summary.seconds, summary.dropped_rate, summary.without_telemetry,
-               summary.damaged, summary.skipped_late);
+  summary.median_onboard_ms = median(onboard_ms);
+  spdlog::info("uav {}: sent {} frames to {} in {:.1f} s ({:.1f} ms capture to sent, median); dropped by --max-rate {}, "
+               "without telemetry {}, damaged {}, skipped (late start) {}",
+               uav_id, summary.sent, target, summary.seconds, summary.median_onboard_ms, summary.dropped_rate,
+               summary.without_telemetry, summary.damaged, summary.skipped_late);
   return summary;
 }
 

@@ -25,6 +25,7 @@ struct UavStreamOptions {
   // node starts). Nodes given one epoch play their UAVs in step; a node started late (restarted)
   // skips the frames whose time has passed instead of falling behind.
   int64_t epoch_us = 0;
+  double speed = 1.0;         // real time: playback speed (0.5 plays the scene at half speed)
   bool loop = false;          // play the recording again from the start when it ends (soak runs)
   int features_per_chunk = 12;  // features per KLV chunk (pipeline/uav_link.h)
   int64_t max_frames = 0;     // frames to send, 0: all
@@ -36,7 +37,7 @@ struct UavStreamOptions {
   bool progress = true;
   const std::atomic<bool>* cancel = nullptr;
   bool check() const {
-    return node.check() && max_rate_fps >= 0 && max_frames >= 0 && epoch_us >= 0 && features_per_chunk >= 1 && crf >= 0 && crf <= 51 && drop_share >= 0 &&
+    return node.check() && max_rate_fps >= 0 && max_frames >= 0 && epoch_us >= 0 && speed > 0 && features_per_chunk >= 1 && crf >= 0 && crf <= 51 && drop_share >= 0 &&
            corrupt_share >= 0 && drop_share + corrupt_share <= 1;
   }
 };
@@ -47,6 +48,7 @@ struct UavStreamSummary {
   int64_t without_telemetry = 0;  // frames with no (finite) telemetry row: not sent
   int64_t damaged = 0;            // frames the decoder had to conceal errors in: not sent
   int64_t skipped_late = 0;       // real time with an epoch in the past: frames whose time had passed
+  double median_onboard_ms = 0.0; // capture (due time, or read) to sent: features, flow, encoding
   int64_t transport_packets = 0, transport_dropped = 0, transport_corrupted = 0;  // fault injection
   double seconds = 0.0;
   bool cancelled = false;
