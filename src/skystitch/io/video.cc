@@ -503,10 +503,8 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
           m.klv = std::move(later);
         }
       }
-      if (m.frame->key_frame && m.frame->decode_error_flags == 0) {
-        m.damaged_until_key = false;
-        m.seen_key = true;
-      }
+      if (m.frame->key_frame && m.frame->decode_error_flags == 0) m.damaged_until_key = false;
+      if (m.frame->key_frame) m.seen_key = true;  // a picture from here on, concealed or not
       if (m.frame->decode_error_flags != 0 || (m.frame->flags & AV_FRAME_FLAG_CORRUPT)) m.damaged_until_key = true;
       if (damaged != nullptr) *damaged = m.damaged_until_key;
       av_frame_unref(m.frame);

@@ -103,7 +103,8 @@ class VideoReader {
   bool read(cv::Mat* bgr, int64_t* index = nullptr, bool* damaged = nullptr,
             std::vector<std::vector<uint8_t>>* klv = nullptr);
   bool has_klv_stream() const;
-  // A clean key frame has been decoded: frames before it (a stream joined mid-GOP) are not pictures.
+  // A key frame has been decoded (clean or with concealed errors): frames before it (a stream
+  // joined mid-GOP) are not pictures.
   bool seen_key_frame() const;
   // read() returned false because of the timeout or the cancel flag rather than the end of the stream.
   bool timed_out() const;

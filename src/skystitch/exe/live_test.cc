@@ -1,0 +1,368 @@
+// The live system end to end, as separate processes over UDP on loopback: `skystitch swarm`
+// against the offline `skystitch stitch` of the same scene, the browser view in headless Chromium,
+// the panorama re-stream's ST 0601 corners, a UAV node killed and restarted under a running ground
+// station, and two minutes of lossy links with the ground station's memory watched.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "skystitch/eval/stitch_eval.h"
+#include "skystitch/io/video.h"
+#include "skystitch/klv/klv.h"
+#include "skystitch/klv/st0601.h"
+#include "skystitch/util/testing.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+namespace {
+
+namespace fs = std::filesystem;
+using skystitch::testing::TempDir;
+
+std::string run_capture(const std::string& command, int* exit_code = nullptr) {
+  std::string out;
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (!pipe) return out;
+  char buffer[4096];
+  size_t n;
+  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) out.append(buffer, n);
+  const int status = pclose(pipe);
+  if (exit_code) *exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return out;
+}
+
+// A child process running the skystitch binary, its output in a log file.
+class Process {
+ public:
+  Process(const std::vector<std::string>& args, const std::string& log) : log_(log) {
+    std::vector<std::string> argv = {SKYSTITCH_BINARY};
+    argv.insert(argv.end(), args.begin(), args.end());
+    pid_ = fork();
+    if (pid_ == 0) {
+      FILE* f = std::freopen(log.c_str(), "w", stdout);
+      if (f) dup2(fileno(stdout), STDERR_FILENO);
+      std::vector<char*> a;
+      for (std::string& s : argv) a.push_back(s.data());
+      a.push_back(nullptr);
+      execv(a[0], a.data());
+      _exit(127);
+    }
+  }
+  ~Process() {
+    if (pid_ > 0 && !done_) {
+      kill(pid_, SIGKILL);
+      waitpid(pid_, nullptr, 0);
+    }
+  }
+  void signal(int sig) const { kill(pid_, sig); }
+  // Exit status (128 + signal when killed), or -1 after `timeout_s` (the process is then killed).
+  int wait(double timeout_s) {
+    Stopwatch w;
+    while (w.elapsed_s() < timeout_s) {
+      int st = 0;
+      if (waitpid(pid_, &st, WNOHANG) == pid_) {
+        done_ = true;
+        return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    kill(pid_, SIGKILL);
+    waitpid(pid_, nullptr, 0);
+    done_ = true;
+    return -1;
+  }
+  std::string log() const {
+    std::ifstream f(log_);
+    return std::string((std::istreambuf_iterator<char>(f)), {});
+  }
+
+ private:
+  std::string log_;
+  pid_t pid_ = -1;
+  bool done_ = false;
+};
+
+std::vector<nlohmann::json> read_jsonl(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line))
+    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+int port_base(int slot) { return 20000 + static_cast<int>(::getpid() % 1500) * 20 + slot * 10; }
+
+bool have(const char* tool) { return std::system((std::string("command -v ") + tool + " > /dev/null 2>&1").c_str()) == 0; }
+
+// Frames ffprobe decodes in a video file (-1: unreadable).
+int64_t playable_frames(const std::string& path) {
+  int code = 0;
+  const std::string out = run_capture("ffprobe -v error -count_frames -select_streams v:0 -show_entries "
+                                      "stream=nb_read_frames -of csv=p=0 '" + path + "'", &code);
+  if (code != 0) return -1;
+  return std::atoll(out.c_str());
+}
+
+std::string simulate(const TempDir& dir, const std::string& name, const std::string& args) {
+  const std::string scene = dir.file(name);
+  int code = 0;
+  const std::string out = run_capture(std::string(SKYSTITCH_BINARY) + " simulate --quiet --width 320 --height 256 " +
+                                      args + " --out " + scene, &code);
+  EXPECT_EQ(code, 0) << out;
+  return scene;
+}
+
+double relative(double a, double b) { return std::abs(a - b) / std::max(1e-12, std::abs(b)); }
+
+// The swarm (6 node processes and a ground station) gives the offline stitch's figures. The link
+// is lossless here (--crf 0), so what is compared is the live system itself: streams, capture-time
+// grouping, timing. (With lossy H.264 on the link the ground station's sub-pixel stage and blending
+// see re-encoded pictures, and the composited error grows: docs/STITCHING.md gives the figures.)
+// Played at a tenth of real time, so that six nodes, the ground station and Chromium on two cores
+// keep up with every frame set: the live skipping of sets would otherwise change the figures.
+TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
+  if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
+  TempDir dir("live_swarm");
+  const std::string scene = simulate(dir, "scene", "--rows 2 --cols 3 --seconds 2");
+  int code = 0;
+  const std::string off = dir.file("offline");
+  const std::string stitched = run_capture(std::string(SKYSTITCH_BINARY) + " stitch --quiet " + scene + " --out " + off, &code);
+  ASSERT_EQ(code, 0) << stitched;
+  auto offline = evaluate_stitch(scene, off, EvalOptions{});
+  ASSERT_TRUE(offline.ok()) << offline.status().message();
+
+  const int base = port_base(0);
+  const std::string out = dir.file("swarm");
+  const std::string restream = "udp://127.0.0.1:" + std::to_string(base - 1);
+  // The re-stream, read as a client would while the swarm runs.
+  std::atomic<bool> stop{false};
+  std::vector<std::array<double, 8>> corners;
+  int restream_frames = 0;
+  std::thread client([&] {
+    VideoReaderOptions ro;
+    ro.timeout_s = 3.0;
+    ro.open_timeout_s = 30.0;
+    ro.cancel = &stop;
+    auto r = VideoReader::open(restream, ro);
+    if (!r.ok()) return;
+    cv::Mat img;
+    std::vector<std::vector<uint8_t>> klv;
+    while ((*r)->read(&img, nullptr, nullptr, &klv)) {
+      ++restream_frames;
+      for (const auto& unit : klv) {
+        auto m = klv::decode_0601(unit);
+        if (m.ok() && m->corners_deg) corners.push_back(*m->corners_deg);
+      }
+    }
+  });
+  Process swarm({"swarm", scene, "--out", out, "--crf", "0", "--speed", "0.1", "--http-port", "0", "--base-port",
+                 std::to_string(base), "--restream", restream, "--no-eval"},
+                dir.file("swarm.log"));
+  // The browser view, once the panorama is flowing.
+  std::string dom;
+  bool chromium = have("chromium");
+  for (Stopwatch w; chromium && w.elapsed_s() < 60;) {
+    std::ifstream f(out + "/http_url.txt");
+    std::string url;
+    if (!(f >> url) || read_jsonl(out + "/frames.jsonl").size() < 5) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      continue;
+    }
+    dom = run_capture("timeout 60 chromium --headless --no-sandbox --disable-gpu --disable-dev-shm-usage "
+                      "--virtual-time-budget=3000 --dump-dom '" + url + "' 2>/dev/null");
+    break;
+  }
+  const int status = swarm.wait(180);
+  stop = true;
+  client.join();
+  ASSERT_EQ(status, 0) << swarm.log();
+
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  ASSERT_FALSE(records.empty());
+  if (chromium) {
+    std::smatch m;
+    ASSERT_TRUE(std::regex_search(dom, m, std::regex("frame (\\d+) shown, (\\d+)x(\\d+) px"))) << dom.substr(0, 2000);
+    EXPECT_GE(std::stoi(m[1]), 1);
+    EXPECT_EQ(std::stoi(m[2]), records[0]["georef"]["width_px"].get<int>());
+    EXPECT_EQ(std::stoi(m[3]), records[0]["georef"]["height_px"].get<int>());
+    // The per-UAV table: six rows, each connected.
+    int rows = 0;
+    const std::regex row("<td class=\"id\">uav0\\d</td><td>connected</td>");
+    for (std::sregex_iterator it(dom.begin(), dom.end(), row), end; it != end; ++it) ++rows;
+    EXPECT_EQ(rows, 6) << dom.substr(0, 3000);
+  } else {
+    std::printf("[ live ] chromium is not installed: the browser view was not checked (scripts/install_deps.sh)\n");
+  }
+
+  // Every frame of every node arrived whole.
+  std::ifstream sf(out + "/live_summary.json");
+  const nlohmann::json live = nlohmann::json::parse(sf);
+  ASSERT_EQ(live["uavs"].size(), 6u);
+  for (const auto& u : live["uavs"]) {
+    EXPECT_EQ(u["frames_in"].get<int>(), 40) << u.dump();
+    EXPECT_EQ(u["refused"].get<int>(), 0) << u.dump();
+    EXPECT_DOUBLE_EQ(u["features_share"].get<double>(), 1.0) << u.dump();
+  }
+  auto swarm_eval = evaluate_stitch(scene, out, EvalOptions{});
+  ASSERT_TRUE(swarm_eval.ok()) << swarm_eval.status().message();
+  const EvalReport& a = *swarm_eval;
+  const EvalReport& b = *offline;
+  std::printf("[ live ] swarm vs offline: frames %d / %d, composited median %.4f / %.4f px, p95 %.4f / %.4f px, success "
+              "%.3f / %.3f, delivery %.3f / %.3f, jitter %.4f / %.4f px; latency median %.0f ms, %.2f frames/s\n",
+              a.frames, b.frames, a.composited.median, b.composited.median, a.composited.p95, b.composited.p95,
+              a.success_rate, b.success_rate, a.delivery_rate, b.delivery_rate, a.jitter_px, b.jitter_px,
+              live["median_latency_ms"].get<double>(), live["fps_out"].get<double>());
+  EXPECT_GE(a.frames, b.frames * 9 / 10);
+  EXPECT_LT(relative(a.composited.median, b.composited.median), 0.10);
+  EXPECT_LT(relative(a.composited.p95, b.composited.p95), 0.10);
+  EXPECT_LT(relative(a.success_rate, b.success_rate), 0.10);
+  EXPECT_LT(relative(a.delivery_rate, b.delivery_rate), 0.10);
+  EXPECT_LT(relative(a.jitter_px, b.jitter_px), 0.10);
+
+  // The recording is playable and holds every output frame.
+  EXPECT_EQ(playable_frames(out + "/panorama.mp4"), static_cast<int64_t>(records.size()));
+  // The re-stream carried the panorama with its corners (ST 0601 tags 82-89).
+  EXPECT_GE(restream_frames, static_cast<int>(records.size()) / 2);
+  ASSERT_FALSE(corners.empty());
+  const auto& c = records[0]["georef"]["corners"];
+  for (int k = 0; k < 4; ++k) {
+    EXPECT_NEAR(corners.back()[2 * k], c[k]["lat_deg"].get<double>(), 1e-6);
+    EXPECT_NEAR(corners.back()[2 * k + 1], c[k]["lon_deg"].get<double>(), 1e-6);
+  }
+}
+
+// Kill one node (SIGKILL) under a running ground station and start it again: the panorama goes on
+// without it, it is missing within a second, re-admitted when it sends again, and the recording
+// stays playable after SIGTERM.
+TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
+  if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
+  TempDir dir("live_kill");
+  const std::string scene = simulate(dir, "scene", "--rows 1 --cols 3 --seconds 9");
+  const int base = port_base(1);
+  const std::string out = dir.file("ground");
+  std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
+  for (int k = 0; k < 3; ++k)
+    ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
+  Process ground(ground_args, dir.file("ground.log"));
+  const int64_t epoch = wall_clock_us() + 1'500'000;
+  auto node = [&](int k, const std::string& log) {
+    return std::make_unique<Process>(
+        std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
+                                 "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", std::to_string(epoch),
+                                 "--quiet"},
+        dir.file(log));
+  };
+  std::vector<std::unique_ptr<Process>> nodes;
+  for (int k = 0; k < 3; ++k) nodes.push_back(node(k, "uav0" + std::to_string(k) + ".log"));
+  auto sleep_until = [&](double s) {
+    std::this_thread::sleep_until(std::chrono::system_clock::time_point(std::chrono::microseconds(epoch)) +
+                                  std::chrono::microseconds(static_cast<int64_t>(s * 1e6)));
+  };
+  sleep_until(2.5);
+  nodes[1]->signal(SIGKILL);
+  const int64_t killed_us = wall_clock_us();
+  nodes[1]->wait(5);
+  sleep_until(5.0);
+  const int64_t restarted_us = wall_clock_us();
+  nodes[1] = node(1, "uav01_again.log");
+  sleep_until(8.0);
+  ground.signal(SIGTERM);
+  ASSERT_EQ(ground.wait(30), 0) << ground.log();
+  for (auto& n : nodes) n->wait(10);
+
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  ASSERT_GT(records.size(), 60u) << ground.log();
+  int64_t last_before_kill_t = -1, first_missing_t = -1, first_missing_wall = -1, readmitted_wall = -1;
+  int outage = 0, outage_missing = 0, outage_others_placed = 0;
+  for (const auto& r : records) {
+    const int64_t wall = r["live"]["output_wall_us"].get<int64_t>();
+    const std::string status = r["sources"][1]["status"];
+    const bool placed = status != "missing";
+    if (wall < killed_us) {
+      if (status == "stitched") last_before_kill_t = r["t_us"].get<int64_t>();
+      continue;
+    }
+    if (!placed && first_missing_t < 0) {
+      first_missing_t = r["t_us"].get<int64_t>();
+      first_missing_wall = wall;
+    }
+    if (wall > killed_us + 1'200'000 && wall < restarted_us) {
+      ++outage;
+      outage_missing += !placed && !r["live"]["uavs"][1]["connected"].get<bool>();
+      outage_others_placed += r["sources"][0]["status"] == "stitched" && r["sources"][2]["status"] == "stitched";
+    }
+    if (wall > restarted_us && status == "stitched" && readmitted_wall < 0) readmitted_wall = wall;
+  }
+  std::printf("[ live ] killed at +%.2f s: missing from capture time +%.2f s after its last stitched frame (%.2f s after "
+              "the kill, wall clock); %d frames written during the outage, %d with it missing; re-admitted %.2f s after "
+              "the restart\n",
+              (killed_us - epoch) / 1e6, (first_missing_t - last_before_kill_t) / 1e6,
+              (first_missing_wall - killed_us) / 1e6, outage, outage_missing, (readmitted_wall - restarted_us) / 1e6);
+  ASSERT_GE(last_before_kill_t, 0);
+  ASSERT_GE(first_missing_t, 0) << "the killed node was never marked missing";
+  EXPECT_LE(first_missing_t - last_before_kill_t, 1'000'000);
+  EXPECT_LE(first_missing_wall - killed_us, 1'500'000);  // wall clock: the same, plus scheduling on a busy machine
+  EXPECT_GE(outage, 20);  // the panorama went on (about 2.3 s at 20 frames/s)
+  EXPECT_EQ(outage_missing, outage);
+  EXPECT_GE(outage_others_placed, outage * 9 / 10);
+  ASSERT_GT(readmitted_wall, 0) << "the restarted node was not re-admitted";
+  EXPECT_LT(readmitted_wall - restarted_us, 3'000'000);
+  // Finalised on SIGTERM: playable, every frame there.
+  EXPECT_EQ(playable_frames(out + "/panorama.mp4"), static_cast<int64_t>(records.size()));
+}
+
+// Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station
+// keeps writing, counts what it drops, and its memory stays flat.
+TEST(Live, FivePercentLossForTwoMinutesKeepsTheGroundStationRunningInBoundedMemory) {
+  TempDir dir("live_lossy");
+  const std::string scene = simulate(dir, "scene", "--rows 1 --cols 2 --seconds 4");
+  const std::string out = dir.file("swarm");
+  Process swarm({"swarm", scene, "--out", out, "--loop", "--duration", "120", "--drop", "0.03", "--corrupt", "0.02",
+                 "--http-port", "-1", "--restream", "", "--no-eval", "--quiet", "--base-port", std::to_string(port_base(2))},
+                dir.file("swarm.log"));
+  ASSERT_EQ(swarm.wait(240), 0) << swarm.log();
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  std::ifstream sf(out + "/live_summary.json");
+  const nlohmann::json live = nlohmann::json::parse(sf);
+  double early = 0, late = 0;
+  for (const auto& r : records) {
+    const double up = r["live"]["stages"]["uptime_s"].get<double>(), rss = r["live"]["stages"]["rss_mb"].get<double>();
+    if (up > 20 && up <= 60) early = std::max(early, rss);
+    if (up > 60) late = std::max(late, rss);
+  }
+  int64_t refused = 0, concealed = 0;
+  double share = 0;
+  for (const auto& u : live["uavs"]) {
+    refused += u["refused"].get<int64_t>() + u["before_key"].get<int64_t>();
+    concealed += u["concealed"].get<int64_t>();
+    share += u["features_share"].get<double>() / 2;
+  }
+  std::printf("[ live ] 120 s at 5 %% loss: %zu frames out (%.1f frames/s), %lld frames dropped for their metadata, %lld "
+              "pictures with concealed errors, %.1f %% of feature chunks arrived; memory peak 20-60 s %.1f MB, after 60 s "
+              "%.1f MB\n",
+              records.size(), live["fps_out"].get<double>(), static_cast<long long>(refused),
+              static_cast<long long>(concealed), 100 * share, early, late);
+  EXPECT_GT(records.size(), 1200u);  // half the 20 frames/s of two minutes, at least
+  EXPECT_GT(concealed, 0);            // the loss did reach the ground station
+  EXPECT_GT(share, 0.5);
+  EXPECT_LT(share, 0.99);
+  ASSERT_GT(early, 0);
+  EXPECT_LT(late, early + 25.0);  // no growth beyond noise once running
+}
+
+}  // namespace
+}  // namespace skystitch
