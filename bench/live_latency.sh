@@ -14,7 +14,7 @@ printf '%-4s %-5s %-10s %-8s %-8s %-10s %-10s %-12s %-8s\n' N grid size speed fr
 for grid in "1 2" "2 2" "2 3"; do
   set -- $grid
   n=$(( $1 * $2 ))
-  "$BIN" simulate --quiet --rows "$1" --cols "$2" --width "$W" --height "$H" --seconds "$S" --out "$WORK/s$n" > /dev/null
+  "$BIN" simulate --quiet --rows "$1" --cols "$2" --width "$W" --height "$H" --seconds "$S" --out "$WORK/s$n" > /dev/null 2>&1
   "$BIN" swarm "$WORK/s$n" --out "$WORK/o$n" --speed "$SPEED" --http-port -1 --restream "" --no-eval --quiet \
       --base-port $(( 7000 + 10 * n )) > "$WORK/log$n" 2>&1
   python3 - "$WORK/o$n/live_summary.json" "$n" "$1x$2" "${W}x${H}" "$SPEED" <<'PY'

@@ -11,6 +11,7 @@
 #include <CLI/CLI.hpp>
 #include <gtest/gtest.h>
 
+#include "skystitch/exe/ground_command.h"
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
 #include "skystitch/exe/uav_command.h"
@@ -78,8 +79,46 @@ TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
   UavCommandArgs uav;
   collect_options(add_uav_command(app, uav), &options);
   ASSERT_GT(options.size(), 30u);
-  const std::regex unit(R"(\((m|deg|px|ms|Hz|m/px|fraction|count|integer|path|name|flag|CRF|grey levels)\)$)");
+  const std::regex unit(R"(\((m|deg|px|ms|us|Hz|m/px|fraction|factor|count|integer|path|name|flag|CRF|grey levels)\)$)");
   expect_units_and_defaults(options, unit);
+}
+
+TEST(Cli, EveryGroundAndSwarmOptionStatesItsUnitAndDefault) {
+  CLI::App app;
+  GroundCommandArgs ground;
+  SwarmCommandArgs swarm;
+  std::vector<const CLI::Option*> options;
+  collect_options(add_ground_command(app, ground), &options);
+  collect_options(add_swarm_command(app, swarm), &options);
+  ASSERT_GT(options.size(), 60u);
+  const std::regex unit(
+      R"(\((m|deg|px|ms|s|Hz|m/px|fraction|factor|count|integer|path|name|flag|CRF|list|port|URL|IPv4 address|quality, 1\.\.100)\)$)");
+  expect_units_and_defaults(options, unit);
+}
+
+TEST(Cli, GroundAndSwarmRefuseBadInputWithAClearMessage) {
+  skystitch::testing::TempDir dir("cli_ground");
+  struct Case {
+    std::string args, expected;
+  };
+  const std::vector<Case> cases = {
+      {"ground --out " + dir.file("o"), "no streams"},
+      {"ground --out " + dir.file("o") + " --stream 'bad id=udp://127.0.0.1:5000'", "letters, digits"},
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --stream a=udp://127.0.0.1:5001", "given twice"},
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --http-port -1", "--scene"},
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --scene " + dir.file("none") + " --http-port -1",
+       "scene.json"},
+      {"ground --out " + dir.file("o") + " --config " + dir.write("empty.txt", "# nothing\n"), "no streams listed"},
+      {"ground --out " + dir.file("o") + " --config " + dir.write("bad.txt", "a udp://x:1 extra\n"), "bad.txt:1"},
+      {"swarm " + dir.file("none") + " --out " + dir.file("o"), "scene.json"},
+      {"uav --out " + dir.file("x.ts"), "--video"},
+  };
+  for (const Case& c : cases) {
+    const CommandResult r = run_binary(c.args);
+    EXPECT_NE(r.exit_code, 0) << c.args;
+    EXPECT_NE(r.output.find(c.expected), std::string::npos) << c.args << "\n" << r.output;
+    EXPECT_EQ(r.output.find("terminate called"), std::string::npos) << r.output;
+  }
 }
 
 TEST(Cli, HelpListsEveryOption) {

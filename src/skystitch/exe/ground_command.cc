@@ -29,22 +29,27 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
       "Stops on Ctrl-C or SIGTERM with every output finalised (exit 0).");
   LiveGroundOptions& o = a.options;
   sub->add_option("--stream", a.streams,
-                  "A UAV's stream, ID=udp://HOST:PORT (or a bare URL: id uavNN by position); repeat per UAV (list)");
+                  "A UAV's stream, ID=udp://HOST:PORT (or a bare URL: id uavNN by position); repeat per UAV (list)")
+      ->default_str("none");
   sub->add_option("--config", a.config, "File listing the streams, one 'ID=URL' or 'ID URL' per line (path)")
-      ->check(CLI::ExistingFile);
+      ->check(CLI::ExistingFile)
+      ->default_str("none");
   sub->add_option("--out", o.out_dir, "Output directory for panorama.mp4, frames.jsonl, live_summary.json (path)")
       ->required();
   sub->add_option("--scene", o.scene_dir,
-                  "Recorded scene whose calibrations, world origin and canvas to use (the swarm's) (path)");
+                  "Recorded scene whose calibrations, world origin and canvas to use (the swarm's) (path)")
+      ->default_str("none");
   sub->add_option("--calibration", o.calibration_path,
-                  "Without --scene: every UAV's calibration, camera.yaml (path)");
+                  "Without --scene: every UAV's calibration, camera.yaml (path)")
+      ->default_str("none");
   sub->add_option("--ground-alt", o.ground_alt_m, "Without --scene: ellipsoidal height of the ground (m)")
       ->capture_default_str();
   sub->add_option("--live-margin", o.live_margin_m,
                   "Without --scene: ground added around the first frames' footprints for the canvas (m)")
       ->check(CLI::Range(0.0, 100000.0))
       ->capture_default_str();
-  sub->add_option("--restream", o.restream, "Re-stream the panorama as MPEG-TS to udp://HOST:PORT; empty = none (URL)");
+  sub->add_option("--restream", o.restream, "Re-stream the panorama as MPEG-TS to udp://HOST:PORT; empty = none (URL)")
+      ->default_str("none");
   sub->add_option("--http-bind", o.http_bind, "Address the browser view listens on (IPv4 address)")->capture_default_str();
   sub->add_option("--http-port", o.http_port, "Browser view port; 0 = any free port, -1 = none (port)")
       ->check(CLI::Range(-1, 65535))
@@ -74,7 +79,7 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
   sub->add_option("--threads", o.threads, "Worker threads, 0 = one per core (count)")
       ->check(CLI::Range(0, 256))
       ->capture_default_str();
-  sub->add_option("--jpeg-quality", o.jpeg_quality, "Browser view JPEG quality (1..100)")
+  sub->add_option("--jpeg-quality", o.jpeg_quality, "Browser view JPEG quality (quality, 1..100)")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   sub->add_flag("--quiet", a.quiet, "No periodic progress lines (flag)");

@@ -1,4 +1,6 @@
 // The one skystitch binary: every tool is a subcommand.
+#include <malloc.h>
+
 #include <cstdio>
 
 #include <CLI/CLI.hpp>
@@ -10,6 +12,11 @@
 #include "skystitch/util/log.h"
 
 int main(int argc, char** argv) {
+  // Frame-sized buffers (megabytes) are allocated and freed every frame. Keep them in the heap
+  // instead of mapping and unmapping them each time: otherwise page faults on fresh pages take a
+  // quarter of a UAV node's time at 1280x1024.
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
   CLI::App app{"skystitch: real-time panoramic stitching of live multi-UAV video"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "skystitch 0.1.0");

@@ -9,11 +9,23 @@ namespace skystitch {
 CLI::App* add_uav_command(CLI::App& app, UavCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
       "uav",
-      "Run one UAV node: play one UAV of a recorded scene, extract its features and flow on board and send "
-      "H.264 + KLV (MISB ST 0601 and skystitch's features/flow packet) as MPEG-TS to a UDP address or a file.");
+      "Run one UAV node: play one UAV of a recorded scene (or any video FFmpeg opens, with --video, "
+      "--telemetry and --calibration), extract its features and flow on board and send H.264 + KLV (MISB ST 0601 "
+      "and skystitch's features/flow packets) as MPEG-TS to a UDP address or a file.");
   UavStreamOptions& o = a.options;
-  sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
-  sub->add_option("--uav", a.uav_id, "Which UAV of the scene, by id, e.g. uav00 (name)")->required();
+  sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json; or give --video (path)")
+      ->default_str("none");
+  sub->add_option("--uav", a.uav_id, "Which UAV of the scene, by id, e.g. uav00; with --video its name (name)")
+      ->default_str("uav00 with --video");
+  sub->add_option("--video", a.video, "Instead of a scene: a video file or stream URL FFmpeg opens (path)")
+      ->default_str("none");
+  sub->add_option("--telemetry", a.telemetry, "With --video: its telemetry CSV, rows matched by frame (path)")
+      ->default_str("none");
+  sub->add_option("--calibration", a.calibration, "With --video: the camera's calibration, camera.yaml (path)")
+      ->default_str("none");
+  sub->add_option("--ground-alt", a.ground_alt_m, "With --video: ellipsoidal height of the ground (m)")
+      ->capture_default_str();
+  sub->add_option("--fps", a.fps, "With --video: its frame rate (Hz)")->check(CLI::Range(0.1, 1000.0))->capture_default_str();
   sub->add_option("--out", a.target, "udp://HOST:PORT (unicast or multicast) or a .ts file (path)")->required();
   sub->add_flag("--fast", a.fast, "Send as fast as possible instead of in real time (flag)");
   sub->add_option("--max-rate", o.max_rate_fps,
@@ -61,10 +73,29 @@ int run_uav_command(UavCommandArgs& a) {
     std::fprintf(stderr, "skystitch uav: error: an option is out of range (see --help)\n");
     return 2;
   }
+  UavSource source;
+  if (!a.video.empty()) {
+    if (!a.scene_dir.empty() || a.telemetry.empty() || a.calibration.empty()) {
+      std::fprintf(stderr, "skystitch uav: error: --video takes --telemetry and --calibration, and no SCENE_DIR\n");
+      return 2;
+    }
+    source = {a.uav_id.empty() ? "uav00" : a.uav_id, a.video, a.telemetry, a.calibration, a.ground_alt_m, a.fps};
+  } else {
+    if (a.scene_dir.empty() || a.uav_id.empty()) {
+      std::fprintf(stderr, "skystitch uav: error: give SCENE_DIR and --uav ID, or --video with --telemetry and --calibration\n");
+      return 2;
+    }
+    auto s = scene_uav_source(a.scene_dir, a.uav_id);
+    if (!s.ok()) {
+      std::fprintf(stderr, "skystitch uav: error: %s\n", s.status().message().c_str());
+      return 1;
+    }
+    source = *s;
+  }
   auto summary = [&] {
     const CancelOnSignal cancel({SIGINT, SIGTERM});
     o.cancel = cancel.cancelled();
-    return stream_uav(a.scene_dir, a.uav_id, a.target, o);
+    return stream_uav(source, a.target, o);
   }();
   if (!summary.ok()) {
     std::fprintf(stderr, "skystitch uav: error: %s\n", summary.status().message().c_str());

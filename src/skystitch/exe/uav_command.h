@@ -13,6 +13,9 @@ struct UavCommandArgs {
   std::string scene_dir;
   std::string uav_id;
   std::string target;
+  std::string video, telemetry, calibration;
+  double ground_alt_m = 0.0;
+  double fps = 20.0;
   bool fast = false;
   bool quiet = false;
   UavStreamOptions options;

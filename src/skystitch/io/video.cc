@@ -343,6 +343,9 @@ struct VideoReader::Impl {
   std::deque<std::pair<int64_t, std::vector<uint8_t>>> klv;  // (pts us, bytes) waiting for their frame
   VideoReaderOptions options;
   bool seen_key = false;
+  bool live = false;                  // a network stream, read without the H.264 parser
+  AVPacket* pending = nullptr;        // live: a frame the demultiplexer split, being put back together
+  bool assembling = false;
   bool timed_out = false;
   std::chrono::steady_clock::time_point deadline = std::chrono::steady_clock::time_point::max();
 
@@ -355,6 +358,13 @@ struct VideoReader::Impl {
     }
     return 0;
   }
+  void send(AVPacket* p) {
+    const int r = avcodec_send_packet(codec, p);
+    if (r < 0 && r != AVERROR(EAGAIN)) {
+      if (corrupt++ == 0) spdlog::warn("{}: skipping corrupt video data: {}", path, av_error_text(r));
+      damaged_until_key = true;
+    }
+  }
   void arm(double seconds) {
     timed_out = false;
     deadline = seconds > 0 ? std::chrono::steady_clock::now() + std::chrono::microseconds(static_cast<int64_t>(seconds * 1e6))
@@ -363,6 +373,7 @@ struct VideoReader::Impl {
 
   ~Impl() {
     sws_freeContext(sws);
+    av_packet_free(&pending);
     av_packet_free(&packet);
     av_frame_free(&frame);
     avcodec_free_context(&codec);
@@ -402,6 +413,7 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   // the picture size from the stream; probing would hold the first frames back.
   const bool live = path.find("://") != std::string::npos;
   if (live) impl->format->flags |= AVFMT_FLAG_NOPARSE | AVFMT_FLAG_NOFILLIN;
+  impl->live = live;
   bool has_video = false;
   for (unsigned k = 0; k < impl->format->nb_streams; ++k)
     has_video |= impl->format->streams[k]->codecpar->codec_type == AVMEDIA_TYPE_VIDEO &&
@@ -431,7 +443,8 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   }
   impl->frame = av_frame_alloc();
   impl->packet = av_packet_alloc();
-  if (!impl->frame || !impl->packet) return Status::error(path + ": out of memory");
+  impl->pending = av_packet_alloc();
+  if (!impl->frame || !impl->packet || !impl->pending) return Status::error(path + ": out of memory");
   return std::unique_ptr<VideoReader>(new VideoReader(std::move(impl)));
 }
 
@@ -542,6 +555,10 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
       }
       if (ret != AVERROR_EOF) spdlog::warn("{}: read error, treating as end of stream: {}", m.path, av_error_text(ret));
       m.draining = true;
+      if (m.assembling) {
+        m.send(m.pending);
+        m.assembling = false;
+      }
       avcodec_send_packet(m.codec, nullptr);
       continue;
     }
@@ -551,10 +568,36 @@ bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<
       while (m.klv.size() > std::max<size_t>(1, m.options.max_klv_units)) m.klv.pop_front();
     }
     if (m.packet->stream_index == m.stream_index) {
-      ret = avcodec_send_packet(m.codec, m.packet);
-      if (ret < 0 && ret != AVERROR(EAGAIN)) {
-        if (m.corrupt++ == 0) spdlog::warn("{}: skipping corrupt video data: {}", m.path, av_error_text(ret));
-        m.damaged_until_key = true;
+      if (!m.live) {
+        m.send(m.packet);
+      } else {
+        // Unparsed PES packets are whole frames, except that the demultiplexer hands a PES of more
+        // than 200 kB (an HD key frame) on in a full buffer and continuation packets without
+        // timestamps: put those back together before decoding.
+        constexpr int kSplit = 200 * 1024 - 188;
+        const bool continuation = m.assembling && m.packet->pts == AV_NOPTS_VALUE;
+        if (continuation) {
+          const int old_size = m.pending->size;
+          if (av_grow_packet(m.pending, m.packet->size) == 0) {
+            std::copy(m.packet->data, m.packet->data + m.packet->size, m.pending->data + old_size);
+          }
+          if (m.packet->size <= kSplit) {
+            m.send(m.pending);
+            av_packet_unref(m.pending);
+            m.assembling = false;
+          }
+        } else {
+          if (m.assembling) {
+            m.send(m.pending);
+            av_packet_unref(m.pending);
+            m.assembling = false;
+          }
+          if (m.packet->size > kSplit && av_packet_ref(m.pending, m.packet) == 0 && av_packet_make_writable(m.pending) == 0) {
+            m.assembling = true;
+          } else {
+            m.send(m.packet);
+          }
+        }
       }
     }
     av_packet_unref(m.packet);

@@ -17,9 +17,7 @@
 
 namespace skystitch {
 
-Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::string& uav_id, const std::string& target,
-                                    const UavStreamOptions& o) {
-  if (!o.check()) return Status::error("uav: invalid options");
+Result<UavSource> scene_uav_source(const std::string& scene_dir, const std::string& uav_id) {
   auto scene = read_scene(scene_dir);
   if (!scene.ok()) return scene.status();
   const SceneUav* uav = nullptr;
@@ -31,17 +29,40 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     return Status::error(scene_dir + "/scene.json: no UAV '" + uav_id + "' (it has: " + ids + ")");
   }
   if (uav->video == "(not rendered)") return Status::error(scene_dir + ": " + uav_id + " has no video (--no-video scene)");
-  auto calibration = read_calibration(SceneInfo::resolve(scene_dir, uav->calibration));
+  UavSource src;
+  src.id = uav_id;
+  src.video = SceneInfo::resolve(scene_dir, uav->video);
+  src.telemetry = SceneInfo::resolve(scene_dir, uav->telemetry);
+  src.calibration = SceneInfo::resolve(scene_dir, uav->calibration);
+  src.ground_alt_m = scene->reference.alt_m;
+  src.fps = scene->fps > 0 ? scene->fps : 20.0;
+  return src;
+}
+
+Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::string& uav_id, const std::string& target,
+                                    const UavStreamOptions& o) {
+  auto src = scene_uav_source(scene_dir, uav_id);
+  if (!src.ok()) return src.status();
+  return stream_uav(*src, target, o);
+}
+
+Result<UavStreamSummary> stream_uav(const UavSource& src, const std::string& target, const UavStreamOptions& o) {
+  if (!o.check()) return Status::error("uav: invalid options");
+  if (!(src.fps > 0)) return Status::error("uav: the frame rate must be positive");
+  const std::string& uav_id = src.id;
+  auto calibration = read_calibration(src.calibration);
   if (!calibration.ok()) return calibration.status();
-  const std::string telemetry_path = SceneInfo::resolve(scene_dir, uav->telemetry);
+  const std::string& telemetry_path = src.telemetry;
   auto telemetry = read_telemetry_csv(telemetry_path);
   if (!telemetry.ok()) return telemetry.status();
   if (telemetry->empty()) return Status::error(telemetry_path + ": no telemetry rows");
-  auto reader = VideoReader::open(SceneInfo::resolve(scene_dir, uav->video));
+  VideoReaderOptions input_options;
+  input_options.timeout_s = 10.0;  // a network camera that stops sending ends the node's run
+  input_options.cancel = o.cancel;
+  auto reader = VideoReader::open(src.video, input_options);
   if (!reader.ok()) return reader.status();
-  const int width = (*reader)->width(), height = (*reader)->height();
   VideoWriterOptions vo;
-  vo.fps = std::max(1, static_cast<int>(std::lround(scene->fps > 0 ? scene->fps : 20.0)));
+  vo.fps = std::max(1, static_cast<int>(std::lround(src.fps)));
   vo.gop = vo.fps;
   vo.crf = o.crf;
   vo.preset = o.preset;
@@ -50,8 +71,7 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
   vo.drop_share = o.drop_share;
   vo.corrupt_share = o.corrupt_share;
   vo.fault_seed = o.fault_seed;
-  auto writer = VideoWriter::open(target, width, height, vo);
-  if (!writer.ok()) return writer.status();
+  std::unique_ptr<VideoWriter> writer;  // opened at the first frame: a live input's size is known then
 
   const CameraIntrinsics& in = calibration->intrinsics;
   const double hfov = 2.0 * std::atan(0.5 * in.width / in.camera_matrix(0, 0)) * 180.0 / M_PI;
@@ -89,7 +109,7 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     }
     if (!(*reader)->read(&frame, &index, &damaged)) {
       if (!o.loop || summary.sent == 0) break;
-      auto again = VideoReader::open(SceneInfo::resolve(scene_dir, uav->video));
+      auto again = VideoReader::open(src.video, input_options);
       if (!again.ok()) return again.status();
       *reader = std::move(*again);
       node = UavNode(node_options);  // no flow across the jump back to the first frame
@@ -132,22 +152,32 @@ Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::str
     m.platform_roll_deg = t.attitude.roll_deg;
     m.sensor_latitude_deg = t.lat_deg;
     m.sensor_longitude_deg = t.lon_deg;
-    m.sensor_altitude_m = scene->reference.alt_m + t.alt_agl_m;  // the ground plane's height + AGL
+    m.sensor_altitude_m = src.ground_alt_m + t.alt_agl_m;  // the ground plane's height + AGL
     m.sensor_hfov_deg = hfov;
     m.sensor_vfov_deg = vfov;
     m.version = 17;
     const std::vector<std::vector<uint8_t>> units = link_units(p, m, wall, o.features_per_chunk);
-    if (Status s = (*writer)->write(frame, units); !s) return s;
+    if (!writer) {
+      if (frame.cols != in.width || frame.rows != in.height)
+        return Status::error(src.video + ": frames are " + std::to_string(frame.cols) + "x" + std::to_string(frame.rows) +
+                             " but the calibration says " + std::to_string(in.width) + "x" + std::to_string(in.height));
+      auto w = VideoWriter::open(target, frame.cols, frame.rows, vo);
+      if (!w.ok()) return w.status();
+      writer = std::move(*w);
+    }
+    if (Status s = writer->write(frame, units); !s) return s;
     onboard_ms.push_back((wall_clock_us() - static_cast<int64_t>(wall)) / 1000.0);
     last_sent_us = t.t_us;
     ++summary.sent;
     bar.advance();
   }
   bar.finish();
-  if (Status s = (*writer)->close(); !s) return s;
-  summary.transport_packets = (*writer)->transport_packets();
-  summary.transport_dropped = (*writer)->transport_packets_dropped();
-  summary.transport_corrupted = (*writer)->transport_packets_corrupted();
+  if (writer) {
+    if (Status s = writer->close(); !s) return s;
+    summary.transport_packets = writer->transport_packets();
+    summary.transport_dropped = writer->transport_packets_dropped();
+    summary.transport_corrupted = writer->transport_packets_corrupted();
+  }
   if (o.drop_share > 0 || o.corrupt_share > 0)
     spdlog::info("uav {}: fault injection dropped {} and damaged {} of {} transport packets", uav_id,
                  summary.transport_dropped, summary.transport_corrupted, summary.transport_packets);

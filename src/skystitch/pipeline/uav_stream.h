@@ -54,6 +54,20 @@ struct UavStreamSummary {
   bool cancelled = false;
 };
 
+// What a node plays: any video FFmpeg opens (a file, an RTSP or UDP stream), its telemetry CSV
+// (rows matched to frames by index, docs/FORMATS.md) and the camera's calibration.
+struct UavSource {
+  std::string id;           // sent as the ST 0601 mission id
+  std::string video;
+  std::string telemetry;
+  std::string calibration;
+  double ground_alt_m = 0.0;  // ellipsoidal height of the ground: ST 0601's true altitude is this + AGL
+  double fps = 20.0;          // the video's frame rate (the link's time base)
+};
+// One UAV of a recorded scene. Errors name the scene file and list its UAVs.
+Result<UavSource> scene_uav_source(const std::string& scene_dir, const std::string& uav_id);
+
+Result<UavStreamSummary> stream_uav(const UavSource& source, const std::string& target, const UavStreamOptions& options);
 Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::string& uav_id, const std::string& target,
                                     const UavStreamOptions& options);
 
