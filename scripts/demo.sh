@@ -12,7 +12,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/install_deps.sh
 scripts/build.sh
-build/skystitch simulate --out demo/scene --force --seconds 4 "$@"
+# 4 s of the default scene, unless the arguments say how long.
+seconds=(--seconds 4)
+for arg in "$@"; do [[ $arg == --seconds* ]] && seconds=(); done
+build/skystitch simulate --out demo/scene --force "${seconds[@]}" "$@"
 echo
 build/skystitch swarm demo/scene --out demo/swarm --speed "${SKYSTITCH_DEMO_SPEED:-0.025}"
 echo

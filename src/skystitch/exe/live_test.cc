@@ -257,8 +257,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
   for (int k = 0; k < 3; ++k)
     ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
-  Process ground(ground_args, dir.file("ground.log"));
-  const int64_t epoch = wall_clock_us() + 1'500'000;
+  // The nodes start first; the ground station joins 0.7 s later, in the middle of their first GOP.
+  const int64_t epoch = wall_clock_us() + 1'000'000;
   auto node = [&](int k, const std::string& log) {
     return std::make_unique<Process>(
         std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
@@ -266,12 +266,14 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
                                  "--quiet"},
         dir.file(log));
   };
-  std::vector<std::unique_ptr<Process>> nodes;
-  for (int k = 0; k < 3; ++k) nodes.push_back(node(k, "uav0" + std::to_string(k) + ".log"));
   auto sleep_until = [&](double s) {
     std::this_thread::sleep_until(std::chrono::system_clock::time_point(std::chrono::microseconds(epoch)) +
                                   std::chrono::microseconds(static_cast<int64_t>(s * 1e6)));
   };
+  std::vector<std::unique_ptr<Process>> nodes;
+  for (int k = 0; k < 3; ++k) nodes.push_back(node(k, "uav0" + std::to_string(k) + ".log"));
+  sleep_until(0.7);
+  Process ground(ground_args, dir.file("ground.log"));
   sleep_until(2.5);
   nodes[1]->signal(SIGKILL);
   const int64_t killed_us = wall_clock_us();
@@ -323,6 +325,13 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   EXPECT_LT(readmitted_wall - restarted_us, 3'000'000);
   // Finalised on SIGTERM: playable, every frame there.
   EXPECT_EQ(playable_frames(out + "/panorama.mp4"), static_cast<int64_t>(records.size()));
+  // Joined mid-GOP: what came before the first key frame was dropped and counted, not shown.
+  std::ifstream sf(out + "/live_summary.json");
+  const nlohmann::json live = nlohmann::json::parse(sf);
+  int64_t before_key = 0;
+  for (const auto& u : live["uavs"]) before_key += u["before_key"].get<int64_t>() + u["undecodable"].get<int64_t>();
+  EXPECT_GT(before_key, 0) << live.dump(2);
+  EXPECT_NE(ground.log().find("mid-GOP"), std::string::npos) << ground.log();
 }
 
 // Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station

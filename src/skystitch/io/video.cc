@@ -343,6 +343,7 @@ struct VideoReader::Impl {
   std::deque<std::pair<int64_t, std::vector<uint8_t>>> klv;  // (pts us, bytes) waiting for their frame
   VideoReaderOptions options;
   bool seen_key = false;
+  int64_t video_packets = 0;          // handed to the decoder
   bool live = false;                  // a network stream, read without the H.264 parser
   AVPacket* pending = nullptr;        // live: a frame the demultiplexer split, being put back together
   bool assembling = false;
@@ -359,6 +360,7 @@ struct VideoReader::Impl {
     return 0;
   }
   void send(AVPacket* p) {
+    ++video_packets;
     const int r = avcodec_send_packet(codec, p);
     if (r < 0 && r != AVERROR(EAGAIN)) {
       if (corrupt++ == 0) spdlog::warn("{}: skipping corrupt video data: {}", path, av_error_text(r));
@@ -461,6 +463,7 @@ int64_t VideoReader::frames_read() const { return impl_->frames; }
 bool VideoReader::has_klv_stream() const { return impl_->klv_index >= 0; }
 bool VideoReader::seen_key_frame() const { return impl_->seen_key; }
 bool VideoReader::timed_out() const { return impl_->timed_out; }
+int64_t VideoReader::video_packets() const { return impl_->video_packets; }
 
 bool VideoReader::read(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<std::vector<uint8_t>>* klv) {
   Impl& m = *impl_;

@@ -109,6 +109,9 @@ class VideoReader {
   // read() returned false because of the timeout or the cancel flag rather than the end of the stream.
   bool timed_out() const;
   int64_t corrupt_packets() const;
+  // Video packets handed to the decoder: with one frame per packet, those beyond frames_read() were
+  // frames the decoder could not make a picture of (a stream joined before its first key frame).
+  int64_t video_packets() const;
   int64_t frames_read() const;
 
  private:

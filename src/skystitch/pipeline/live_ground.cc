@@ -150,10 +150,26 @@ void receive(Receiver* r, const LiveGroundOptions& o, double ground_alt_m, std::
     std::vector<std::vector<uint8_t>> units;
     int refused_run = 0;
     bool any = false;
+    int64_t undecodable_seen = 0;
+    auto count_undecodable = [&] {
+      // Refused packets, and packets that gave no picture (one frame per packet on a live link).
+      const int64_t now_corrupt =
+          std::max((*reader)->corrupt_packets(), (*reader)->video_packets() - (*reader)->frames_read());
+      if (now_corrupt == undecodable_seen) return;
+      std::lock_guard<std::mutex> lock(r->mutex);
+      if (r->counts.undecodable == 0)
+        spdlog::warn("{}: video data the decoder cannot use (a stream joined mid-GOP, or damaged): dropped and counted",
+                     r->spec.id);
+      r->counts.undecodable += now_corrupt - undecodable_seen;
+      undecodable_seen = now_corrupt;
+    };
     while (!stop->load() && (*reader)->read(&image, nullptr, &damaged, &units)) {
+      count_undecodable();
       if (!(*reader)->seen_key_frame()) {
         std::lock_guard<std::mutex> lock(r->mutex);
-        ++r->counts.before_key;
+        if (r->counts.before_key++ == 0)
+          spdlog::info("{}: the stream started mid-GOP: pictures before its first key frame are dropped and counted",
+                       r->spec.id);
         continue;
       }
       LinkReport report;
@@ -202,7 +218,10 @@ void receive(Receiver* r, const LiveGroundOptions& o, double ground_alt_m, std::
         r->queue.push_back(std::move(a));
         while (static_cast<int>(r->queue.size()) > o.queue_frames) {
           r->queue.pop_front();
-          ++r->counts.queue_dropped;
+          if (r->counts.queue_dropped++ == 0)
+            spdlog::warn("{}: the pipeline is behind: its queue of {} frames is full, the oldest are dropped and "
+                         "counted",
+                         r->spec.id, o.queue_frames);
         }
       }
       wake->notify_one();
@@ -321,7 +340,11 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
       if (have == n || (have > 0 && std::chrono::steady_clock::now() > until)) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
-    if (cancelled()) return LiveGroundSummary{.cancelled = true};
+    if (cancelled()) {
+      LiveGroundSummary none;
+      none.cancelled = true;
+      return none;
+    }
     for (const auto& r : rows)
       if (!r.empty()) {
         reference = {r[0].lat_deg, r[0].lon_deg, o.ground_alt_m};
@@ -429,7 +452,10 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
         const int64_t tick = static_cast<int64_t>(std::llround(rel));
         if (tick <= last_tick || std::llabs(a.packet.t_us - (*t0 + tick * period_us)) > tolerance_us) {
           std::lock_guard<std::mutex> lock(receivers[s]->mutex);
-          ++receivers[s]->counts.late;
+          if (receivers[s]->counts.late++ == 0)
+            spdlog::info("{}: frame {} (t={} us) arrived after its frame set went out, or off the {} ms grid: dropped "
+                         "and counted (logged once)",
+                         o.streams[s].id, a.packet.frame, a.packet.t_us, period_us / 1000);
           continue;
         }
         Bucket& b = buckets[tick];
@@ -566,6 +592,7 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
                           {"queue_dropped", r.counts.queue_dropped},
                           {"concealed", r.counts.concealed},
                           {"before_key", r.counts.before_key},
+                          {"undecodable", r.counts.undecodable},
                           {"reconnects", r.counts.reconnects},
                           {"dropped", r.counts.refused + r.counts.late + r.counts.queue_dropped + r.counts.before_key},
                           {"features_share", r.chunks_expected > 0 ? static_cast<double>(r.chunks_received) / r.chunks_expected : 0.0}};
@@ -652,16 +679,17 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
                   {"used", u.used},
                   {"refused", u.refused},
                   {"before_key", u.before_key},
+                  {"undecodable", u.undecodable},
                   {"concealed", u.concealed},
                   {"late", u.late},
                   {"queue_dropped", u.queue_dropped},
                   {"reconnects", u.reconnects},
                   {"missing_events", u.missing_events},
                   {"features_share", u.features_share}});
-    spdlog::info("  {}: received {}, used {}, dropped: metadata {}, before key frame {}, late {}, queue {}; concealed "
-                 "{}; went missing {}x; {:.1f}% of feature chunks arrived",
-                 u.id, u.frames_in, u.used, u.refused, u.before_key, u.late, u.queue_dropped, u.concealed,
-                 u.missing_events, 100 * u.features_share);
+    spdlog::info("  {}: received {}, used {}, dropped: metadata {}, before key frame {}, late {}, queue {}, undecodable "
+                 "video packets {}; concealed {}; went missing {}x; {:.1f}% of feature chunks arrived",
+                 u.id, u.frames_in, u.used, u.refused, u.before_key, u.late, u.queue_dropped, u.undecodable,
+                 u.concealed, u.missing_events, 100 * u.features_share);
   }
   j["uavs"] = ju;
   std::ofstream(fs::path(o.out_dir) / "live_summary.json") << j.dump(2) << '\n';

@@ -76,6 +76,7 @@ struct LiveUavSummary {
   int64_t used = 0;            // of those, composited in an output frame
   int64_t refused = 0;         // metadata missing or refused by its checksums
   int64_t before_key = 0;      // pictures before the stream's first key frame
+  int64_t undecodable = 0;     // video packets the decoder refused (joined mid-GOP, or damaged)
   int64_t concealed = 0;       // pictures with concealed decoding errors (used: the features came from the UAV)
   int64_t late = 0;            // arrived after their frame set went out
   int64_t queue_dropped = 0;   // the queue was full
