@@ -524,22 +524,8 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
       }
     }
     FrameAlignment alignment;
-    try {
-      alignment = station.estimate(set, mode == TemporalMode::kStitching ? nullptr : &temporal);
-    } catch (const std::exception& e) {
-      if (logged.insert("estimate").second)
-        spdlog::error("t={} us: alignment failed ({}); composited from the priors (logged once)", set.t_us, e.what());
-      alignment = station.priors_only(set);
-      temporal = TemporalState{};
-    }
-    cv::Mat pano;
-    try {
-      pano = station.compose(set, &alignment);
-    } catch (const std::exception& e) {
-      if (logged.insert("compose").second)
-        spdlog::error("t={} us: compositing failed ({}); the frame is written black (logged once)", set.t_us, e.what());
-      pano = cv::Mat::zeros(canvas->height, canvas->width, CV_8UC3);
-    }
+    const cv::Mat pano = stitch_frame_set(station, set, mode == TemporalMode::kStitching ? nullptr : &temporal, &logged,
+                                          &alignment);
     double encode_ms = 0;
     {
       ScopedTimer timer(&encode_ms);

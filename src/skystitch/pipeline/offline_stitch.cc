@@ -90,6 +90,26 @@ Result<Canvas> telemetry_canvas(const LocalEnu& enu, const std::vector<SourceSet
   return canvas;
 }
 
+cv::Mat stitch_frame_set(const GroundStation& station, const FrameSet& set, TemporalState* temporal,
+                         std::set<std::string>* logged, FrameAlignment* alignment) {
+  try {
+    *alignment = station.estimate(set, temporal);
+  } catch (const std::exception& e) {
+    if (logged->insert("estimate-failed").second)
+      spdlog::error("t={} us: alignment failed ({}); this frame set is composited from its priors (logged once)",
+                    set.t_us, e.what());
+    *alignment = station.priors_only(set);
+    if (temporal != nullptr) *temporal = TemporalState{};  // nothing of this frame set can carry over
+  }
+  try {
+    return station.compose(set, alignment);
+  } catch (const std::exception& e) {
+    if (logged->insert("compose-failed").second)
+      spdlog::error("t={} us: compositing failed ({}); the frame is written black (logged once)", set.t_us, e.what());
+    return cv::Mat::zeros(station.canvas().height, station.canvas().width, CV_8UC3);
+  }
+}
+
 nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& station, const LocalEnu& enu) {
   const Canvas& c = station.canvas();
   nlohmann::json j;
@@ -375,33 +395,16 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
       }
     }
 
-    // A stage that throws (a broken contract deep in a library) costs this frame set its alignment,
-    // never the run: the frame is composited from the priors, or written black.
     FrameAlignment alignment;
-    try {
-      alignment = station.estimate(set, mode == TemporalMode::kStitching ? nullptr : &temporal);
-    } catch (const std::exception& e) {
-      if (logged.insert("estimate-failed").second)
-        spdlog::error("t={} us: alignment failed ({}); this frame set is composited from its priors (logged once)", t,
-                      e.what());
-      alignment = station.priors_only(set);
-      temporal = TemporalState{};  // nothing of this frame set can carry over
-    }
-    alignment.timings_ms["decode_and_features"] = decode_ms;
-    cv::Mat pano;
-    try {
-      pano = station.compose(set, &alignment);
-    } catch (const std::exception& e) {
-      if (logged.insert("compose-failed").second)
-        spdlog::error("t={} us: compositing failed ({}); the frame is written black (logged once)", t, e.what());
-      pano = cv::Mat::zeros(canvas.height, canvas.width, CV_8UC3);
-    }
+    const cv::Mat pano = stitch_frame_set(station, set, mode == TemporalMode::kStitching ? nullptr : &temporal, &logged,
+                                          &alignment);
     double encode_ms = 0;
     {
       ScopedTimer timer(&encode_ms);
       if (Status st = (*writer)->write(pano); !st) return st;
     }
     alignment.timings_ms["encode"] = encode_ms;
+    alignment.timings_ms["decode_and_features"] = decode_ms;
     jsonl << frame_record(alignment, station, enu).dump() << '\n';
     jsonl.flush();
     if (!jsonl) return Status::error(jsonl_path + ": write failed (disk full?)");

@@ -4,6 +4,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -43,6 +44,12 @@ struct StitchSummary {
 // the live ground station the first frames). Errors: no usable row.
 Result<Canvas> telemetry_canvas(const LocalEnu& enu, const std::vector<SourceSetup>& setups,
                                 const std::vector<std::vector<TelemetrySample>>& telemetry, const CanvasOptions& options);
+
+// Estimates and composites one frame set. A stage that throws (a broken contract deep in a
+// library) costs this frame set its alignment, never the run: it is composited from the priors (and
+// the temporal state reset), or the frame is black; each kind is logged once (`logged`).
+cv::Mat stitch_frame_set(const GroundStation& station, const FrameSet& set, TemporalState* temporal,
+                         std::set<std::string>* logged, FrameAlignment* alignment);
 
 // Per output frame, one JSON object (frames.jsonl, docs/FORMATS.md).
 nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& station, const LocalEnu& enu);
