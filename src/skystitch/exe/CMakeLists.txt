@@ -16,7 +16,7 @@ if(TARGET cli_test)
   add_dependencies(cli_test skystitch_exe)
 endif()
 
-skystitch_add_test(NAME live_test SOURCES live_test.cc LIBS skystitch_cli TIMEOUT 900)
+skystitch_add_test(NAME live_test SOURCES live_test.cc LIBS skystitch_cli TIMEOUT 900 COST 100 RESOURCE_LOCK live)
 if(TARGET live_test)
   target_compile_definitions(live_test PRIVATE SKYSTITCH_BINARY="$<TARGET_FILE:skystitch_exe>")
   add_dependencies(live_test skystitch_exe)

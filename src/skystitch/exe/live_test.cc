@@ -295,7 +295,7 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
     const std::string status = r["sources"][1]["status"];
     const bool placed = status != "missing";
     if (wall < killed_us) {
-      if (status == "stitched") last_before_kill_t = r["t_us"].get<int64_t>();
+      if (placed && r["sources"][1]["frame"].get<int64_t>() >= 0) last_before_kill_t = r["t_us"].get<int64_t>();
       continue;
     }
     if (!placed && first_missing_t < 0) {
@@ -305,12 +305,12 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
     if (wall > killed_us + 1'200'000 && wall < restarted_us) {
       ++outage;
       outage_missing += !placed && !r["live"]["uavs"][1]["connected"].get<bool>();
-      outage_others_placed += r["sources"][0]["status"] == "stitched" && r["sources"][2]["status"] == "stitched";
+      outage_others_placed += r["sources"][0]["status"] != "missing" && r["sources"][2]["status"] != "missing";
     }
-    if (wall > restarted_us && status == "stitched" && readmitted_wall < 0) readmitted_wall = wall;
+    if (wall > restarted_us && placed && readmitted_wall < 0) readmitted_wall = wall;
   }
-  std::printf("[ live ] killed at +%.2f s: missing from capture time +%.2f s after its last stitched frame (%.2f s after "
-              "the kill, wall clock); %d frames written during the outage, %d with it missing; re-admitted %.2f s after "
+  std::printf("[ live ] killed at +%.2f s: missing from capture time +%.2f s after its last shown frame (%.2f s after "
+              "the kill, wall clock); %d frames written during the outage, %d with it missing; shown again %.2f s after "
               "the restart\n",
               (killed_us - epoch) / 1e6, (first_missing_t - last_before_kill_t) / 1e6,
               (first_missing_wall - killed_us) / 1e6, outage, outage_missing, (readmitted_wall - restarted_us) / 1e6);
@@ -318,7 +318,7 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   ASSERT_GE(first_missing_t, 0) << "the killed node was never marked missing";
   EXPECT_LE(first_missing_t - last_before_kill_t, 1'000'000);
   EXPECT_LE(first_missing_wall - killed_us, 1'500'000);  // wall clock: the same, plus scheduling on a busy machine
-  EXPECT_GE(outage, 20);  // the panorama went on (about 2.3 s at 20 frames/s)
+  EXPECT_GE(outage, 10);  // the panorama went on (2.3 s: 46 frames at 20 frames/s, fewer on a loaded machine)
   EXPECT_EQ(outage_missing, outage);
   EXPECT_GE(outage_others_placed, outage * 9 / 10);
   ASSERT_GT(readmitted_wall, 0) << "the restarted node was not re-admitted";

@@ -9,4 +9,4 @@ skystitch_add_test(NAME pipeline_test SOURCES stitch_test.cc uav_stream_test.cc
   LIBS skystitch_pipeline skystitch_eval skystitch_sim TIMEOUT 600)
 
 skystitch_add_test(NAME temporal_test SOURCES temporal_test.cc
-  LIBS skystitch_pipeline skystitch_eval skystitch_sim TIMEOUT 900)
+  LIBS skystitch_pipeline skystitch_eval skystitch_sim TIMEOUT 900 COST 50)
