@@ -288,16 +288,17 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
 
   const auto records = read_jsonl(out + "/frames.jsonl");
   ASSERT_GT(records.size(), 60u) << ground.log();
+  // The killed node's last frame (by capture time) and the first frame set shown without it. A
+  // loaded station may lag; capture times keep that lag out of the measure.
   int64_t last_before_kill_t = -1, first_missing_t = -1, first_missing_wall = -1, readmitted_wall = -1;
   int outage = 0, outage_missing = 0, outage_others_placed = 0;
   for (const auto& r : records) {
     const int64_t wall = r["live"]["output_wall_us"].get<int64_t>();
     const std::string status = r["sources"][1]["status"];
     const bool placed = status != "missing";
-    if (wall < killed_us) {
-      if (placed && r["sources"][1]["frame"].get<int64_t>() >= 0) last_before_kill_t = r["t_us"].get<int64_t>();
-      continue;
-    }
+    const bool own_frame = status == "stitched" || status == "predicted" || status == "prior";
+    if (first_missing_t < 0 && own_frame) last_before_kill_t = r["t_us"].get<int64_t>();
+    if (wall < killed_us) continue;
     if (!placed && first_missing_t < 0) {
       first_missing_t = r["t_us"].get<int64_t>();
       first_missing_wall = wall;
@@ -309,7 +310,7 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
     }
     if (wall > restarted_us && placed && readmitted_wall < 0) readmitted_wall = wall;
   }
-  std::printf("[ live ] killed at +%.2f s: missing from capture time +%.2f s after its last shown frame (%.2f s after "
+  std::printf("[ live ] killed at +%.2f s: missing from capture time +%.2f s after its last frame (%.2f s after "
               "the kill, wall clock); %d frames written during the outage, %d with it missing; shown again %.2f s after "
               "the restart\n",
               (killed_us - epoch) / 1e6, (first_missing_t - last_before_kill_t) / 1e6,
