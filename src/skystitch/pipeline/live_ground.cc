@@ -425,7 +425,7 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
   std::set<std::string> logged;
   int64_t set_index = 0;
   int64_t last_progress_us = 0;
-  std::vector<double> out_times;  // wall seconds of the recent outputs (fps out)
+  std::deque<double> out_times;  // wall seconds of the recent outputs (fps out)
 
   while (true) {
     if (cancelled()) {
@@ -512,12 +512,10 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
     set.held.assign(n, nullptr);
     std::vector<FramePacket> current(n);
     std::vector<uint64_t> capture_wall(n, 0);
-    std::vector<double> share(n, 0.0);
     for (size_t s = 0; s < n; ++s) {
       if (bucket.frames[s]) {
         current[s] = std::move(bucket.frames[s]->packet);
         capture_wall[s] = bucket.frames[s]->capture_wall_us;
-        share[s] = bucket.frames[s]->features_share;
         set.packets[s] = &current[s];
       } else if (last_used[s] && live[s]) {
         set.held[s] = &*last_used[s];  // shown extrapolated from its last frame
@@ -554,7 +552,9 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
     last_output_s = since_first->elapsed_s();
     ++summary.frames_out;
     out_times.push_back(out_us * 1e-6);
-    while (!out_times.empty() && out_times.front() < out_us * 1e-6 - 2.0) out_times.erase(out_times.begin());
+    // fps out over the last two seconds, and at least the last 5 frames (a slow playback's frames
+    // are seconds apart).
+    while (out_times.size() > 5 && out_times.front() < out_us * 1e-6 - 2.0) out_times.pop_front();
 
     // Live statistics: per UAV and per stage.
     nlohmann::json record = frame_record(alignment, station, enu);
