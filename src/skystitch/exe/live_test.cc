@@ -257,7 +257,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
   for (int k = 0; k < 3; ++k)
     ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
-  // The nodes start first; the ground station joins 0.7 s later, in the middle of their first GOP.
+  // The nodes start first; the ground station joins 0.3 s later (its streams open a little after),
+  // in the middle of their first GOP (key frames at 0 and 1 s).
   const int64_t epoch = wall_clock_us() + 1'000'000;
   auto node = [&](int k, const std::string& log) {
     return std::make_unique<Process>(
@@ -272,7 +273,7 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   };
   std::vector<std::unique_ptr<Process>> nodes;
   for (int k = 0; k < 3; ++k) nodes.push_back(node(k, "uav0" + std::to_string(k) + ".log"));
-  sleep_until(0.7);
+  sleep_until(0.3);
   Process ground(ground_args, dir.file("ground.log"));
   sleep_until(2.5);
   nodes[1]->signal(SIGKILL);
@@ -331,6 +332,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   const nlohmann::json live = nlohmann::json::parse(sf);
   int64_t before_key = 0;
   for (const auto& u : live["uavs"]) before_key += u["before_key"].get<int64_t>() + u["undecodable"].get<int64_t>();
+  std::printf("[ live ] joined mid-GOP: %lld pictures or packets before the first key frame dropped and counted\n",
+              static_cast<long long>(before_key));
   EXPECT_GT(before_key, 0) << live.dump(2);
   EXPECT_NE(ground.log().find("mid-GOP"), std::string::npos) << ground.log();
 }
