@@ -23,6 +23,7 @@
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
+#include "skystitch/sensor/telemetry.h"
 #include "skystitch/util/testing.h"
 #include "skystitch/util/timer.h"
 
@@ -336,6 +337,59 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
               static_cast<long long>(before_key));
   EXPECT_GT(before_key, 0) << live.dump(2);
   EXPECT_NE(ground.log().find("mid-GOP"), std::string::npos) << ground.log();
+}
+
+// Without a recorded scene: one calibration for every UAV, and the world origin and the canvas from
+// the first frames. The canvas must hold both UAVs' positions, and the pairs must stitch.
+TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
+  TempDir dir("live_noscene");
+  const std::string scene = simulate(dir, "scene", "--rows 1 --cols 2 --seconds 3");
+  const int base = port_base(3);
+  const std::string out = dir.file("ground");
+  Process ground({"ground", "--calibration", scene + "/camera.yaml", "--out", out, "--http-port", "-1", "--quiet",
+                  "--stream=a=udp://127.0.0.1:" + std::to_string(base), "--stream=b=udp://127.0.0.1:" + std::to_string(base + 1)},
+                 dir.file("ground.log"));
+  const int64_t epoch = wall_clock_us() + 1'000'000;
+  std::vector<std::unique_ptr<Process>> nodes;
+  for (int k = 0; k < 2; ++k)
+    nodes.push_back(std::make_unique<Process>(
+        std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
+                                 "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", std::to_string(epoch),
+                                 "--quiet"},
+        dir.file("uav" + std::to_string(k) + ".log")));
+  for (auto& n : nodes) ASSERT_EQ(n->wait(30), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ground.signal(SIGTERM);
+  ASSERT_EQ(ground.wait(30), 0) << ground.log();
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  ASSERT_GE(records.size(), 30u) << ground.log();
+  int both = 0, accepted = 0;
+  for (const auto& r : records) {
+    both += r["sources"][0]["status"] == "stitched" && r["sources"][1]["status"] == "stitched";
+    for (const auto& p : r["pairs"]) accepted += p["accepted"].get<bool>();
+  }
+  EXPECT_GE(both, static_cast<int>(records.size()) * 8 / 10);
+  EXPECT_GE(accepted, static_cast<int>(records.size()) * 8 / 10);
+  // The canvas's corners hold both UAVs' first positions.
+  const auto& c = records.back()["georef"]["corners"];
+  double lat_min = 90, lat_max = -90, lon_min = 180, lon_max = -180;
+  for (const auto& q : c) {
+    lat_min = std::min(lat_min, q["lat_deg"].get<double>());
+    lat_max = std::max(lat_max, q["lat_deg"].get<double>());
+    lon_min = std::min(lon_min, q["lon_deg"].get<double>());
+    lon_max = std::max(lon_max, q["lon_deg"].get<double>());
+  }
+  for (int k = 0; k < 2; ++k) {
+    auto telemetry = read_telemetry_csv(scene + "/uav0" + std::to_string(k) + ".csv");
+    ASSERT_TRUE(telemetry.ok() && !telemetry->empty());
+    const double lat = telemetry->front().lat_deg, lon = telemetry->front().lon_deg;
+    EXPECT_GT(lat, lat_min);
+    EXPECT_LT(lat, lat_max);
+    EXPECT_GT(lon, lon_min);
+    EXPECT_LT(lon, lon_max);
+  }
+  std::printf("[ live ] without a scene: %zu frames, both stitched in %d, canvas %dx%d px\n", records.size(), both,
+              records.back()["georef"]["width_px"].get<int>(), records.back()["georef"]["height_px"].get<int>());
 }
 
 // Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station
