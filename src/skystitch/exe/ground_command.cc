@@ -232,11 +232,9 @@ int run_swarm_command(SwarmCommandArgs& a) {
   std::vector<std::string> ground = {self, "ground", "--scene", a.scene_dir, "--out", a.out_dir, "--http-port",
                                      std::to_string(a.http_port), "--http-bind", a.http_bind, "--restream", a.restream};
   std::snprintf(buf, sizeof(buf), "%.3f", std::max(1.0, 3 * period_wall_s));
-  ground.insert(ground.end(), {"--missing-after", buf});
+  const std::string silence_s = buf;  // a UAV this long without frames is missing, its stream reopened
   std::snprintf(buf, sizeof(buf), "%.1f", std::max(250.0, 2000 * period_wall_s));
-  ground.insert(ground.end(), {"--max-wait", buf});
-  std::snprintf(buf, sizeof(buf), "%.3f", std::max(1.0, 3 * period_wall_s));
-  ground.insert(ground.end(), {"--stream-timeout", buf});
+  ground.insert(ground.end(), {"--missing-after", silence_s, "--stream-timeout", silence_s, "--max-wait", buf});
   if (a.quiet) ground.push_back("--quiet");
   for (size_t k = 0; k < scene->uavs.size(); ++k)
     ground.push_back("--stream=" + scene->uavs[k].id + "=udp://127.0.0.1:" + std::to_string(a.base_port + static_cast<int>(k)));

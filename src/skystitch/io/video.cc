@@ -391,7 +391,8 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   impl->options = options;
-  if (path.find("://") != std::string::npos) avformat_network_init();
+  const bool live = path.find("://") != std::string::npos;  // a network stream
+  if (live) avformat_network_init();
   impl->format = avformat_alloc_context();
   if (!impl->format) return Status::error(path + ": out of memory");
   impl->format->interrupt_callback = {&Impl::interrupt, impl.get()};
@@ -399,7 +400,7 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   // A live network stream: probe briefly (a key frame and the stream table), not FFmpeg's default
   // 5 s, which would delay the first frame by as much and queue that much video.
   AVDictionary* format_options = nullptr;
-  if (path.find("://") != std::string::npos) {
+  if (live) {
     av_dict_set(&format_options, "analyzeduration", "400000", 0);
     av_dict_set(&format_options, "probesize", "2000000", 0);
     av_dict_set(&format_options, "fpsprobesize", "0", 0);
@@ -413,7 +414,6 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   // H.264 parser would hold every frame back until the next one starts (a frame of latency). Nor
   // a probe: the transport stream's program table already names the codecs, and the decoder takes
   // the picture size from the stream; probing would hold the first frames back.
-  const bool live = path.find("://") != std::string::npos;
   if (live) impl->format->flags |= AVFMT_FLAG_NOPARSE | AVFMT_FLAG_NOFILLIN;
   impl->live = live;
   bool has_video = false;
@@ -438,8 +438,8 @@ Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, 
   avcodec_parameters_to_context(impl->codec, impl->format->streams[ret]->codecpar);
   // Files: the decoder picks its threads. Live streams: one thread, since frame threads hold back
   // a frame each (latency) and a ground station decodes several streams side by side anyway.
-  impl->codec->thread_count = path.find("://") != std::string::npos ? 1 : 0;
-  if (path.find("://") != std::string::npos) impl->codec->flags |= AV_CODEC_FLAG_LOW_DELAY;  // no reorder wait
+  impl->codec->thread_count = live ? 1 : 0;
+  if (live) impl->codec->flags |= AV_CODEC_FLAG_LOW_DELAY;  // no reorder wait
   if ((ret = avcodec_open2(impl->codec, decoder, nullptr)) < 0) {
     return Status::error(path + ": cannot open decoder: " + av_error_text(ret));
   }

@@ -114,7 +114,26 @@ struct Receiver {
   bool connected = false;      // under mutex: a stream is open and delivering
   std::string last_refusal;
   double link_ms = -1.0;       // under mutex: capture to arrival of the newest frame (-1: unknown)
+  double features_share() const {  // under mutex
+    return chunks_expected > 0 ? static_cast<double>(chunks_received) / chunks_expected : 0.0;
+  }
 };
+
+// The per-UAV counters, as frames.jsonl's live.uavs[] and live_summary.json's uavs[] give them.
+nlohmann::json counts_json(const LiveUavSummary& u) {
+  return {{"id", u.id},
+          {"frames_in", u.frames_in},
+          {"used", u.used},
+          {"refused", u.refused},
+          {"before_key", u.before_key},
+          {"undecodable", u.undecodable},
+          {"concealed", u.concealed},
+          {"late", u.late},
+          {"queue_dropped", u.queue_dropped},
+          {"reconnects", u.reconnects},
+          {"missing_events", u.missing_events},
+          {"features_share", u.features_share}};
+}
 
 std::string udp_url(const std::string& url) {
   if (url.rfind("udp://", 0) != 0) return url;
@@ -145,7 +164,7 @@ void receive(Receiver* r, const LiveGroundOptions& o, double ground_alt_m, std::
       continue;
     }
     logged_wait = false;
-    cv::Mat image;
+    cv::Mat image;  // released into each frame's packet, so every read decodes into a fresh buffer
     bool damaged = false;
     std::vector<std::vector<uint8_t>> units;
     int refused_run = 0;
@@ -196,7 +215,7 @@ void receive(Receiver* r, const LiveGroundOptions& o, double ground_alt_m, std::
       a.features_share = report.chunks_expected > 0 ? static_cast<double>(report.chunks_received) / report.chunks_expected
                                                     : 0.0;
       a.packet = std::move(*packet);
-      a.packet.image = a.packet.image.clone();  // the reader reuses its buffer
+      image.release();  // the packet holds the only reference: the next read allocates anew
       {
         std::lock_guard<std::mutex> lock(r->mutex);
         if (!r->connected) {
@@ -565,23 +584,16 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
       Receiver& r = *receivers[s];
       std::lock_guard<std::mutex> lock(r.mutex);
       const SourceResult& sr = alignment.sources[s];
-      nlohmann::json u = {{"id", o.streams[s].id},
-                          {"connected", live[s] != 0},
-                          {"link_open", r.connected},
-                          {"state", source_state_name(sr.state)},
-                          {"fps_in", static_cast<double>(r.recent.size())},
-                          {"frames_in", r.counts.frames_in},
-                          {"refused", r.counts.refused},
-                          {"late", r.counts.late},
-                          {"queue", r.queue.size()},
-                          {"link_latency_ms", r.link_ms >= 0 ? nlohmann::json(r.link_ms) : nlohmann::json(nullptr)},
-                          {"queue_dropped", r.counts.queue_dropped},
-                          {"concealed", r.counts.concealed},
-                          {"before_key", r.counts.before_key},
-                          {"undecodable", r.counts.undecodable},
-                          {"reconnects", r.counts.reconnects},
-                          {"dropped", r.counts.refused + r.counts.late + r.counts.queue_dropped + r.counts.before_key},
-                          {"features_share", r.chunks_expected > 0 ? static_cast<double>(r.chunks_received) / r.chunks_expected : 0.0}};
+      LiveUavSummary counts = r.counts;
+      counts.features_share = r.features_share();
+      nlohmann::json u = counts_json(counts);
+      u["connected"] = live[s] != 0;
+      u["link_open"] = r.connected;
+      u["state"] = source_state_name(sr.state);
+      u["fps_in"] = static_cast<double>(r.recent.size());
+      u["queue"] = r.queue.size();
+      u["link_latency_ms"] = r.link_ms >= 0 ? nlohmann::json(r.link_ms) : nlohmann::json(nullptr);
+      u["dropped"] = r.counts.refused + r.counts.late + r.counts.queue_dropped + r.counts.before_key;
       int inliers = 0;
       for (const PairResult& p : alignment.pairs)
         if ((p.a == static_cast<int>(s) || p.b == static_cast<int>(s)) && p.accepted) inliers += p.inliers;
@@ -658,20 +670,9 @@ Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
   nlohmann::json ju = nlohmann::json::array();
   for (auto& r : receivers) {
     LiveUavSummary u = r->counts;
-    u.features_share = r->chunks_expected > 0 ? static_cast<double>(r->chunks_received) / r->chunks_expected : 0.0;
+    u.features_share = r->features_share();
     summary.uavs.push_back(u);
-    ju.push_back({{"id", u.id},
-                  {"frames_in", u.frames_in},
-                  {"used", u.used},
-                  {"refused", u.refused},
-                  {"before_key", u.before_key},
-                  {"undecodable", u.undecodable},
-                  {"concealed", u.concealed},
-                  {"late", u.late},
-                  {"queue_dropped", u.queue_dropped},
-                  {"reconnects", u.reconnects},
-                  {"missing_events", u.missing_events},
-                  {"features_share", u.features_share}});
+    ju.push_back(counts_json(u));
     spdlog::info("  {}: received {}, used {}, dropped: metadata {}, before key frame {}, late {}, queue {}, undecodable "
                  "video packets {}; concealed {}; went missing {}x; {:.1f}% of feature chunks arrived",
                  u.id, u.frames_in, u.used, u.refused, u.before_key, u.late, u.queue_dropped, u.undecodable,
