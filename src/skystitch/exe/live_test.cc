@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -23,6 +24,7 @@
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
+#include "skystitch/pipeline/testing.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/util/testing.h"
 #include "skystitch/util/timer.h"
@@ -96,13 +98,10 @@ class Process {
   bool done_ = false;
 };
 
-std::vector<nlohmann::json> read_jsonl(const std::string& path) {
-  std::vector<nlohmann::json> out;
+// Whole lines written so far: counted, not parsed, while the station may be writing the next one.
+size_t lines_written(const std::string& path) {
   std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line))
-    if (!line.empty()) out.push_back(nlohmann::json::parse(line));
-  return out;
+  return static_cast<size_t>(std::count(std::istreambuf_iterator<char>(in), {}, '\n'));
 }
 
 int port_base(int slot) { return 20000 + static_cast<int>(::getpid() % 1500) * 20 + slot * 10; }
@@ -179,7 +178,7 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
   for (Stopwatch w; chromium && w.elapsed_s() < 60;) {
     std::ifstream f(out + "/http_url.txt");
     std::string url;
-    if (!(f >> url) || read_jsonl(out + "/frames.jsonl").size() < 5) {
+    if (!(f >> url) || lines_written(out + "/frames.jsonl") < 5) {
       std::this_thread::sleep_for(std::chrono::milliseconds(200));
       continue;
     }
@@ -192,7 +191,7 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
   client.join();
   ASSERT_EQ(status, 0) << swarm.log();
 
-  const auto records = read_jsonl(out + "/frames.jsonl");
+  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
   ASSERT_FALSE(records.empty());
   if (chromium) {
     std::smatch m;
@@ -288,7 +287,7 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   ASSERT_EQ(ground.wait(30), 0) << ground.log();
   for (auto& n : nodes) n->wait(10);
 
-  const auto records = read_jsonl(out + "/frames.jsonl");
+  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
   ASSERT_GT(records.size(), 60u) << ground.log();
   // The killed node's last frame (by capture time) and the first frame set shown without it. A
   // loaded station may lag; capture times keep that lag out of the measure.
@@ -361,7 +360,7 @@ TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   ground.signal(SIGTERM);
   ASSERT_EQ(ground.wait(30), 0) << ground.log();
-  const auto records = read_jsonl(out + "/frames.jsonl");
+  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
   ASSERT_GE(records.size(), 30u) << ground.log();
   int both = 0, accepted = 0;
   for (const auto& r : records) {
@@ -402,7 +401,7 @@ TEST(Live, FivePercentLossForTwoMinutesKeepsTheGroundStationRunningInBoundedMemo
                  "--http-port", "-1", "--restream", "", "--no-eval", "--quiet", "--base-port", std::to_string(port_base(2))},
                 dir.file("swarm.log"));
   ASSERT_EQ(swarm.wait(240), 0) << swarm.log();
-  const auto records = read_jsonl(out + "/frames.jsonl");
+  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
   std::ifstream sf(out + "/live_summary.json");
   const nlohmann::json live = nlohmann::json::parse(sf);
   double early = 0, late = 0;
