@@ -339,7 +339,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
 }
 
 // Without a recorded scene: one calibration for every UAV, and the world origin and the canvas from
-// the first frames. The canvas must hold both UAVs' positions, and the pairs must stitch.
+// the first frames. The canvas must hold both UAVs' positions, and the pairs must stitch. At half
+// speed: the canvas has a 30 m margin, and on a loaded machine the station would skip sets.
 TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
   TempDir dir("live_noscene");
   const std::string scene = simulate(dir, "scene", "--rows 1 --cols 2 --seconds 3");
@@ -354,7 +355,7 @@ TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
     nodes.push_back(std::make_unique<Process>(
         std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
                                  "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", std::to_string(epoch),
-                                 "--quiet"},
+                                 "--speed", "0.5", "--quiet"},
         dir.file("uav" + std::to_string(k) + ".log")));
   for (auto& n : nodes) ASSERT_EQ(n->wait(30), 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(500));

@@ -219,7 +219,8 @@ void receive(Receiver* r, const LiveGroundOptions& o, double ground_alt_m, std::
       {
         std::lock_guard<std::mutex> lock(r->mutex);
         if (!r->connected) {
-          spdlog::info("{}: receiving {} ({}x{}){}", r->spec.id, r->spec.url, image.cols, image.rows,
+          spdlog::info("{}: receiving {} ({}x{}){}", r->spec.id, r->spec.url, a.packet.image.cols,
+                       a.packet.image.rows,
                        r->counts.reconnects > 0 || r->counts.frames_in > 0 ? " again: re-admitted" : "");
         }
         r->connected = true;
