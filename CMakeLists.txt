@@ -23,7 +23,7 @@ include(GNUInstallDirs)
 list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
 include(SkystitchHelpers)
 
-find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d video)
+find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d video stitching)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)

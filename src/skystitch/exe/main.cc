@@ -5,6 +5,7 @@
 
 #include <CLI/CLI.hpp>
 
+#include "skystitch/exe/bench_command.h"
 #include "skystitch/exe/ground_command.h"
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
@@ -36,6 +37,8 @@ int main(int argc, char** argv) {
   CLI::App* ground_cmd = skystitch::add_ground_command(app, ground);
   skystitch::SwarmCommandArgs swarm;
   CLI::App* swarm_cmd = skystitch::add_swarm_command(app, swarm);
+  skystitch::BenchCommandArgs bench;
+  CLI::App* bench_cmd = skystitch::add_bench_command(app, bench);
 
   try {
     app.parse(argc, argv);
@@ -52,5 +55,6 @@ int main(int argc, char** argv) {
   if (uav_cmd->parsed()) return skystitch::run_uav_command(uav);
   if (ground_cmd->parsed()) return skystitch::run_ground_command(ground);
   if (swarm_cmd->parsed()) return skystitch::run_swarm_command(swarm);
+  if (bench_cmd->parsed()) return skystitch::run_bench_command(bench);
   return 0;
 }

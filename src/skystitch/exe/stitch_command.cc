@@ -183,6 +183,23 @@ void apply_station_args(const StationArgs& a, GroundStationOptions* station) {
   g.compose.gain_compensation = !a.no_gain;
 }
 
+CLI::Option_group* add_uav_feature_options(CLI::App* sub, UavNodeOptions* uav) {
+  auto* f = sub->add_option_group("Features (UAV side)");
+  f->add_option("--features", uav->orb.max_features, "ORB features per frame (count)")
+      ->check(CLI::Range(10, 100000))
+      ->capture_default_str();
+  f->add_option("--fast-threshold", uav->orb.fast_threshold, "FAST corner threshold (grey levels)")
+      ->check(CLI::Range(1, 254))
+      ->capture_default_str();
+  f->add_option("--flow-points", uav->flow.max_points, "Corners tracked for the inter-frame homography (count)")
+      ->check(CLI::Range(8, 100000))
+      ->capture_default_str();
+  f->add_option("--flow-window", uav->flow.window_px, "Lucas-Kanade window side of the flow, odd (px)")
+      ->check(CLI::Range(5, 101))
+      ->capture_default_str();
+  return f;
+}
+
 CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
       "stitch",
@@ -203,19 +220,7 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   sub->add_flag("--eval", a.eval,
                 "Afterwards evaluate against the scene's truth, as `skystitch eval` (flag)");
 
-  auto* f = sub->add_option_group("Features (UAV side)");
-  f->add_option("--features", o.uav.orb.max_features, "ORB features per frame (count)")
-      ->check(CLI::Range(10, 100000))
-      ->capture_default_str();
-  f->add_option("--fast-threshold", o.uav.orb.fast_threshold, "FAST corner threshold (grey levels)")
-      ->check(CLI::Range(1, 254))
-      ->capture_default_str();
-  f->add_option("--flow-points", o.uav.flow.max_points, "Corners tracked for the inter-frame homography (count)")
-      ->check(CLI::Range(8, 100000))
-      ->capture_default_str();
-  f->add_option("--flow-window", o.uav.flow.window_px, "Lucas-Kanade window side of the flow, odd (px)")
-      ->check(CLI::Range(5, 101))
-      ->capture_default_str();
+  auto* f = add_uav_feature_options(sub, &o.uav);
   f->add_flag("--flow", o.uav.compute_flow,
               "Compute each UAV's inter-frame homography even with --temporal stitch (the other temporal "
               "modes always do); it is recorded in frames.jsonl (flag)");

@@ -29,6 +29,8 @@ struct StationArgs {
 void add_station_options(CLI::App* sub, StationArgs* args, GroundStationOptions* station, CanvasOptions* canvas,
                          double* sync_tolerance_ms, int* crf);
 void apply_station_args(const StationArgs& args, GroundStationOptions* station);
+// The UAV-side feature and flow options (group "Features (UAV side)"), shared by `stitch` and `bench`.
+CLI::Option_group* add_uav_feature_options(CLI::App* sub, UavNodeOptions* uav);
 
 struct StitchCommandArgs {
   std::string scene_dir;
