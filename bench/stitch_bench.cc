@@ -107,6 +107,25 @@ void BM_RansacBatch(benchmark::State& state) {
 }
 BENCHMARK(BM_RansacBatch)->Args({20, 1})->Args({20, 2})->Unit(benchmark::kMillisecond);
 
+// The issue-6 stage target: 512 hypotheses on 1000 correspondences (30 % outliers), one core,
+// including the two least-squares refits (target < 0.5 ms).
+void BM_Ransac1000(benchmark::State& state) {
+  const Views& v = views();
+  std::vector<Eigen::Vector2d> src, dst;
+  cv::RNG rng(2);
+  for (int i = 0; i < 1000; ++i) {
+    const Eigen::Vector2d s(rng.uniform(0.0, 1279.0), rng.uniform(0.0, 1023.0));
+    src.push_back(s);
+    dst.push_back(i < 300 ? Eigen::Vector2d(rng.uniform(0.0, 1279.0), rng.uniform(0.0, 1023.0))
+                          : Eigen::Vector2d(apply_homography(v.b_from_a, s) + Eigen::Vector2d(rng.gaussian(0.7), rng.gaussian(0.7))));
+  }
+  const HomographyEstimator problem(&src, &dst);
+  RansacReport<Eigen::Matrix3d> r;
+  for (auto _ : state) r = ransac(problem, RansacOptions{});
+  state.counters["inliers"] = r.inliers;
+}
+BENCHMARK(BM_Ransac1000)->Unit(benchmark::kMillisecond);
+
 void BM_SubpixelRefine(benchmark::State& state) {
   const Views& v = views();
   Eigen::Matrix3d start = v.b_from_a;
@@ -147,6 +166,45 @@ BENCHMARK(BM_Compose2x3)
     ->Arg(static_cast<int>(BlendMode::kFeather))
     ->Arg(static_cast<int>(BlendMode::kNone))
     ->Unit(benchmark::kMillisecond);
+
+// Twelve 1280x1024 frames in a 2x6 grid at 80 % overlap (the default scene's formation), each
+// turned a little, onto their 3072x1848 canvas: the issue-6 target is under 35 ms on both cores.
+void BM_Compose2x6(benchmark::State& state) {
+  const Views& v = views();
+  Canvas canvas;
+  canvas.gsd_m = 1.0;
+  canvas.width = 1280 + 5 * 256 + 32;
+  canvas.height = 1024 + 205 + 32;
+  std::vector<ComposeSource> sources;
+  for (int r = 0; r < 2; ++r) {
+    for (int c = 0; c < 6; ++c) {
+      const double t = (0.7 * c - 1.5 * r) * M_PI / 180;
+      Eigen::Matrix3d m;
+      m << std::cos(t), -std::sin(t), 16 + 256 * c, std::sin(t), std::cos(t), 16 + 205 * r, 0, 0, 1;
+      sources.push_back({(r + c) % 2 ? &v.a : &v.b, m});
+    }
+  }
+  ComposeOptions o;
+  o.blend = static_cast<BlendMode>(state.range(0));
+  ThreadPool pool(static_cast<size_t>(state.range(1)));
+  cv::Mat pano;
+  ComposeReport report;
+  const int cv_threads = cv::getNumThreads();
+  cv::setNumThreads(static_cast<int>(state.range(2)));
+  for (auto _ : state) report = compose_panorama(canvas, sources, o, &pool, &pano);
+  cv::setNumThreads(cv_threads);
+  state.counters["seam_tiles"] = report.seam_tiles;
+  state.counters["gain_ms"] = report.gain_ms;
+  state.SetLabel(blend_mode_name(o.blend));
+}
+BENCHMARK(BM_Compose2x6)
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 2})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1})
+    ->Args({static_cast<int>(BlendMode::kFeather), 1, 1})
+    ->Args({static_cast<int>(BlendMode::kNone), 2, 1})
+    ->Args({static_cast<int>(BlendMode::kMultiBand), 2, 2})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
 
 }  // namespace
 }  // namespace skystitch

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 
 namespace skystitch {
 
@@ -43,6 +44,27 @@ std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& s
       if (overlap >= min_overlap) out.push_back({static_cast<int>(a), static_cast<int>(b), overlap});
     }
   }
+  return out;
+}
+
+std::vector<CandidatePair> strongest_pairs(std::vector<CandidatePair> pairs, int per_source) {
+  if (per_source <= 0) return pairs;
+  std::vector<size_t> order(pairs.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t x, size_t y) { return pairs[x].overlap > pairs[y].overlap; });
+  std::map<int, int> degree;
+  std::vector<char> keep(pairs.size(), 0);
+  for (size_t i : order) {
+    const CandidatePair& p = pairs[i];
+    if (degree[p.a] < per_source || degree[p.b] < per_source) {
+      keep[i] = 1;
+      ++degree[p.a];
+      ++degree[p.b];
+    }
+  }
+  std::vector<CandidatePair> out;
+  for (size_t i = 0; i < pairs.size(); ++i)
+    if (keep[i]) out.push_back(pairs[i]);
   return out;
 }
 

@@ -33,6 +33,13 @@ Polygon footprint_polygon(const SourceFootprint& source);
 std::vector<CandidatePair> candidate_pairs(const std::vector<SourceFootprint>& sources, double min_overlap,
                                            double margin_px = 0.0);
 
+// The strongest pairs only: in order of decreasing overlap, a pair is kept while either of its two
+// sources has fewer than `per_source` kept pairs. Every source keeps its `per_source` best
+// neighbours (or all it has), so the count grows linearly with the sources (at most per_source x N)
+// instead of with their square, and a formation stays connected through its strongest overlaps.
+// Order (a, b) is kept. per_source <= 0: all pairs.
+std::vector<CandidatePair> strongest_pairs(std::vector<CandidatePair> pairs, int per_source);
+
 // A convex polygon moved outward by `margin` along each vertex's direction from the centroid.
 Polygon grow_polygon(const Polygon& convex, double margin);
 

@@ -75,23 +75,56 @@ Warped warp_source(const Canvas& canvas, const ComposeSource& s) {
   return w;
 }
 
+// What gain compensation needs of one pair of sources: how many samples of their overlap, and the
+// mean B, G, R of each over them.
+struct OverlapStats {
+  int i = 0, j = 0;
+  double count = 0;
+  cv::Vec3d mean_i, mean_j;
+};
+
 // Per-channel gains minimising sum_ij N_ij ((g_i m_ij - g_j m_ji)^2 / sn^2 + ((1 - g_i)^2 + (1 - g_j)^2) / sg^2)
 // with m_ij the mean of source i over its overlap with j (the error model of OpenCV's GainCompensator).
-std::vector<cv::Vec3d> solve_gains(const std::vector<Warped>& w, const ComposeOptions& o) {
-  const int n = static_cast<int>(w.size());
+std::vector<cv::Vec3d> solve_gains(size_t n, const std::vector<OverlapStats>& stats, const ComposeOptions& o) {
   std::vector<cv::Vec3d> gains(n, cv::Vec3d(1, 1, 1));
   std::vector<Eigen::MatrixXd> a(3, Eigen::MatrixXd::Zero(n, n));
   std::vector<Eigen::VectorXd> b(3, Eigen::VectorXd::Zero(n));
   const double sn2 = o.gain_noise_sigma * o.gain_noise_sigma, sg2 = o.gain_prior_sigma * o.gain_prior_sigma;
-  for (int i = 0; i < n; ++i) {
+  for (size_t i = 0; i < n; ++i)
     for (int c = 0; c < 3; ++c) a[c](i, i) += 1e-6, b[c](i) += 1e-6;  // isolated sources keep gain 1
+  for (const OverlapStats& st : stats) {
+    if (st.count < 16) continue;
+    const double count = st.count;
+    for (int c = 0; c < 3; ++c) {
+      const double mi = st.mean_i[c], mj = st.mean_j[c];
+      a[c](st.i, st.i) += count * (mi * mi / sn2 + 1 / sg2);
+      a[c](st.j, st.j) += count * (mj * mj / sn2 + 1 / sg2);
+      a[c](st.i, st.j) -= count * mi * mj / sn2;
+      a[c](st.j, st.i) -= count * mi * mj / sn2;
+      b[c](st.i) += count / sg2;
+      b[c](st.j) += count / sg2;
+    }
+  }
+  for (int c = 0; c < 3; ++c) {
+    const Eigen::VectorXd g = a[c].ldlt().solve(b[c]);
+    for (size_t i = 0; i < n; ++i)
+      if (std::isfinite(g(i)) && g(i) > 0.2 && g(i) < 5.0) gains[i][c] = g(i);
+  }
+  return gains;
+}
+
+// The overlap statistics of warped sources, from every second pixel of every second row.
+std::vector<cv::Vec3d> solve_gains(const std::vector<Warped>& w, const ComposeOptions& o) {
+  const int n = static_cast<int>(w.size());
+  std::vector<OverlapStats> stats;
+  for (int i = 0; i < n; ++i) {
     if (!w[i].valid) continue;
     for (int j = i + 1; j < n; ++j) {
       if (!w[j].valid) continue;
       const cv::Rect r = w[i].roi & w[j].roi;
       if (r.area() <= 0) continue;
-      double count = 0;
-      cv::Vec3d si(0, 0, 0), sj(0, 0, 0);
+      OverlapStats st;
+      st.i = i, st.j = j;
       for (int y = r.y; y < r.y + r.height; y += 2) {
         const uint8_t* mi = w[i].mask.ptr<uint8_t>(y - w[i].roi.y) - w[i].roi.x;
         const uint8_t* mj = w[j].mask.ptr<uint8_t>(y - w[j].roi.y) - w[j].roi.x;
@@ -99,28 +132,17 @@ std::vector<cv::Vec3d> solve_gains(const std::vector<Warped>& w, const ComposeOp
         const cv::Vec3b* pj = w[j].image.ptr<cv::Vec3b>(y - w[j].roi.y) - w[j].roi.x;
         for (int x = r.x; x < r.x + r.width; x += 2) {
           if (!mi[x] || !mj[x]) continue;
-          count += 1;
-          for (int c = 0; c < 3; ++c) si[c] += pi[x][c], sj[c] += pj[x][c];
+          st.count += 1;
+          for (int c = 0; c < 3; ++c) st.mean_i[c] += pi[x][c], st.mean_j[c] += pj[x][c];
         }
       }
-      if (count < 16) continue;
-      for (int c = 0; c < 3; ++c) {
-        const double mi = si[c] / count, mj = sj[c] / count;
-        a[c](i, i) += count * (mi * mi / sn2 + 1 / sg2);
-        a[c](j, j) += count * (mj * mj / sn2 + 1 / sg2);
-        a[c](i, j) -= count * mi * mj / sn2;
-        a[c](j, i) -= count * mi * mj / sn2;
-        b[c](i) += count / sg2;
-        b[c](j) += count / sg2;
-      }
+      if (st.count <= 0) continue;
+      st.mean_i /= st.count;
+      st.mean_j /= st.count;
+      stats.push_back(st);
     }
   }
-  for (int c = 0; c < 3; ++c) {
-    const Eigen::VectorXd g = a[c].ldlt().solve(b[c]);
-    for (int i = 0; i < n; ++i)
-      if (std::isfinite(g(i)) && g(i) > 0.2 && g(i) < 5.0) gains[i][c] = g(i);
-  }
-  return gains;
+  return solve_gains(w.size(), stats, o);
 }
 
 // Laplacian-pyramid blend of the sources present in canvas region `region`; writes the pixels of
@@ -192,6 +214,387 @@ void blend_tile(const cv::Rect& region, const cv::Rect& tile, const cv::Mat& lab
   result8.copyTo((*out)(tile), covered);
 }
 
+// --- The tiled renderer (feather and hard seams) ---------------------------------------------
+//
+// Every canvas pixel is computed once, from the sources that cover it, without warping whole
+// frames: the canvas is cut into tiles, and a tile that lies wholly inside one source's Voronoi cell
+// (nearest frame centre), farther than the feather width from every other cell and from that
+// frame's border, is one warp of that source. Only the tiles along seams and frame borders are
+// blended pixel by pixel. The cross-fade weights are analytic: a source's weight falls linearly with
+// its distance beyond the bisector between its centre and the nearest covering centre (a straight
+// line, so a tile's distances are bounded by its corners), times a ramp at its own frame border.
+
+struct Placement {
+  bool valid = false;
+  const cv::Mat* image = nullptr;
+  Eigen::Matrix3d cam_from_pano = Eigen::Matrix3d::Identity();
+  cv::Rect bbox;  // in the canvas
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  cv::Mat lut;    // gains as a 256-entry CV_8UC3 lookup table
+  cv::Vec3f gain{1, 1, 1};
+};
+
+Placement place_source(const Canvas& canvas, const ComposeSource& s) {
+  Placement p;
+  const cv::Mat& img = *s.image;
+  const Polygon outline = transform_polygon(s.pano_from_cam, rectangle(0, 0, img.cols - 1, img.rows - 1));
+  if (outline.empty()) return p;
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (const Eigen::Vector2d& q : outline) {
+    if (!q.allFinite()) return p;
+    x0 = std::min(x0, q.x()), y0 = std::min(y0, q.y()), x1 = std::max(x1, q.x()), y1 = std::max(y1, q.y());
+  }
+  if (x1 < 0 || y1 < 0 || x0 > canvas.width - 1 || y0 > canvas.height - 1 || x1 - x0 > 1e7 || y1 - y0 > 1e7) return p;
+  const int bx = static_cast<int>(std::floor(std::max(x0, 0.0))), by = static_cast<int>(std::floor(std::max(y0, 0.0)));
+  p.bbox = cv::Rect(bx, by, static_cast<int>(std::ceil(std::min(x1, canvas.width - 1.0))) - bx + 1,
+                    static_cast<int>(std::ceil(std::min(y1, canvas.height - 1.0))) - by + 1);
+  if (p.bbox.width <= 0 || p.bbox.height <= 0) return p;
+  p.cam_from_pano = s.pano_from_cam.inverse();
+  if (!p.cam_from_pano.allFinite()) return p;
+  p.image = &img;
+  p.centre = apply_homography(s.pano_from_cam, {(img.cols - 1) / 2.0, (img.rows - 1) / 2.0});
+  p.valid = p.centre.allFinite();
+  return p;
+}
+
+// Gains from the canvas sampled on a grid (every `step` px): at each grid point, the nearest pixel
+// of every source covering it, summed per pair. No frame is warped; thousands of points per overlap
+// give its means to a fraction of a grey level.
+std::vector<cv::Vec3d> sampled_gains(const Canvas& canvas, const std::vector<Placement>& ps, const ComposeOptions& o,
+                                     ThreadPool* pool) {
+  const int n = static_cast<int>(ps.size());
+  constexpr int kStep = 12;
+  const int rows = (canvas.height + kStep - 1) / kStep;
+  // Per grid row, per pair (i < j): count and the sums of i and of j.
+  struct Sums {
+    double count = 0;
+    cv::Vec3d si, sj;
+  };
+  const int tasks = std::min(rows, 8);
+  std::vector<std::vector<Sums>> per_task(tasks, std::vector<Sums>(static_cast<size_t>(n) * n));
+  parallel_for(pool, static_cast<size_t>(tasks), [&](size_t task) {
+    std::vector<int> cover;
+    std::vector<const uint8_t*> px(n);
+    for (int r = static_cast<int>(task); r < rows; r += tasks) {
+    const double y = static_cast<double>(r) * kStep + kStep / 2;
+    for (int x = kStep / 2; x < canvas.width; x += kStep) {
+      cover.clear();
+      for (int s = 0; s < n; ++s) {
+        if (!ps[s].valid || !ps[s].bbox.contains(cv::Point(x, static_cast<int>(y)))) continue;
+        const Eigen::Vector3d q = ps[s].cam_from_pano * Eigen::Vector3d(x, y, 1);
+        if (!(q.z() > 1e-12)) continue;
+        const double iz = 1.0 / q.z();
+        const int u = static_cast<int>(q.x() * iz + 0.5), v = static_cast<int>(q.y() * iz + 0.5);
+        if (!(q.x() * iz > -0.5 && q.y() * iz > -0.5) || u >= ps[s].image->cols || v >= ps[s].image->rows) continue;
+        px[s] = ps[s].image->ptr<uint8_t>(v) + 3 * u;
+        cover.push_back(s);
+      }
+      for (size_t a = 0; a < cover.size(); ++a) {
+        for (size_t b = a + 1; b < cover.size(); ++b) {
+          Sums& sum = per_task[task][cover[a] * n + cover[b]];
+          sum.count += 1;
+          for (int c = 0; c < 3; ++c) sum.si[c] += px[cover[a]][c], sum.sj[c] += px[cover[b]][c];
+        }
+      }
+    }
+    }
+  });
+  std::vector<OverlapStats> stats;
+  for (int i = 0; i < n; ++i) {
+    for (int j = i + 1; j < n; ++j) {
+      OverlapStats st;
+      st.i = i, st.j = j;
+      for (int r = 0; r < tasks; ++r) {
+        const Sums& sum = per_task[r][i * n + j];
+        st.count += sum.count;
+        st.mean_i += sum.si;
+        st.mean_j += sum.sj;
+      }
+      if (st.count <= 0) continue;
+      st.mean_i /= st.count;
+      st.mean_j /= st.count;
+      // Weighted like the pixel counts of the warped-frame form (every second pixel and row).
+      st.count *= kStep * kStep / 4.0;
+      stats.push_back(st);
+    }
+  }
+  return solve_gains(ps.size(), stats, o);
+}
+
+inline void bilinear(const cv::Mat& img, float u, float v, float* bgr) {
+  const int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
+  const float fx = u - static_cast<float>(x0), fy = v - static_cast<float>(y0);
+  const int x1 = std::min(x0 + 1, img.cols - 1), y1 = std::min(y0 + 1, img.rows - 1);
+  const uint8_t* r0 = img.ptr<uint8_t>(y0);
+  const uint8_t* r1 = img.ptr<uint8_t>(y1);
+  for (int c = 0; c < 3; ++c) {
+    const float top = r0[3 * x0 + c] + fx * (r0[3 * x1 + c] - r0[3 * x0 + c]);
+    const float bottom = r1[3 * x0 + c] + fx * (r1[3 * x1 + c] - r1[3 * x0 + c]);
+    bgr[c] = top + fy * (bottom - top);
+  }
+}
+
+struct TileCounts {
+  std::vector<int> pixels;
+  bool seam = false;
+};
+
+// Renders canvas tile `rect` into *pano; `feather` is the cross-fade half-width (0: hard seams).
+TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, double feather, cv::Mat* pano) {
+  TileCounts counts;
+  counts.pixels.assign(ps.size(), 0);
+  std::vector<int> cand;
+  for (size_t s = 0; s < ps.size(); ++s)
+    if (ps[s].valid && (ps[s].bbox & rect).area() > 0) cand.push_back(static_cast<int>(s));
+  if (cand.empty()) return counts;
+  // Where a canvas point falls in source s: false when outside its frame; *border the distance to
+  // the frame's edge (px of the frame).
+  auto map = [&](int s, double x, double y, double* u, double* v, double* border) {
+    const Eigen::Matrix3d& h = ps[s].cam_from_pano;
+    const double z = h(2, 0) * x + h(2, 1) * y + h(2, 2);
+    if (!(z > 1e-12)) return false;
+    *u = (h(0, 0) * x + h(0, 1) * y + h(0, 2)) / z;
+    *v = (h(1, 0) * x + h(1, 1) * y + h(1, 2)) / z;
+    const int wmax = ps[s].image->cols - 1, hmax = ps[s].image->rows - 1;
+    if (!(*u >= 0 && *v >= 0 && *u <= wmax && *v <= hmax)) return false;
+    *border = std::min(std::min(*u, *v), std::min(wmax - *u, hmax - *v));
+    return true;
+  };
+  auto d2 = [&](int s, double x, double y) { return (Eigen::Vector2d(x, y) - ps[s].centre).squaredNorm(); };
+  // Signed distance of (x, y) from the bisector of s and t, positive on t's side (nearer t).
+  auto beyond = [&](int s, int t, double x, double y) {
+    const double gap = (ps[s].centre - ps[t].centre).norm();
+    return gap > 1e-9 ? (d2(s, x, y) - d2(t, x, y)) / (2 * gap) : 0.0;
+  };
+  // The source that owns all of `r`, or -1: it covers every corner (with `feather` to spare from
+  // its border) and lies more than `feather` inside its cell from every other candidate's at every
+  // corner (the frame minus its border band is convex, and bisector distances are affine).
+  auto owner_of = [&](const cv::Rect& r, const std::vector<int>& among) {
+    const double bx[2] = {static_cast<double>(r.x), static_cast<double>(r.x + r.width - 1)};
+    const double by[2] = {static_cast<double>(r.y), static_cast<double>(r.y + r.height - 1)};
+    int who = -1;
+    double best = std::numeric_limits<double>::infinity();
+    for (int s : among) {
+      double u, v, b;
+      if (map(s, bx[0], by[0], &u, &v, &b) && d2(s, bx[0], by[0]) < best) best = d2(s, bx[0], by[0]), who = s;
+    }
+    for (int c = 0; c < 4 && who >= 0; ++c) {
+      const double x = bx[c & 1], y = by[c >> 1];
+      double u, v, b;
+      if (!map(who, x, y, &u, &v, &b) || b < feather) return -1;
+      for (int t : among)
+        if (t != who && !(beyond(t, who, x, y) > std::max(feather, 0.5))) return -1;
+    }
+    return who;
+  };
+  const double xs[2] = {static_cast<double>(rect.x), static_cast<double>(rect.x + rect.width - 1)};
+  const double ys[2] = {static_cast<double>(rect.y), static_cast<double>(rect.y + rect.height - 1)};
+  int owner = owner_of(rect, cand);
+  const bool uniform = owner >= 0;
+  if (!uniform) {  // the nearest covering source at the first corner, for the pruning below
+    double best = std::numeric_limits<double>::infinity();
+    for (int s : cand) {
+      double u, v, b;
+      if (map(s, xs[0], ys[0], &u, &v, &b) && d2(s, xs[0], ys[0]) < best) best = d2(s, xs[0], ys[0]), owner = s;
+    }
+  }
+  if (uniform) {
+    const Placement& p = ps[owner];
+    const Eigen::Matrix3d cam_from_tile = p.cam_from_pano * (Eigen::Matrix3d() << 1, 0, rect.x, 0, 1, rect.y, 0, 0, 1).finished();
+    cv::Mat dst = (*pano)(rect);
+    cv::warpPerspective(*p.image, dst, cv_matrix(cam_from_tile), rect.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                        cv::BORDER_REPLICATE);
+    if (!p.lut.empty()) cv::LUT(dst, p.lut, dst);
+    counts.pixels[owner] = rect.area();
+    return counts;
+  }
+  counts.seam = true;
+  // Candidates that cannot reach the tile drop out: when a source L covers the whole tile, the
+  // nearest covering centre is never farther than L's, so a source t whose bisector with L lies
+  // beyond feather * (its largest centre gap / its gap to L) at every corner has no weight here.
+  if (owner >= 0 && feather > 0) {
+    bool covers = true;
+    for (int c = 0; c < 4 && covers; ++c) {
+      double u, v, b;
+      covers = map(owner, xs[c & 1], ys[c >> 1], &u, &v, &b) && b >= feather;
+    }
+    if (covers) {
+      std::vector<int> kept;
+      for (int t : cand) {
+        if (t == owner) {
+          kept.push_back(t);
+          continue;
+        }
+        double widest = 0;
+        for (int q : cand) widest = std::max(widest, (ps[t].centre - ps[q].centre).norm());
+        const double gap = std::max(1e-9, (ps[t].centre - ps[owner].centre).norm());
+        bool far = true;
+        for (int c = 0; c < 4 && far; ++c) far = beyond(t, owner, xs[c & 1], ys[c >> 1]) > feather * widest / gap;
+        if (!far) kept.push_back(t);
+      }
+      cand = std::move(kept);
+    }
+  }
+  const int nc = static_cast<int>(cand.size());
+  // Per candidate: its homography from tile pixels (small numbers, so floats keep 1e-4 px), evaluated
+  // incrementally along each row.
+  struct Local {
+    float h[9];
+    float wmax, hmax;
+    float cx, cy;  // centre, tile pixels
+  };
+  std::vector<Local> loc(nc);
+  for (int i = 0; i < nc; ++i) {
+    const Placement& p = ps[cand[i]];
+    Eigen::Matrix3d m = p.cam_from_pano * (Eigen::Matrix3d() << 1, 0, rect.x, 0, 1, rect.y, 0, 0, 1).finished();
+    m /= m.norm();
+    for (int k = 0; k < 9; ++k) loc[i].h[k] = static_cast<float>(m(k / 3, k % 3));
+    loc[i].wmax = static_cast<float>(p.image->cols - 1);
+    loc[i].hmax = static_cast<float>(p.image->rows - 1);
+    loc[i].cx = static_cast<float>(p.centre.x() - rect.x);
+    loc[i].cy = static_cast<float>(p.centre.y() - rect.y);
+  }
+  std::vector<float> inv_gap(static_cast<size_t>(nc) * nc, 0.0f);
+  for (int i = 0; i < nc; ++i)
+    for (int j = 0; j < nc; ++j) {
+      const double gap = (ps[cand[i]].centre - ps[cand[j]].centre).norm();
+      inv_gap[i * nc + j] = gap > 1e-9 ? static_cast<float>(0.5 / gap) : 0.0f;
+    }
+  const float inv_feather = feather > 0 ? static_cast<float>(1.0 / feather) : 0.0f;
+  std::vector<float> us(nc), vs(nc), borders(nc), dist2(nc);
+  std::vector<char> in(nc);
+  // Blocks of the tile that one source owns are plain warps of it; the rest is blended per pixel.
+  constexpr int kBlock = 8;
+  for (int by = rect.y; by < rect.y + rect.height; by += kBlock) {
+  for (int bx = rect.x; bx < rect.x + rect.width; bx += kBlock) {
+    const cv::Rect block = cv::Rect(bx, by, kBlock, kBlock) & rect;
+    const int who = owner_of(block, cand);
+    if (who >= 0) {
+      const int i = static_cast<int>(std::find(cand.begin(), cand.end(), who) - cand.begin());
+      const float* h = loc[i].h;
+      const cv::Vec3f& g = ps[who].gain;
+      for (int yy = block.y - rect.y; yy < block.y - rect.y + block.height; ++yy) {
+        cv::Vec3b* out = pano->ptr<cv::Vec3b>(rect.y + yy) + rect.x;
+        const float y = static_cast<float>(yy);
+        for (int xx = block.x - rect.x; xx < block.x - rect.x + block.width; ++xx) {
+          const float x = static_cast<float>(xx);
+          const float iz = 1.0f / (h[6] * x + h[7] * y + h[8]);
+          const float u = std::clamp((h[0] * x + h[1] * y + h[2]) * iz, 0.0f, loc[i].wmax);
+          const float v = std::clamp((h[3] * x + h[4] * y + h[5]) * iz, 0.0f, loc[i].hmax);
+          float bgr[3];
+          bilinear(*ps[who].image, u, v, bgr);
+          for (int c = 0; c < 3; ++c) out[xx][c] = cv::saturate_cast<uint8_t>(g[c] * bgr[c]);
+        }
+      }
+      counts.pixels[who] += block.area();
+      continue;
+    }
+    for (int yy = block.y - rect.y; yy < block.y - rect.y + block.height; ++yy) {
+    cv::Vec3b* out = pano->ptr<cv::Vec3b>(rect.y + yy) + rect.x;
+    const float y = static_cast<float>(yy);
+    for (int xx = block.x - rect.x; xx < block.x - rect.x + block.width; ++xx) {
+      const float x = static_cast<float>(xx);
+      int best = -1;
+      for (int i = 0; i < nc; ++i) {
+        const float* h = loc[i].h;
+        const float z = h[6] * x + h[7] * y + h[8];
+        in[i] = 0;
+        if (!(z > 1e-20f)) continue;
+        const float iz = 1.0f / z;
+        const float u = (h[0] * x + h[1] * y + h[2]) * iz, v = (h[3] * x + h[4] * y + h[5]) * iz;
+        if (!(u >= 0 && v >= 0 && u <= loc[i].wmax && v <= loc[i].hmax)) continue;
+        in[i] = 1;
+        us[i] = u, vs[i] = v;
+        borders[i] = std::min(std::min(u, v), std::min(loc[i].wmax - u, loc[i].hmax - v));
+        const float dx = x - loc[i].cx, dy = y - loc[i].cy;
+        dist2[i] = dx * dx + dy * dy;
+        if (best < 0 || dist2[i] < dist2[best]) best = i;
+      }
+      if (best < 0) {
+        out[xx] = cv::Vec3b(0, 0, 0);
+        continue;
+      }
+      ++counts.pixels[cand[best]];
+      float acc[3] = {0, 0, 0};
+      float total = 0;
+      for (int i = 0; i < nc; ++i) {
+        if (!in[i]) continue;
+        float weight = 1.0f;
+        if (feather > 0) {
+          if (i != best) weight = 1.0f - (dist2[i] - dist2[best]) * inv_gap[best * nc + i] * inv_feather;
+          weight *= std::min(1.0f, borders[i] * inv_feather);
+        } else if (i != best) {
+          continue;
+        }
+        if (weight <= 0) continue;
+        float bgr[3];
+        bilinear(*ps[cand[i]].image, us[i], vs[i], bgr);
+        const cv::Vec3f& g = ps[cand[i]].gain;
+        for (int c = 0; c < 3; ++c) acc[c] += weight * g[c] * bgr[c];
+        total += weight;
+      }
+      if (total <= 0) {  // at the very edge of the nearest frame, with no other frame near
+        float bgr[3];
+        bilinear(*ps[cand[best]].image, us[best], vs[best], bgr);
+        const cv::Vec3f& g = ps[cand[best]].gain;
+        for (int c = 0; c < 3; ++c) acc[c] = g[c] * bgr[c];
+        total = 1;
+      }
+      const float inv = 1.0f / total;
+      for (int c = 0; c < 3; ++c) out[xx][c] = cv::saturate_cast<uint8_t>(acc[c] * inv);
+    }
+  }
+  }
+  }
+  return counts;
+}
+
+ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource>& sources, const ComposeOptions& o,
+                           ThreadPool* pool, cv::Mat* pano) {
+  ComposeReport report;
+  const size_t n = sources.size();
+  report.gains.assign(n, cv::Vec3d(1, 1, 1));
+  report.pixels.assign(n, 0);
+  std::vector<Placement> ps(n);
+  {
+    ScopedTimer t(&report.warp_ms);
+    for (size_t i = 0; i < n; ++i) ps[i] = place_source(canvas, sources[i]);
+  }
+  if (o.gain_compensation) {
+    ScopedTimer t(&report.gain_ms);
+    report.gains = sampled_gains(canvas, ps, o, pool);
+    for (size_t i = 0; i < n; ++i) {
+      const cv::Vec3d& g = report.gains[i];
+      if (g == cv::Vec3d(1, 1, 1)) continue;
+      ps[i].gain = cv::Vec3f(static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2]));
+      ps[i].lut.create(1, 256, CV_8UC3);
+      for (int v = 0; v < 256; ++v)
+        for (int c = 0; c < 3; ++c) ps[i].lut.at<cv::Vec3b>(0, v)[c] = cv::saturate_cast<uint8_t>(v * g[c]);
+    }
+  }
+  ScopedTimer t(&report.blend_ms);
+  if (pano->size() != cv::Size(canvas.width, canvas.height) || pano->type() != CV_8UC3 || !pano->isContinuous())
+    pano->create(canvas.height, canvas.width, CV_8UC3);
+  constexpr int kTile = 32;
+  const int tiles_x = (canvas.width + kTile - 1) / kTile, tiles_y = (canvas.height + kTile - 1) / kTile;
+  std::vector<TileCounts> counts(static_cast<size_t>(tiles_x) * tiles_y);
+  const double feather = o.blend == BlendMode::kFeather ? o.feather_px : 0.0;
+  parallel_for(pool, counts.size(), [&](size_t i) {
+    const cv::Rect rect = cv::Rect(static_cast<int>(i % tiles_x) * kTile, static_cast<int>(i / tiles_x) * kTile, kTile,
+                                   kTile) &
+                          cv::Rect(0, 0, canvas.width, canvas.height);
+    counts[i] = render_tile(rect, ps, feather, pano);
+    if (counts[i].pixels.empty() || std::all_of(counts[i].pixels.begin(), counts[i].pixels.end(), [](int v) { return v == 0; }))
+      (*pano)(rect).setTo(cv::Scalar::all(0));
+  });
+  for (const TileCounts& c : counts) {
+    report.seam_tiles += c.seam;
+    for (size_t s = 0; s < c.pixels.size(); ++s) report.pixels[s] += c.pixels[s];
+  }
+  for (int p : report.pixels) report.covered_pixels += p;
+  return report;
+}
+
 }  // namespace
 
 ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSource>& sources,
@@ -201,6 +604,7 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
   if (sources.size() >= kNoLabel) throw std::invalid_argument("compose_panorama: at most 254 sources");
   for (const ComposeSource& s : sources)
     if (s.image == nullptr || s.image->type() != CV_8UC3) throw std::invalid_argument("compose_panorama: expects BGR");
+  if (o.blend != BlendMode::kMultiBand) return render_tiled(canvas, sources, o, pool, pano);
   ComposeReport report;
   const size_t n = sources.size();
   report.gains.assign(n, cv::Vec3d(1, 1, 1));
@@ -257,50 +661,6 @@ ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSo
   for (int p : report.pixels) report.covered_pixels += p;
 
   ScopedTimer t(&report.blend_ms);
-  if (o.blend == BlendMode::kNone) {
-    *pano = hard;
-    return report;
-  }
-  if (o.blend == BlendMode::kFeather) {
-    cv::Mat acc = cv::Mat::zeros(canvas.height, canvas.width, CV_32FC3);
-    cv::Mat wsum = cv::Mat::zeros(canvas.height, canvas.width, CV_32F);
-    const int k = 2 * o.feather_px + 1;
-    std::vector<cv::Mat> weights(n);
-    parallel_for(pool, n, [&](size_t s) {
-      if (!w[s].valid) return;
-      cv::Mat mine;
-      cv::compare(labels(w[s].roi), cv::Scalar(static_cast<double>(s)), mine, cv::CMP_EQ);
-      mine.convertTo(weights[s], CV_32F, 1.0 / 255.0);
-      cv::boxFilter(weights[s], weights[s], CV_32F, cv::Size(k, k), cv::Point(-1, -1), true, cv::BORDER_CONSTANT);
-      cv::Mat valid;
-      w[s].mask.convertTo(valid, CV_32F, 1.0 / 255.0);
-      weights[s] = weights[s].mul(valid);
-    });
-    for (size_t s = 0; s < n; ++s) {
-      if (!w[s].valid) continue;
-      cv::Mat img, w3;
-      w[s].image.convertTo(img, CV_32FC3);
-      cv::cvtColor(weights[s], w3, cv::COLOR_GRAY2BGR);
-      acc(w[s].roi) += img.mul(w3);
-      wsum(w[s].roi) += weights[s];
-    }
-    cv::Mat out = hard.clone();
-    parallel_for(pool, static_cast<size_t>(canvas.height), [&](size_t yy) {
-      const int y = static_cast<int>(yy);
-      const cv::Vec3f* a = acc.ptr<cv::Vec3f>(y);
-      const float* ws = wsum.ptr<float>(y);
-      cv::Vec3b* o8 = out.ptr<cv::Vec3b>(y);
-      for (int x = 0; x < canvas.width; ++x) {
-        if (ws[x] > 1e-6f) {
-          const float inv = 1.0f / ws[x];
-          for (int c = 0; c < 3; ++c) o8[x][c] = cv::saturate_cast<uint8_t>(a[x][c] * inv);
-        }
-      }
-    });
-    *pano = out;
-    return report;
-  }
-
   // Multi-band, only where a seam runs: tiles whose surroundings hold two or more labels.
   const int margin = 2 << o.bands;
   const int tiles_x = (canvas.width + o.tile_px - 1) / o.tile_px;

@@ -16,13 +16,13 @@ namespace skystitch {
 
 enum class BlendMode {
   kMultiBand,  // Laplacian-pyramid blending (Burt & Adelson), computed only in tiles a seam crosses
-  kFeather,    // linear cross-fade over feather_px on each side of a seam
-  kNone,       // hard seams
+  kFeather,    // linear cross-fade over feather_px on each side of a seam, rendered tile by tile (fast)
+  kNone,       // hard seams, rendered tile by tile
 };
 const char* blend_mode_name(BlendMode mode);
 
 struct ComposeOptions {
-  BlendMode blend = BlendMode::kMultiBand;
+  BlendMode blend = BlendMode::kFeather;  // real time; kMultiBand hides exposure steps best, ~7x slower
   int bands = 4;                 // multi-band: pyramid levels below full resolution
   int feather_px = 16;           // feather: half-width of the cross-fade
   bool gain_compensation = true; // per-source B, G, R gains that equalise the overlaps

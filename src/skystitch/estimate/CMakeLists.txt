@@ -6,3 +6,6 @@ skystitch_add_module(NAME estimate
 skystitch_add_test(NAME estimate_test
   SOURCES homography_solver_test.cc ransac_test.cc subpixel_test.cc
   LIBS skystitch_estimate opencv_imgproc opencv_imgcodecs)
+
+# `#pragma omp simd` (vectorised reductions) without OpenMP's runtime.
+set_source_files_properties(homography_estimator.cc PROPERTIES COMPILE_OPTIONS -fopenmp-simd)

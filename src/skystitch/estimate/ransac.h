@@ -65,6 +65,15 @@ inline uint64_t mix(uint64_t a, uint64_t b) {
 
 template <typename E>
 double score_of(const E& est, const typename E::Model& model, double threshold2, RansacScore score, int* inliers) {
+  if constexpr (requires { est.tally(model, threshold2); }) {
+    // The estimator's packed single pass (HomographyEstimator::tally).
+    const auto t = est.tally(model, threshold2);
+    *inliers = t.inliers;
+    if (score == RansacScore::kInlierCount || t.inliers == 0) return t.inliers;
+    const double vx = std::max(0.0, t.sxx / t.inliers - (t.sx / t.inliers) * (t.sx / t.inliers));
+    const double vy = std::max(0.0, t.syy / t.inliers - (t.sy / t.inliers) * (t.sy / t.inliers));
+    return t.inliers * (std::sqrt(vx) + 1.0) * (std::sqrt(vy) + 1.0);
+  }
   double sx = 0, sy = 0, sxx = 0, syy = 0;
   int n = 0;
   const int total = est.num_data();

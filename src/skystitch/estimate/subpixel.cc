@@ -69,7 +69,6 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     roi.width = static_cast<int>(std::ceil(x1)) + pad - roi.x + 1;
     roi.height = static_cast<int>(std::ceil(y1)) + pad - roi.y + 1;
     roi &= cv::Rect(0, 0, gray_i.cols, gray_i.rows);
-    const cv::Mat patch_i = gray_i(roi);
     if (static_cast<int>(chosen.size()) < o.min_points) {
       // Too few offered points: detect corners inside the overlap.
       cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8U);
@@ -77,7 +76,7 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
       for (const Eigen::Vector2d& p : overlap) poly.emplace_back(cvRound(p.x() - roi.x), cvRound(p.y() - roi.y));
       cv::fillConvexPoly(mask, poly, cv::Scalar(255));
       std::vector<cv::Point2f> corners;
-      cv::goodFeaturesToTrack(patch_i, corners, o.max_points, 0.01, o.min_spacing_px, mask, 7);
+      cv::goodFeaturesToTrack(gray_i(roi), corners, o.max_points, 0.01, o.min_spacing_px, mask, 7);
       chosen.clear();
       for (const cv::Point2f& c : corners) chosen.emplace_back(c.x + roi.x, c.y + roi.y);
     }
@@ -86,18 +85,42 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
       report.reason = "too few textured points in the overlap";
       return report;
     }
-    // Image j resampled into image i's ROI through h: warped(x) = j(h * (x + roi origin)).
-    Eigen::Matrix3d j_from_roi = h * (Eigen::Matrix3d() << 1, 0, roi.x, 0, 1, roi.y, 0, 0, 1).finished();
-    cv::Mat warped;
-    cv::warpPerspective(gray_j, warped, cv_matrix(j_from_roi), roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
-    // Equalise exposure between the two cameras over the patch (LK assumes constant brightness).
-    const cv::Scalar mean_i = cv::mean(patch_i), mean_w = cv::mean(warped);
-    if (mean_w[0] > 1.0 && mean_i[0] > 1.0) warped.convertTo(warped, CV_8U, mean_i[0] / mean_w[0]);
+    // Around each point, a patch of image i and the same patch of image j resampled through h
+    // (warped(x) = j(h * x)), laid side by side in two atlases: only the pixels the tracker reads are
+    // warped, and both pyramids are built once for all points.
+    // A patch holds the tracking window at the coarsest level plus the largest shift on every side.
+    const int side = (o.window_px << o.pyramid_levels) + 2 * (static_cast<int>(std::ceil(o.max_shift_px)) + 3);
+    const int per_row = std::max(1, static_cast<int>(std::ceil(std::sqrt(static_cast<double>(chosen.size())))));
+    const int atlas_rows = (static_cast<int>(chosen.size()) + per_row - 1) / per_row;
+    cv::Mat atlas_i(atlas_rows * side, per_row * side, CV_8U, cv::Scalar(0));
+    cv::Mat atlas_w(atlas_rows * side, per_row * side, CV_8U, cv::Scalar(0));
+    std::vector<cv::Point2f> start;
+    std::vector<Eigen::Vector2d> origin;  // per point: image-i position of its patch's pixel (0, 0)
+    double sum_i = 0, sum_w = 0;
+    for (size_t k = 0; k < chosen.size(); ++k) {
+      const int ax = static_cast<int>(k % per_row) * side, ay = static_cast<int>(k / per_row) * side;
+      const Eigen::Vector2d corner(std::floor(chosen[k].x()) - side / 2, std::floor(chosen[k].y()) - side / 2);
+      const cv::Rect in_i(static_cast<int>(corner.x()), static_cast<int>(corner.y()), side, side);
+      cv::Mat dst_i = atlas_i(cv::Rect(ax, ay, side, side)), dst_w = atlas_w(cv::Rect(ax, ay, side, side));
+      const cv::Rect inside = in_i & cv::Rect(0, 0, gray_i.cols, gray_i.rows);
+      cv::copyMakeBorder(gray_i(inside), dst_i, inside.y - in_i.y, in_i.br().y - inside.br().y, inside.x - in_i.x,
+                         in_i.br().x - inside.br().x, cv::BORDER_REPLICATE);
+      const Eigen::Matrix3d j_from_patch =
+          h * (Eigen::Matrix3d() << 1, 0, corner.x(), 0, 1, corner.y(), 0, 0, 1).finished();
+      cv::warpPerspective(gray_j, dst_w, cv_matrix(j_from_patch), dst_w.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                          cv::BORDER_REPLICATE);
+      sum_i += cv::sum(dst_i)[0];
+      sum_w += cv::sum(dst_w)[0];
+      start.emplace_back(static_cast<float>(chosen[k].x() - corner.x() + ax),
+                         static_cast<float>(chosen[k].y() - corner.y() + ay));
+      origin.emplace_back(corner.x() - ax, corner.y() - ay);
+    }
+    // Equalise exposure between the two cameras over the patches (LK assumes constant brightness).
+    if (sum_w > 1.0 && sum_i > 1.0) atlas_w.convertTo(atlas_w, CV_8U, sum_i / sum_w);
+    const cv::Mat& patch_i = atlas_i;
+    const cv::Mat& warped = atlas_w;
 
-    std::vector<cv::Point2f> start, forward, backward;
-    for (const Eigen::Vector2d& p : chosen)
-      start.emplace_back(static_cast<float>(p.x() - roi.x), static_cast<float>(p.y() - roi.y));
-    forward = start;
+    std::vector<cv::Point2f> forward = start, backward;
     std::vector<uchar> ok_f, ok_b;
     std::vector<float> err;
     const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.005);
@@ -114,9 +137,8 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
       if (!ok_f[k] || !ok_b[k]) continue;
       const Eigen::Vector2d s(start[k].x, start[k].y), f(forward[k].x, forward[k].y), b(backward[k].x, backward[k].y);
       if ((b - s).norm() > o.max_forward_backward_px || (f - s).norm() > o.max_shift_px) continue;
-      const Eigen::Vector2d origin(roi.x, roi.y);
-      src.push_back(s + origin);
-      dst.push_back(apply_homography(h, f + origin));
+      src.push_back(s + origin[k]);
+      dst.push_back(apply_homography(h, f + origin[k]));
       shifts.push_back((f - s).norm());
     }
     if (round == 0) {

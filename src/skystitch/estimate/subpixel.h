@@ -19,7 +19,8 @@ struct SubpixelOptions {
   int max_points = 160;                // points tracked per pair
   double min_spacing_px = 24.0;        // minimum distance between tracked points
   int window_px = 21;                  // LK window side
-  int pyramid_levels = 2;              // LK pyramid levels above full resolution (coarse to fine)
+  int pyramid_levels = 0;              // LK pyramid levels above full resolution (the residual after RANSAC is
+                                       //   a pixel or two: full resolution alone tracks it)
   int margin_px = 14;                  // points stay this far inside both images
   double max_forward_backward_px = 0.25;  // a point whose backward track misses its start by more is dropped
   double max_shift_px = 4.0;           // residual shift beyond which the start homography was wrong there

@@ -55,6 +55,11 @@ void add_station_options(CLI::App* sub, StationArgs* args, GroundStationOptions*
                 "Predicted footprint overlap that makes a candidate pair, share of the smaller (fraction)")
       ->check(CLI::Range(0.001, 1.0))
       ->capture_default_str();
+  m->add_option("--pairs-per-source", g.max_pairs_per_source,
+                "Candidate pairs kept: each source's strongest overlaps, so pairs grow linearly with the "
+                "sources; 0 = every overlapping pair (count)")
+      ->check(CLI::Range(0, 10000))
+      ->capture_default_str();
 
   auto* r = sub->add_option_group("Estimation");
   r->add_option("--ransac-iterations", g.ransac.iterations, "RANSAC hypotheses per pair (count)")
@@ -142,7 +147,8 @@ void add_station_options(CLI::App* sub, StationArgs* args, GroundStationOptions*
       ->capture_default_str();
 
   auto* c = sub->add_option_group("Compositing");
-  c->add_option("--blend", args->blend, "multiband, feather or none (name)")
+  c->add_option("--blend", args->blend,
+                "feather (real time), multiband (Laplacian pyramids at the seams, ~7x slower) or none (name)")
       ->check(CLI::IsMember({"multiband", "feather", "none"}))
       ->capture_default_str();
   c->add_option("--bands", g.compose.bands, "Multi-band levels (count)")

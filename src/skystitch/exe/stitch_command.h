@@ -17,7 +17,7 @@ struct StationArgs {
   std::string matcher = "search";
   std::string score = "spread";
   std::string align = "joint-ls";
-  std::string blend = "multiband";
+  std::string blend = "feather";
   std::string temporal = "fused";
   std::string fusion = "joint";
   std::string late = "extrapolate";

@@ -20,7 +20,7 @@
 namespace skystitch {
 
 bool GroundStationOptions::check() const {
-  return min_pair_overlap > 0 && min_pair_overlap <= 1 && match.check() && ransac.check() && subpixel.check() &&
+  return min_pair_overlap > 0 && min_pair_overlap <= 1 && max_pairs_per_source >= 0 && match.check() && ransac.check() && subpixel.check() &&
          checks.check() && align.check() && prior_sigma_m > 0 && compose.check() && temporal.check();
 }
 
@@ -145,7 +145,8 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
       footprints[s] = {search_valid, search[s], p->image.cols, p->image.rows};
     }
   }
-  const std::vector<CandidatePair> candidates = candidate_pairs(footprints, o.min_pair_overlap, o.prior_sigma_m / canvas_.gsd_m);
+  const std::vector<CandidatePair> candidates = strongest_pairs(
+      candidate_pairs(footprints, o.min_pair_overlap, o.prior_sigma_m / canvas_.gsd_m), o.max_pairs_per_source);
   out.pairs.resize(candidates.size());
   std::vector<std::vector<Eigen::Vector2d>> src(candidates.size()), dst(candidates.size());
   std::vector<std::vector<int>> src_keypoint(candidates.size());

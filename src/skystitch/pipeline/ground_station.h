@@ -38,6 +38,8 @@ struct PairCheckOptions {
 struct GroundStationOptions {
   double min_pair_overlap = 0.1;     // predicted footprint overlap that makes a candidate pair (share of the
                                      //   smaller), measured on footprints grown by prior_sigma_m on every side
+  int max_pairs_per_source = 4;      // candidate pairs kept: each source's strongest overlaps (0: all), so the
+                                     //   pairs grow linearly with the sources (overlap_graph.h, strongest_pairs)
   MatcherKind matcher = MatcherKind::kSearchRegion;
   MatchOptions match;
   RansacOptions ransac;
