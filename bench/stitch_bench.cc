@@ -5,6 +5,7 @@
 #include <benchmark/benchmark.h>
 
 #include <Eigen/Dense>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -16,6 +17,7 @@
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/match/matcher.h"
+#include "skystitch/pipeline/uav_node.h"
 
 namespace skystitch {
 namespace {
@@ -46,11 +48,43 @@ const Views& views() {
   return v;
 }
 
+// Argument: pyramid levels (8: OpenCV's default; the hover-tuned default has fewer).
 void BM_Orb1000(benchmark::State& state) {
   const Views& v = views();
-  for (auto _ : state) benchmark::DoNotOptimize(extract_orb(v.a, OrbOptions{}));
+  OrbOptions o;
+  o.levels = static_cast<int>(state.range(0));
+  for (auto _ : state) benchmark::DoNotOptimize(extract_orb(v.a, o));
 }
-BENCHMARK(BM_Orb1000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_Orb1000)->Arg(8)->Arg(4)->Arg(3)->Arg(2)->Unit(benchmark::kMillisecond);
+
+// The UAV side per frame, as UavNode runs it on board: features (tuned FAST threshold, fewer pyramid
+// levels) and the flow from the previous frame; frames alternate between a view and the same view
+// moved 2.5 px and turned 0.2 degrees. The issue-6 target is under 25 ms on one core.
+void BM_UavNodeFrame(benchmark::State& state) {
+  const Views& v = views();
+  static const cv::Mat moved = [&] {
+    const double t = 0.2 * M_PI / 180;
+    Eigen::Matrix3d m;
+    m << std::cos(t), -std::sin(t), 2.5, std::sin(t), std::cos(t), -1.0, 0, 0, 1;
+    cv::Mat out;
+    cv::warpPerspective(v.a, out, cv_matrix(m), v.a.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    return out;
+  }();
+  UavNodeOptions o;
+  o.compute_flow = state.range(0) != 0;
+  UavNode node(o);
+  const int threads = cv::getNumThreads();
+  cv::setNumThreads(1);
+  int64_t frame = 0;
+  TelemetrySample t;
+  for (auto _ : state) {
+    benchmark::DoNotOptimize(node.process(frame, frame % 2 ? moved : v.a, t));
+    ++frame;
+  }
+  cv::setNumThreads(threads);
+  state.SetLabel(o.compute_flow ? "features + flow" : "features");
+}
+BENCHMARK(BM_UavNodeFrame)->Arg(1)->Arg(0)->Unit(benchmark::kMillisecond);
 
 void BM_FeatureWireRoundTrip(benchmark::State& state) {
   const Views& v = views();

@@ -239,10 +239,15 @@ int run_bench_command(BenchCommandArgs& a) {
       p = std::move(sent);
     }
   }
-  for (const FramePacket& p : sources.front().packets) {
-    Stopwatch w;
-    (void)extract_orb(p.image, uav_options.orb);
-    orb_ms.push_back(w.elapsed_ms());
+  {
+    UavNodeOptions features_only = uav_options;
+    features_only.compute_flow = false;
+    UavNode node(features_only);
+    for (const FramePacket& p : sources.front().packets) {
+      Stopwatch w;
+      (void)node.process(p.frame, p.image, p.telemetry);
+      orb_ms.push_back(w.elapsed_ms());
+    }
   }
   cv::setNumThreads(cv_threads);
   const double t_uav = median(uav_ms);

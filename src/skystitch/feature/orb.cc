@@ -11,7 +11,7 @@ namespace skystitch {
 
 bool OrbOptions::check() const {
   return max_features > 0 && scale_factor > 1.0 && scale_factor < 4.0 && levels >= 1 && levels <= 16 &&
-         fast_threshold >= 1 && fast_threshold < 255 && spread_cols >= 1 && spread_rows >= 1 && oversample >= 1.0;
+         fast_threshold >= 1 && fast_threshold < 255 && corners_per_candidate >= 0 && spread_cols >= 1 && spread_rows >= 1 && oversample >= 1.0;
 }
 
 namespace {
@@ -48,7 +48,7 @@ std::vector<int> spread(const std::vector<cv::KeyPoint>& kps, int width, int hei
 
 }  // namespace
 
-FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o) {
+FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o, int threshold) {
   if (!o.check()) throw std::invalid_argument("extract_orb: invalid OrbOptions");
   if (image.empty() || (image.type() != CV_8UC1 && image.type() != CV_8UC3))
     throw std::invalid_argument("extract_orb: expects a non-empty CV_8UC1 or CV_8UC3 image");
@@ -67,11 +67,13 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o) {
                            31, threshold);
   };
   std::vector<cv::KeyPoint> kps;
-  cv::Ptr<cv::ORB> orb = orb_with(o.fast_threshold);
+  const int primary = threshold > 0 ? std::min(threshold, 254) : o.fast_threshold;
+  cv::Ptr<cv::ORB> orb = orb_with(primary);
   orb->detect(gray, kps);
-  // Cells of weak texture (a road, a lawn) get few candidates at the usual threshold because the
-  // strongest corners elsewhere take the whole budget; a second pass at a lower threshold, masked to
-  // those cells, gives every part of the image features to match with its neighbours.
+  // Cells of weak texture (a road, a lawn) get few candidates (under a quarter of their share) at the
+  // usual threshold because the strongest corners elsewhere take the whole budget; a second pass at
+  // a third of the threshold, masked to those cells, gives every part of the image features to match
+  // with its neighbours.
   const int cells = o.spread_cols * o.spread_rows;
   const size_t share = (static_cast<size_t>(o.max_features) + cells - 1) / cells;
   std::vector<size_t> per_cell(cells, 0);
@@ -81,18 +83,18 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o) {
     return cy * o.spread_cols + cx;
   };
   for (const cv::KeyPoint& k : kps) ++per_cell[cell_of(k.pt)];
-  const int low_threshold = std::max(3, o.fast_threshold / 3);
-  if (low_threshold < o.fast_threshold) {
+  const int low_threshold = std::max(3, primary / 3);
+  if (low_threshold < primary) {
     cv::Ptr<cv::ORB> low;
     // Runs of consecutive weak cells along each cell row, searched as one strip each.
     for (int cy = 0; cy < o.spread_rows; ++cy) {
       for (int cx = 0; cx < o.spread_cols;) {
-        if (per_cell[cy * o.spread_cols + cx] * 2 >= share) {
+        if (per_cell[cy * o.spread_cols + cx] * 4 >= share) {
           ++cx;
           continue;
         }
         int end = cx;
-        while (end < o.spread_cols && per_cell[cy * o.spread_cols + end] * 2 < share) ++end;
+        while (end < o.spread_cols && per_cell[cy * o.spread_cols + end] * 4 < share) ++end;
         const int x0 = cx * gray.cols / o.spread_cols, x1 = end * gray.cols / o.spread_cols;
         const int y0 = cy * gray.rows / o.spread_rows, y1 = (cy + 1) * gray.rows / o.spread_rows;
         // The run plus the border ORB needs around a keypoint, so that the run itself is searched.
@@ -100,7 +102,7 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o) {
         const cv::Rect crop = cv::Rect(x0 - kBorder, y0 - kBorder, x1 - x0 + 2 * kBorder, y1 - y0 + 2 * kBorder) &
                               cv::Rect(0, 0, gray.cols, gray.rows);
         if (!low) {
-          low = cv::ORB::create(1, static_cast<float>(o.scale_factor), std::min(o.levels, 3), 31, 0, 2,
+          low = cv::ORB::create(1, static_cast<float>(o.scale_factor), std::min(o.levels, 2), 31, 0, 2,
                                 cv::ORB::HARRIS_SCORE, 31, low_threshold);
         }
         low->setMaxFeatures(static_cast<int>(2 * share) * (end - cx));
@@ -128,6 +130,34 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o) {
   }
   out.descriptors = kps.empty() ? cv::Mat() : desc.clone();
   return out;
+}
+
+int tune_fast_threshold(const cv::Mat& gray, int current, int floor, double target) {
+  if (gray.empty() || gray.type() != CV_8UC1 || target <= 0) return current;
+  const int w = gray.cols / 8, h = gray.rows / 8;
+  if (w < 16 || h < 16) return current;
+  auto estimate = [&](int t) {
+    size_t n = 0;
+    std::vector<cv::KeyPoint> k;
+    for (int qy = 0; qy < 2; ++qy) {
+      for (int qx = 0; qx < 2; ++qx) {
+        const cv::Rect r(gray.cols / 4 + qx * gray.cols / 2 - w / 2, gray.rows / 4 + qy * gray.rows / 2 - h / 2, w, h);
+        cv::FAST(gray(r), k, t, true);
+        n += k.size();
+      }
+    }
+    return 16.0 * static_cast<double>(n);
+  };
+  int t = std::clamp(current, floor, 120);
+  for (int step = 0; step < 3; ++step) {
+    const double n = estimate(t);
+    int next = t;
+    if (n > 1.5 * target) next = std::min(120, std::max(t + 1, static_cast<int>(t * 1.25)));
+    if (n < target / 1.5) next = std::max(floor, std::min(t - 1, static_cast<int>(t / 1.25)));
+    if (next == t) break;
+    t = next;
+  }
+  return t;
 }
 
 }  // namespace skystitch

@@ -48,7 +48,10 @@ class UavNode {
  private:
   UavNodeOptions options_;
   cv::Mat previous_gray_;
+  std::vector<cv::Mat> previous_pyramid_;      // its flow pyramid, built once
   int64_t previous_frame_ = -1;
+  std::vector<cv::Point2f> previous_corners_;  // the previous frame's strongest features, spread: the flow tracks them
+  int fast_threshold_ = 0;                     // tuned per frame (OrbOptions::corners_per_candidate)
 };
 
 }  // namespace skystitch

@@ -22,15 +22,22 @@ bool FlowOptions::check() const {
 
 namespace {
 
-FlowReport track_frames(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o) {
+FlowReport track_frames(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o,
+                        const std::vector<cv::Point2f>& given, const std::vector<cv::Mat>* prev_pyr = nullptr,
+                        const std::vector<cv::Mat>* now_pyr = nullptr) {
   FlowReport report;
   // Corners away from the border, where a window still fits after moderate motion.
   const int border = o.window_px;
-  cv::Mat mask = cv::Mat::zeros(prev.size(), CV_8U);
-  if (prev.cols > 2 * border && prev.rows > 2 * border)
-    mask(cv::Rect(border, border, prev.cols - 2 * border, prev.rows - 2 * border)).setTo(255);
   std::vector<cv::Point2f> start;
-  cv::goodFeaturesToTrack(prev, start, o.max_points, o.corner_quality, o.min_spacing_px, mask, 7);
+  for (const cv::Point2f& p : given)
+    if (p.x >= border && p.y >= border && p.x < prev.cols - border && p.y < prev.rows - border) start.push_back(p);
+  if (static_cast<int>(start.size()) < o.min_inliers) {
+    start.clear();
+    cv::Mat mask = cv::Mat::zeros(prev.size(), CV_8U);
+    if (prev.cols > 2 * border && prev.rows > 2 * border)
+      mask(cv::Rect(border, border, prev.cols - 2 * border, prev.rows - 2 * border)).setTo(255);
+    cv::goodFeaturesToTrack(prev, start, o.max_points, o.corner_quality, o.min_spacing_px, mask, 7);
+  }
   report.corners = static_cast<int>(start.size());
   if (report.corners < o.min_inliers) {
     report.reason = "too few corners (textureless frame?)";
@@ -41,9 +48,12 @@ FlowReport track_frames(const cv::Mat& prev, const cv::Mat& now, const FlowOptio
   std::vector<float> err;
   const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
   const cv::Size win(o.window_px, o.window_px);
-  cv::calcOpticalFlowPyrLK(prev, now, start, forward, ok_f, err, win, o.pyramid_levels, term);
+  const bool pyramids = prev_pyr != nullptr && now_pyr != nullptr;
+  const cv::_InputArray a = pyramids ? cv::_InputArray(*prev_pyr) : cv::_InputArray(prev);
+  const cv::_InputArray b = pyramids ? cv::_InputArray(*now_pyr) : cv::_InputArray(now);
+  cv::calcOpticalFlowPyrLK(a, b, start, forward, ok_f, err, win, o.pyramid_levels, term);
   backward = start;
-  cv::calcOpticalFlowPyrLK(now, prev, forward, backward, ok_b, err, win, o.pyramid_levels, term,
+  cv::calcOpticalFlowPyrLK(b, a, forward, backward, ok_b, err, win, o.pyramid_levels, term,
                            cv::OPTFLOW_USE_INITIAL_FLOW);
   std::vector<Eigen::Vector2d> src, dst;
   for (size_t k = 0; k < start.size(); ++k) {
@@ -79,11 +89,19 @@ FlowReport track_frames(const cv::Mat& prev, const cv::Mat& now, const FlowOptio
 
 }  // namespace
 
-FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o) {
+std::vector<cv::Mat> flow_pyramid(const cv::Mat& gray, const FlowOptions& o) {
+  std::vector<cv::Mat> pyramid;
+  cv::buildOpticalFlowPyramid(gray, pyramid, cv::Size(o.window_px, o.window_px), o.pyramid_levels, true);
+  return pyramid;
+}
+
+FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o,
+                               const std::vector<cv::Point2f>& corners, const std::vector<cv::Mat>* prev_pyramid,
+                               const std::vector<cv::Mat>* pyramid) {
   if (!o.check()) throw std::invalid_argument("estimate_frame_flow: invalid FlowOptions");
   if (prev.type() != CV_8UC1 || now.type() != CV_8UC1 || prev.size() != now.size())
     throw std::invalid_argument("estimate_frame_flow: expects two CV_8UC1 frames of one size");
-  FlowReport full = track_frames(prev, now, o);
+  FlowReport full = track_frames(prev, now, o, corners, prev_pyramid, pyramid);
   const int f = o.reduced_retry_factor;
   if (full.success || f < 2 || prev.cols < 16 * f || prev.rows < 16 * f) return full;
   // Both frames reduced (area average) and smoothed alike: a blur of sigma s at full resolution is
@@ -99,7 +117,7 @@ FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const Fl
   so.window_px = std::max(5, (o.window_px / 2) | 1);
   so.pyramid_levels = std::max(0, o.pyramid_levels - 1);
   so.inlier_threshold_px = std::max(0.25, o.inlier_threshold_px / 2);
-  FlowReport small = track_frames(small_prev, small_now, so);
+  FlowReport small = track_frames(small_prev, small_now, so, {});
   if (!small.success) {
     full.reason += "; reduced retry: " + small.reason;
     return full;

@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
@@ -40,7 +41,17 @@ struct FlowReport {
   std::string reason;  // why it failed
 };
 
-// `prev_gray`, `gray`: consecutive CV_8UC1 frames of one camera, the same size.
-FlowReport estimate_frame_flow(const cv::Mat& prev_gray, const cv::Mat& gray, const FlowOptions& options);
+// `prev_gray`, `gray`: consecutive CV_8UC1 frames of one camera, the same size. `corners`: points
+// of prev_gray to track (a UAV passes its previous frame's strongest features, which it has anyway);
+// empty or too few: Shi-Tomasi corners are detected.
+// `prev_pyramid`, `pyramid`: the frames' flow_pyramid()s, when the caller keeps them (each frame's is
+// then built once, not twice); null: built here.
+FlowReport estimate_frame_flow(const cv::Mat& prev_gray, const cv::Mat& gray, const FlowOptions& options,
+                               const std::vector<cv::Point2f>& corners = {},
+                               const std::vector<cv::Mat>* prev_pyramid = nullptr,
+                               const std::vector<cv::Mat>* pyramid = nullptr);
+
+// The Lucas-Kanade pyramid (with derivatives) of a CV_8UC1 frame, for estimate_frame_flow().
+std::vector<cv::Mat> flow_pyramid(const cv::Mat& gray, const FlowOptions& options);
 
 }  // namespace skystitch
