@@ -203,6 +203,7 @@ BENCHMARK(BM_Compose2x3)
 
 // Twelve 1280x1024 frames in a 2x6 grid at 80 % overlap (the default scene's formation), each
 // turned a little, onto their 3072x1848 canvas: the issue-6 target is under 35 ms on both cores.
+// Args: blend mode, pool threads, OpenCV threads, feather half-width (0: the default).
 void BM_Compose2x6(benchmark::State& state) {
   const Views& v = views();
   Canvas canvas;
@@ -220,6 +221,7 @@ void BM_Compose2x6(benchmark::State& state) {
   }
   ComposeOptions o;
   o.blend = static_cast<BlendMode>(state.range(0));
+  if (state.range(3) > 0) o.feather_px = static_cast<int>(state.range(3));
   ThreadPool pool(static_cast<size_t>(state.range(1)));
   cv::Mat pano;
   ComposeReport report;
@@ -232,11 +234,12 @@ void BM_Compose2x6(benchmark::State& state) {
   state.SetLabel(blend_mode_name(o.blend));
 }
 BENCHMARK(BM_Compose2x6)
-    ->Args({static_cast<int>(BlendMode::kFeather), 2, 2})
-    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1})
-    ->Args({static_cast<int>(BlendMode::kFeather), 1, 1})
-    ->Args({static_cast<int>(BlendMode::kNone), 2, 1})
-    ->Args({static_cast<int>(BlendMode::kMultiBand), 2, 2})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 2, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 1, 1, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 8})
+    ->Args({static_cast<int>(BlendMode::kNone), 2, 1, 0})
+    ->Args({static_cast<int>(BlendMode::kMultiBand), 2, 2, 0})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

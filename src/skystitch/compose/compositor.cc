@@ -408,6 +408,34 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     counts.pixels[owner] = rect.area();
     return counts;
   }
+  // A large tile that is not one source's is split in four, down to 32 px: a warp call costs some
+  // microseconds whatever its size, so the owned parts are warped in as few calls as possible.
+  if (rect.width > 32 || rect.height > 32) {
+    const int hw = (rect.width + 1) / 2, hh = (rect.height + 1) / 2;
+    for (const cv::Rect& q : {cv::Rect(rect.x, rect.y, hw, hh), cv::Rect(rect.x + hw, rect.y, rect.width - hw, hh),
+                              cv::Rect(rect.x, rect.y + hh, hw, rect.height - hh),
+                              cv::Rect(rect.x + hw, rect.y + hh, rect.width - hw, rect.height - hh)}) {
+      if (q.area() <= 0) continue;
+      const TileCounts part = render_tile(q, ps, feather, pano);
+      counts.seam = counts.seam || part.seam;
+      for (size_t k = 0; k < part.pixels.size(); ++k) counts.pixels[k] += part.pixels[k];
+    }
+    return counts;
+  }
+  if (cand.size() == 1) {
+    // One frame only (the panorama's edge): a warp with black beyond the frame.
+    const int s = cand.front();
+    const Placement& p = ps[s];
+    const Eigen::Matrix3d cam_from_tile = p.cam_from_pano * (Eigen::Matrix3d() << 1, 0, rect.x, 0, 1, rect.y, 0, 0, 1).finished();
+    cv::Mat dst = (*pano)(rect);
+    cv::warpPerspective(*p.image, dst, cv_matrix(cam_from_tile), rect.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                        cv::BORDER_CONSTANT, cv::Scalar::all(0));
+    if (!p.lut.empty()) cv::LUT(dst, p.lut, dst);
+    const Polygon inside = clip_convex(rectangle(rect.x - 0.5, rect.y - 0.5, rect.x + rect.width - 0.5, rect.y + rect.height - 0.5),
+                                       transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1)));
+    counts.pixels[s] = static_cast<int>(std::lround(polygon_area(inside)));
+    return counts;
+  }
   counts.seam = true;
   // Candidates that cannot reach the tile drop out: when a source L covers the whole tile, the
   // nearest covering centre is never farther than L's, so a source t whose bisector with L lies
@@ -575,7 +603,7 @@ ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource
   ScopedTimer t(&report.blend_ms);
   if (pano->size() != cv::Size(canvas.width, canvas.height) || pano->type() != CV_8UC3 || !pano->isContinuous())
     pano->create(canvas.height, canvas.width, CV_8UC3);
-  constexpr int kTile = 32;
+  constexpr int kTile = 128;
   const int tiles_x = (canvas.width + kTile - 1) / kTile, tiles_y = (canvas.height + kTile - 1) / kTile;
   std::vector<TileCounts> counts(static_cast<size_t>(tiles_x) * tiles_y);
   const double feather = o.blend == BlendMode::kFeather ? o.feather_px : 0.0;

@@ -123,7 +123,7 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     std::vector<cv::Point2f> forward = start, backward;
     std::vector<uchar> ok_f, ok_b;
     std::vector<float> err;
-    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 40, 0.005);
+    const cv::TermCriteria term(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 20, 0.01);
     const cv::Size win(o.window_px, o.window_px);
     cv::calcOpticalFlowPyrLK(patch_i, warped, start, forward, ok_f, err, win, o.pyramid_levels, term,
                              cv::OPTFLOW_USE_INITIAL_FLOW);
