@@ -11,8 +11,8 @@ namespace skystitch {
 
 bool solve_homography_4pt(const std::array<Eigen::Vector2d, 4>& src, const std::array<Eigen::Vector2d, 4>& dst,
                           Eigen::Matrix3d* dst_from_src) {
-  // Shift and scale both point sets for conditioning; Gauss-Jordan on pixel coordinates in the
-  // thousands would otherwise lose digits.
+  // Shift and scale both point sets for conditioning (pixel coordinates in the thousands would
+  // otherwise lose digits in the products below).
   auto frame = [](const std::array<Eigen::Vector2d, 4>& p, Eigen::Vector2d* c, double* s) {
     *c = (p[0] + p[1] + p[2] + p[3]) / 4.0;
     double d = 0;
@@ -25,33 +25,49 @@ bool solve_homography_4pt(const std::array<Eigen::Vector2d, 4>& src, const std::
   frame(dst, &cd, &sd);
   if (ss == 0.0 || sd == 0.0) return false;
 
-  double m[8][9];
+  // Both point sets normalised, each mapped from the unit square's corners (0,0), (1,0), (1,1), (0,1)
+  // in closed form (Heckbert 1989, "Fundamentals of texture mapping", projective mapping of a square
+  // to a quadrilateral), and hn = dst_from_square * square_from_src: a few dozen operations instead
+  // of eliminating the 8x8 system, which was most of RANSAC's time.
+  std::array<Eigen::Vector2d, 4> a, b;
   for (int i = 0; i < 4; ++i) {
-    const double x = (src[i].x() - cs.x()) * ss, y = (src[i].y() - cs.y()) * ss;
-    const double u = (dst[i].x() - cd.x()) * sd, v = (dst[i].y() - cd.y()) * sd;
-    double* r0 = m[2 * i];
-    double* r1 = m[2 * i + 1];
-    r0[0] = x, r0[1] = y, r0[2] = 1, r0[3] = 0, r0[4] = 0, r0[5] = 0, r0[6] = -u * x, r0[7] = -u * y, r0[8] = u;
-    r1[0] = 0, r1[1] = 0, r1[2] = 0, r1[3] = x, r1[4] = y, r1[5] = 1, r1[6] = -v * x, r1[7] = -v * y, r1[8] = v;
+    a[i] = (src[i] - cs) * ss;
+    b[i] = (dst[i] - cd) * sd;
   }
-  for (int col = 0; col < 8; ++col) {
-    int pivot = col;
-    for (int r = col + 1; r < 8; ++r)
-      if (std::abs(m[r][col]) > std::abs(m[pivot][col])) pivot = r;
-    if (std::abs(m[pivot][col]) < 1e-9) return false;
-    if (pivot != col)
-      for (int k = 0; k < 9; ++k) std::swap(m[pivot][k], m[col][k]);
-    const double inv = 1.0 / m[col][col];
-    for (int k = col; k < 9; ++k) m[col][k] *= inv;
-    for (int r = 0; r < 8; ++r) {
-      if (r == col) continue;
-      const double f = m[r][col];
-      if (f == 0.0) continue;
-      for (int k = col; k < 9; ++k) m[r][k] -= f * m[col][k];
+  // Three collinear points of either set: no homography (areas are ~1 after normalisation).
+  auto general = [](const std::array<Eigen::Vector2d, 4>& p) {
+    for (int k = 0; k < 4; ++k) {
+      const Eigen::Vector2d& p0 = p[k];
+      const Eigen::Vector2d& p1 = p[(k + 1) % 4];
+      const Eigen::Vector2d& p2 = p[(k + 2) % 4];
+      if (std::abs((p1 - p0).x() * (p2 - p0).y() - (p1 - p0).y() * (p2 - p0).x()) < 1e-6) return false;
     }
-  }
-  Eigen::Matrix3d hn;
-  hn << m[0][8], m[1][8], m[2][8], m[3][8], m[4][8], m[5][8], m[6][8], m[7][8], 1.0;
+    return true;
+  };
+  if (!general(a) || !general(b)) return false;
+  auto from_square = [](const std::array<Eigen::Vector2d, 4>& q, Eigen::Matrix3d* m) {
+    const double sx = q[0].x() - q[1].x() + q[2].x() - q[3].x(), sy = q[0].y() - q[1].y() + q[2].y() - q[3].y();
+    const double dx1 = q[1].x() - q[2].x(), dx2 = q[3].x() - q[2].x();
+    const double dy1 = q[1].y() - q[2].y(), dy2 = q[3].y() - q[2].y();
+    const double den = dx1 * dy2 - dx2 * dy1;
+    if (std::abs(den) < 1e-12) return false;
+    const double g = (sx * dy2 - dx2 * sy) / den, h = (dx1 * sy - sx * dy1) / den;
+    *m << q[1].x() - q[0].x() + g * q[1].x(), q[3].x() - q[0].x() + h * q[3].x(), q[0].x(),
+        q[1].y() - q[0].y() + g * q[1].y(), q[3].y() - q[0].y() + h * q[3].y(), q[0].y(), g, h, 1.0;
+    return true;
+  };
+  Eigen::Matrix3d ma, mb;
+  if (!from_square(a, &ma) || !from_square(b, &mb)) return false;
+  const double det = ma.determinant();
+  if (!(std::abs(det) > 1e-12)) return false;
+  // The adjugate stands in for the inverse: a homography is defined up to scale.
+  Eigen::Matrix3d adj;
+  adj << ma(1, 1) * ma(2, 2) - ma(1, 2) * ma(2, 1), ma(0, 2) * ma(2, 1) - ma(0, 1) * ma(2, 2),
+      ma(0, 1) * ma(1, 2) - ma(0, 2) * ma(1, 1), ma(1, 2) * ma(2, 0) - ma(1, 0) * ma(2, 2),
+      ma(0, 0) * ma(2, 2) - ma(0, 2) * ma(2, 0), ma(0, 2) * ma(1, 0) - ma(0, 0) * ma(1, 2),
+      ma(1, 0) * ma(2, 1) - ma(1, 1) * ma(2, 0), ma(0, 1) * ma(2, 0) - ma(0, 0) * ma(2, 1),
+      ma(0, 0) * ma(1, 1) - ma(0, 1) * ma(1, 0);
+  const Eigen::Matrix3d hn = mb * adj;
   Eigen::Matrix3d ts, td_inv;
   ts << ss, 0, -ss * cs.x(), 0, ss, -ss * cs.y(), 0, 0, 1;
   td_inv << 1 / sd, 0, cd.x(), 0, 1 / sd, cd.y(), 0, 0, 1;

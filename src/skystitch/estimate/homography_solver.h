@@ -9,9 +9,9 @@
 
 namespace skystitch {
 
-// The exact homography through four correspondences, by Gauss-Jordan elimination with partial
-// pivoting of the 8x8 system with h22 = 1 (no SVD, as SkyStitch's GPU RANSAC). Returns false for
-// degenerate samples (three collinear points, repeated points) or a homography with h22 near 0.
+// The exact homography through four correspondences, in closed form through the unit square (no
+// SVD nor elimination, as SkyStitch's GPU RANSAC wants). Returns false for degenerate samples
+// (three collinear points, repeated points) or a homography with h22 near 0.
 bool solve_homography_4pt(const std::array<Eigen::Vector2d, 4>& src, const std::array<Eigen::Vector2d, 4>& dst,
                           Eigen::Matrix3d* dst_from_src);
 
