@@ -334,6 +334,42 @@ inline void bilinear(const cv::Mat& img, float u, float v, float* bgr) {
   }
 }
 
+// Warps `img` into `dst` (a canvas region at `origin`) through cam_from_pano, then applies `lut`
+// (when there is one). Over a tile the homography is its first-order expansion at the tile's centre
+// to within a thousandth of a pixel (the error is second order in the perspective terms), and an
+// affine warp costs half a perspective one; the corners check it, and a tile where it is not close
+// enough is warped in perspective.
+void warp_into(const cv::Mat& img, const Eigen::Matrix3d& cam_from_pano, const cv::Point& origin, cv::Mat dst,
+               int border, const cv::Mat& lut) {
+  const Eigen::Matrix3d cam_from_tile =
+      cam_from_pano * (Eigen::Matrix3d() << 1, 0, origin.x, 0, 1, origin.y, 0, 0, 1).finished();
+  const double cx = (dst.cols - 1) / 2.0, cy = (dst.rows - 1) / 2.0;
+  const Eigen::Vector3d q = cam_from_tile * Eigen::Vector3d(cx, cy, 1);
+  bool affine = q.z() > 1e-12;
+  cv::Matx23d a;
+  if (affine) {
+    // Jacobian of (u, v) = (h0 . x, h1 . x) / (h2 . x) at the centre.
+    const double u = q.x() / q.z(), v = q.y() / q.z();
+    const Eigen::Matrix3d& h = cam_from_tile;
+    const double j00 = (h(0, 0) - u * h(2, 0)) / q.z(), j01 = (h(0, 1) - u * h(2, 1)) / q.z();
+    const double j10 = (h(1, 0) - v * h(2, 0)) / q.z(), j11 = (h(1, 1) - v * h(2, 1)) / q.z();
+    a = cv::Matx23d(j00, j01, u - j00 * cx - j01 * cy, j10, j11, v - j10 * cx - j11 * cy);
+    for (int c = 0; c < 4 && affine; ++c) {
+      const double x = (c & 1) ? dst.cols - 1 : 0, y = (c & 2) ? dst.rows - 1 : 0;
+      const Eigen::Vector3d e = cam_from_tile * Eigen::Vector3d(x, y, 1);
+      affine = e.z() > 1e-12 && std::hypot(e.x() / e.z() - (a(0, 0) * x + a(0, 1) * y + a(0, 2)),
+                                           e.y() / e.z() - (a(1, 0) * x + a(1, 1) * y + a(1, 2))) < 1e-3;
+    }
+  }
+  if (affine) {
+    cv::warpAffine(img, dst, a, dst.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, border, cv::Scalar::all(0));
+  } else {
+    cv::warpPerspective(img, dst, cv_matrix(cam_from_tile), dst.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, border,
+                        cv::Scalar::all(0));
+  }
+  if (!lut.empty()) cv::LUT(dst, lut, dst);
+}
+
 struct TileCounts {
   std::vector<int> pixels;
   bool seam = false;
@@ -400,11 +436,7 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
   }
   if (uniform) {
     const Placement& p = ps[owner];
-    const Eigen::Matrix3d cam_from_tile = p.cam_from_pano * (Eigen::Matrix3d() << 1, 0, rect.x, 0, 1, rect.y, 0, 0, 1).finished();
-    cv::Mat dst = (*pano)(rect);
-    cv::warpPerspective(*p.image, dst, cv_matrix(cam_from_tile), rect.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                        cv::BORDER_REPLICATE);
-    if (!p.lut.empty()) cv::LUT(dst, p.lut, dst);
+    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p.lut);
     counts.pixels[owner] = rect.area();
     return counts;
   }
@@ -426,11 +458,7 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     // One frame only (the panorama's edge): a warp with black beyond the frame.
     const int s = cand.front();
     const Placement& p = ps[s];
-    const Eigen::Matrix3d cam_from_tile = p.cam_from_pano * (Eigen::Matrix3d() << 1, 0, rect.x, 0, 1, rect.y, 0, 0, 1).finished();
-    cv::Mat dst = (*pano)(rect);
-    cv::warpPerspective(*p.image, dst, cv_matrix(cam_from_tile), rect.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                        cv::BORDER_CONSTANT, cv::Scalar::all(0));
-    if (!p.lut.empty()) cv::LUT(dst, p.lut, dst);
+    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_CONSTANT, p.lut);
     const Polygon inside = clip_convex(rectangle(rect.x - 0.5, rect.y - 0.5, rect.x + rect.width - 0.5, rect.y + rect.height - 0.5),
                                        transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1)));
     counts.pixels[s] = static_cast<int>(std::lround(polygon_area(inside)));
@@ -461,6 +489,47 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
         if (!far) kept.push_back(t);
       }
       cand = std::move(kept);
+    }
+  }
+  if (cand.size() == 2 && feather > 0) {
+    // A seam between two frames that both cover the tile clear of their borders: the weights are a
+    // function of the distance to their bisector, which is affine, so both are warped whole and
+    // cross-faded row by row.
+    bool clear = true;
+    for (int s : cand)
+      for (int c = 0; c < 4 && clear; ++c) {
+        double u, v, b;
+        clear = map(s, xs[c & 1], ys[c >> 1], &u, &v, &b) && b >= feather;
+      }
+    if (clear) {
+      const int s = cand[0], t = cand[1];
+      cv::Mat ws(rect.size(), CV_8UC3), wt(rect.size(), CV_8UC3);
+      warp_into(*ps[s].image, ps[s].cam_from_pano, rect.tl(), ws, cv::BORDER_REPLICATE, ps[s].lut);
+      warp_into(*ps[t].image, ps[t].cam_from_pano, rect.tl(), wt, cv::BORDER_REPLICATE, ps[t].lut);
+      // delta: distance beyond the bisector on s's side (nearer s), affine in the tile's pixels.
+      const Eigen::Vector2d cs = ps[s].centre - Eigen::Vector2d(rect.x, rect.y);
+      const Eigen::Vector2d ct = ps[t].centre - Eigen::Vector2d(rect.x, rect.y);
+      const double gap = std::max(1e-9, (cs - ct).norm());
+      const Eigen::Vector2d grad = (cs - ct) / gap;  // d delta / d (x, y)
+      const double delta0 = (ct.squaredNorm() - cs.squaredNorm()) / (2 * gap);
+      const float inv_f = static_cast<float>(1.0 / feather);
+      for (int yy = 0; yy < rect.height; ++yy) {
+        const uint8_t* a = ws.ptr<uint8_t>(yy);
+        const uint8_t* b = wt.ptr<uint8_t>(yy);
+        uint8_t* out = pano->ptr<uint8_t>(rect.y + yy) + 3 * rect.x;
+        const float d0 = static_cast<float>(delta0 + grad.y() * yy), dx = static_cast<float>(grad.x());
+        for (int xx = 0; xx < rect.width; ++xx) {
+          const float d = d0 + dx * static_cast<float>(xx);
+          // Weights 1 on the near side, 1 - |d| / feather on the far side; normalised.
+          const float w_s = d >= 0 ? 1.0f : std::max(0.0f, 1.0f + d * inv_f);
+          const float w_t = d <= 0 ? 1.0f : std::max(0.0f, 1.0f - d * inv_f);
+          const float k = w_s / (w_s + w_t);
+          counts.pixels[d >= 0 ? s : t] += 1;
+          for (int c = 0; c < 3; ++c)
+            out[3 * xx + c] = static_cast<uint8_t>(b[3 * xx + c] + k * (a[3 * xx + c] - b[3 * xx + c]) + 0.5f);
+        }
+      }
+      return counts;
     }
   }
   const int nc = static_cast<int>(cand.size());
@@ -593,7 +662,7 @@ ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource
     report.gains = sampled_gains(canvas, ps, o, pool);
     for (size_t i = 0; i < n; ++i) {
       const cv::Vec3d& g = report.gains[i];
-      if (g == cv::Vec3d(1, 1, 1)) continue;
+      if (std::abs(g[0] - 1) < 2e-3 && std::abs(g[1] - 1) < 2e-3 && std::abs(g[2] - 1) < 2e-3) continue;  // < 0.5 grey
       ps[i].gain = cv::Vec3f(static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2]));
       ps[i].lut.create(1, 256, CV_8UC3);
       for (int v = 0; v < 256; ++v)

@@ -96,26 +96,38 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
     cv::Mat atlas_w(atlas_rows * side, per_row * side, CV_8U, cv::Scalar(0));
     std::vector<cv::Point2f> start;
     std::vector<Eigen::Vector2d> origin;  // per point: image-i position of its patch's pixel (0, 0)
-    double sum_i = 0, sum_w = 0;
     for (size_t k = 0; k < chosen.size(); ++k) {
       const int ax = static_cast<int>(k % per_row) * side, ay = static_cast<int>(k / per_row) * side;
       const Eigen::Vector2d corner(std::floor(chosen[k].x()) - side / 2, std::floor(chosen[k].y()) - side / 2);
       const cv::Rect in_i(static_cast<int>(corner.x()), static_cast<int>(corner.y()), side, side);
       cv::Mat dst_i = atlas_i(cv::Rect(ax, ay, side, side)), dst_w = atlas_w(cv::Rect(ax, ay, side, side));
       const cv::Rect inside = in_i & cv::Rect(0, 0, gray_i.cols, gray_i.rows);
-      cv::copyMakeBorder(gray_i(inside), dst_i, inside.y - in_i.y, in_i.br().y - inside.br().y, inside.x - in_i.x,
-                         in_i.br().x - inside.br().x, cv::BORDER_REPLICATE);
+      if (inside == in_i) {
+        gray_i(in_i).copyTo(dst_i);
+      } else {
+        cv::copyMakeBorder(gray_i(inside), dst_i, inside.y - in_i.y, in_i.br().y - inside.br().y, inside.x - in_i.x,
+                           in_i.br().x - inside.br().x, cv::BORDER_REPLICATE);
+      }
+      // Over a patch this small h is its first-order expansion at the point to ~1e-5 px: an affine
+      // warp, cheaper than a perspective one.
       const Eigen::Matrix3d j_from_patch =
           h * (Eigen::Matrix3d() << 1, 0, corner.x(), 0, 1, corner.y(), 0, 0, 1).finished();
-      cv::warpPerspective(gray_j, dst_w, cv_matrix(j_from_patch), dst_w.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                          cv::BORDER_REPLICATE);
-      sum_i += cv::sum(dst_i)[0];
-      sum_w += cv::sum(dst_w)[0];
+      const double c = (side - 1) / 2.0;
+      const Eigen::Vector3d q = j_from_patch * Eigen::Vector3d(c, c, 1);
+      const double u = q.x() / q.z(), v = q.y() / q.z();
+      const double j00 = (j_from_patch(0, 0) - u * j_from_patch(2, 0)) / q.z();
+      const double j01 = (j_from_patch(0, 1) - u * j_from_patch(2, 1)) / q.z();
+      const double j10 = (j_from_patch(1, 0) - v * j_from_patch(2, 0)) / q.z();
+      const double j11 = (j_from_patch(1, 1) - v * j_from_patch(2, 1)) / q.z();
+      const cv::Matx23d affine(j00, j01, u - j00 * c - j01 * c, j10, j11, v - j10 * c - j11 * c);
+      cv::warpAffine(gray_j, dst_w, affine, dst_w.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
       start.emplace_back(static_cast<float>(chosen[k].x() - corner.x() + ax),
                          static_cast<float>(chosen[k].y() - corner.y() + ay));
       origin.emplace_back(corner.x() - ax, corner.y() - ay);
     }
-    // Equalise exposure between the two cameras over the patches (LK assumes constant brightness).
+    // Equalise exposure between the two cameras over the patches (LK assumes constant brightness;
+    // the atlases' unused cells are black in both).
+    const double sum_i = cv::sum(atlas_i)[0], sum_w = cv::sum(atlas_w)[0];
     if (sum_w > 1.0 && sum_i > 1.0) atlas_w.convertTo(atlas_w, CV_8U, sum_i / sum_w);
     const cv::Mat& patch_i = atlas_i;
     const cv::Mat& warped = atlas_w;
