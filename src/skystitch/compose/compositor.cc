@@ -257,13 +257,13 @@ Placement place_source(const Canvas& canvas, const ComposeSource& s) {
   return p;
 }
 
-// Gains from the canvas sampled on a grid (every `step` px): at each grid point, the nearest pixel
+// Gains from the canvas sampled on a grid (every kStep px): at each grid point, the nearest pixel
 // of every source covering it, summed per pair. No frame is warped; thousands of points per overlap
 // give its means to a fraction of a grey level.
 std::vector<cv::Vec3d> sampled_gains(const Canvas& canvas, const std::vector<Placement>& ps, const ComposeOptions& o,
                                      ThreadPool* pool) {
   const int n = static_cast<int>(ps.size());
-  constexpr int kStep = 12;
+  constexpr int kStep = 16;
   const int rows = (canvas.height + kStep - 1) / kStep;
   // Per grid row, per pair (i < j): count and the sums of i and of j.
   struct Sums {

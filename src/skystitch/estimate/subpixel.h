@@ -16,8 +16,8 @@ namespace skystitch {
 struct SubpixelOptions {
   bool enabled = true;
   int every_k_frames = 1;              // refine frame sets 0, k, 2k, ... only (1: every frame set)
-  int max_points = 64;                 // points tracked per pair (a homography fitted to 64 spread points
-                                       //   averages their LK noise to ~0.02 px)
+  int max_points = 40;                 // points tracked per pair: a homography fitted to 40 spread points
+                                       //   averages their LK noise to ~0.02 px (STITCHING.md, "Speed")
   double min_spacing_px = 24.0;        // minimum distance between tracked points
   int window_px = 21;                  // LK window side
   int pyramid_levels = 0;              // LK pyramid levels above full resolution (the residual after RANSAC is

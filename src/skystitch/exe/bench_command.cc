@@ -75,6 +75,12 @@ const char* stitcher_status(cv::Stitcher::Status s) {
 
 OpenCvRun run_opencv(const std::vector<const Source*>& chosen, int frames, int reps) {
   OpenCvRun r;
+  // cv::Stitcher parallelises inside OpenCV: give it every core, as our pool has.
+  struct AllThreads {
+    int saved = cv::getNumThreads();
+    AllThreads() { cv::setNumThreads(cv::getNumberOfCPUs()); }
+    ~AllThreads() { cv::setNumThreads(saved); }
+  } all_threads;
   auto images_of = [&](int k) {
     std::vector<cv::Mat> images;
     for (const Source* s : chosen) images.push_back(s->packets[k].image);
@@ -229,7 +235,7 @@ int run_bench_command(BenchCommandArgs& a) {
   spdlog::info("bench: UAV side (features + flow) on one core, {} frames", sources.size() * a.frames);
   std::vector<double> uav_ms, orb_ms;
   const int cv_threads = cv::getNumThreads();
-  cv::setNumThreads(1);
+  cv::setNumThreads(1);  // one core per UAV
   for (Source& src : sources) {
     UavNode node(uav_options);
     for (FramePacket& p : src.packets) {

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include <CLI/CLI.hpp>
+#include <opencv2/core/utility.hpp>
 
 #include "skystitch/exe/bench_command.h"
 #include "skystitch/exe/ground_command.h"
@@ -18,6 +19,11 @@ int main(int argc, char** argv) {
   // quarter of a UAV node's time at 1280x1024.
   mallopt(M_MMAP_THRESHOLD, 64 << 20);
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
+  // Every stage parallelises over sources, pairs or canvas tiles on skystitch's own pool, and the
+  // UAV side is one core per UAV. OpenCV's internal threads on top of that only contend (its calls
+  // here are small: patches, tiles), so OpenCV runs single-threaded inside them: 12-UAV frame sets
+  // went from 53 to 49 ms. (The simulator and bench's cv::Stitcher comparison set their own.)
+  cv::setNumThreads(1);
   CLI::App app{"skystitch: real-time panoramic stitching of live multi-UAV video"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "skystitch 0.1.0");

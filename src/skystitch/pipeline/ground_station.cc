@@ -153,8 +153,9 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
   {
     ScopedTimer t(&tm["match"]);
     std::vector<FeatureGrid> grids(n);
-    for (int s = 0; s < n; ++s)
+    parallel_for(pool_, n, [&](size_t s) {
       if (features[s].size() > 0) grids[s] = FeatureGrid(features[s], o.match.grid_cols, o.match.grid_rows);
+    });
     parallel_for(pool_, candidates.size(), [&](size_t k) {
       const CandidatePair& c = candidates[k];
       PairResult& pr = out.pairs[k];
@@ -191,13 +192,16 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
     });
   }
   std::vector<RansacReport<Eigen::Matrix3d>> ransac(candidates.size());
+  const bool refine_now = o.subpixel.enabled && set.index % o.subpixel.every_k_frames == 0;
   {
     ScopedTimer t(&tm["ransac"]);
     std::vector<HomographyEstimator> problems;
     std::vector<size_t> which;
     for (size_t k = 0; k < candidates.size(); ++k) {
       if (src[k].size() < 4) continue;
-      problems.emplace_back(&src[k], &dst[k]);
+      // One Gauss-Newton step after the DLT in RANSAC's refits: the sub-pixel stage re-solves the pairs
+      // it refines, and one step already takes the DLT to within a hundredth of a pixel of the optimum.
+      problems.emplace_back(&src[k], &dst[k], refine_now ? 1 : 3);
       which.push_back(k);
     }
     RansacOptions ro = o.ransac;
@@ -205,7 +209,6 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
     auto reports = ransac_batch(problems, ro, pool_);
     for (size_t q = 0; q < which.size(); ++q) ransac[which[q]] = std::move(reports[q]);
   }
-  const bool refine_now = o.subpixel.enabled && set.index % o.subpixel.every_k_frames == 0;
   {
     ScopedTimer t(&tm["subpixel"]);
     parallel_for(pool_, candidates.size(), [&](size_t k) {
