@@ -14,7 +14,8 @@ namespace {
 constexpr int kW = 640, kH = 512;
 
 // A rows x cols grid of cameras, each a similarity into the panorama; neighbours overlap by half.
-std::vector<Eigen::Matrix3d> grid_truth(int rows, int cols, uint64_t seed) {
+// A rows x cols formation whose neighbours overlap by `overlap` (share of a frame side).
+std::vector<Eigen::Matrix3d> grid_truth(int rows, int cols, uint64_t seed, double overlap = 0.5) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> jitter(0, 1);
   std::vector<Eigen::Matrix3d> t;
@@ -22,8 +23,8 @@ std::vector<Eigen::Matrix3d> grid_truth(int rows, int cols, uint64_t seed) {
     for (int c = 0; c < cols; ++c) {
       const double a = 0.02 * jitter(rng), s = 1.0 + 0.01 * jitter(rng);
       Eigen::Matrix3d m;
-      m << s * std::cos(a), -s * std::sin(a), 100 + c * kW * 0.5 + 3 * jitter(rng), s * std::sin(a), s * std::cos(a),
-          100 + r * kH * 0.5 + 3 * jitter(rng), 1e-6 * jitter(rng), 1e-6 * jitter(rng), 1;
+      m << s * std::cos(a), -s * std::sin(a), 100 + c * kW * (1 - overlap) + 3 * jitter(rng), s * std::sin(a),
+          s * std::cos(a), 100 + r * kH * (1 - overlap) + 3 * jitter(rng), 1e-6 * jitter(rng), 1e-6 * jitter(rng), 1;
       t.push_back(m);
     }
   }
@@ -90,6 +91,41 @@ TEST(CandidatePairs, FromFootprintOverlapOnly) {
   }
   fps[0].valid = false;
   EXPECT_LT(candidate_pairs(fps, 0.2).size(), 11u);
+}
+
+TEST(CandidatePairs, StrongestPairsGrowLinearlyAndKeepTheFormationConnected) {
+  // 2 x C grids at 80 % overlap: every source overlaps most others, so all pairs grow as N^2.
+  for (int cols : {3, 6, 12}) {
+    const auto truth = grid_truth(2, cols, 1, 0.8);
+    std::vector<SourceFootprint> fps;
+    for (const auto& t : truth) fps.push_back({true, t, kW, kH});
+    const auto all = candidate_pairs(fps, 0.1);
+    const auto kept = strongest_pairs(all, 4);
+    const int n = 2 * cols;
+    EXPECT_LE(static_cast<int>(kept.size()), 4 * n);
+    EXPECT_GT(all.size(), kept.size());
+    // Each source keeps its four strongest overlaps (or all it has).
+    std::vector<int> degree(n, 0);
+    for (const CandidatePair& p : kept) ++degree[p.a], ++degree[p.b];
+    for (int s = 0; s < n; ++s) EXPECT_GE(degree[s], 4) << s;
+    // Connected: a walk from source 0 reaches every source.
+    std::vector<char> seen(n, 0);
+    std::vector<int> todo{0};
+    seen[0] = 1;
+    while (!todo.empty()) {
+      const int s = todo.back();
+      todo.pop_back();
+      for (const CandidatePair& p : kept) {
+        const int other = p.a == s ? p.b : p.b == s ? p.a : -1;
+        if (other >= 0 && !seen[other]) seen[other] = 1, todo.push_back(other);
+      }
+    }
+    for (int s = 0; s < n; ++s) EXPECT_TRUE(seen[s]) << s;
+    // Sorted as candidate_pairs sorts, and every kept pair is one of the candidates.
+    for (size_t k = 1; k < kept.size(); ++k)
+      EXPECT_TRUE(std::make_pair(kept[k - 1].a, kept[k - 1].b) < std::make_pair(kept[k].a, kept[k].b));
+  }
+  EXPECT_EQ(strongest_pairs({{0, 1, 0.5}, {0, 2, 0.2}}, 0).size(), 2u);  // 0: all
 }
 
 class AlignBoth : public ::testing::TestWithParam<AlignMethod> {};

@@ -1,5 +1,9 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
 #include <Eigen/Dense>
 
 #include <opencv2/imgcodecs.hpp>
@@ -119,6 +123,103 @@ TEST(Compositor, BlendingSmoothsTheSeamAndLeavesTheRestAlone) {
   EXPECT_LT(max_jump(feather), 0.5 * max_jump(hard));
   // Far from the seam nothing changes.
   EXPECT_LT(mean_abs_diff(band(cv::Rect(20, 20, 150, 280)), hard(cv::Rect(20, 20, 150, 280))), 0.5);
+}
+
+// The tiled renderer against a direct per-pixel evaluation of the same rule (nearest covering
+// centre, cross-fade over feather_px beyond each bisector, ramp at frame borders), for four tinted
+// frames turned and tilted over each other: uniform tiles (affine warps), two-frame seams, the
+// junction and the panorama's edges must all give what the rule says.
+TEST(Compositor, TiledRendererFollowsTheBlendRulePixelByPixel) {
+  cv::Mat photo = cv::imread(testing::source_data_dir() + "/brighton_DJI_0018.jpg");
+  ASSERT_FALSE(photo.empty());
+  cv::resize(photo, photo, cv::Size(), 0.3, 0.3, cv::INTER_AREA);
+  std::vector<cv::Mat> images;
+  std::vector<Eigen::Matrix3d> placement;
+  const cv::Scalar tints[4] = {{1.0, 0.8, 0.6}, {0.6, 1.0, 0.8}, {0.8, 0.6, 1.0}, {1.0, 1.0, 0.5}};
+  for (int k = 0; k < 4; ++k) {
+    cv::Mat img;
+    cv::multiply(photo(cv::Rect(60 + 90 * k, 50 + 30 * k, 400, 320)), tints[k], img);
+    images.push_back(img);
+    const double a = (4.0 * k - 6.0) * M_PI / 180;
+    Eigen::Matrix3d m;
+    m << std::cos(a), -std::sin(a), 40 + 260 * (k % 2), std::sin(a), std::cos(a), 40 + 200 * (k / 2), 2e-5 * (k - 1.5),
+        -1.5e-5 * (k - 1.5), 1;
+    placement.push_back(m);
+  }
+  Canvas canvas;
+  canvas.width = 760;
+  canvas.height = 620;
+  std::vector<ComposeSource> sources;
+  for (int k = 0; k < 4; ++k) sources.push_back({&images[k], placement[k]});
+  ComposeOptions o;
+  o.blend = BlendMode::kFeather;
+  o.gain_compensation = false;
+  ThreadPool pool(2);
+  cv::Mat pano;
+  const ComposeReport report = compose_panorama(canvas, sources, o, &pool, &pano);
+  ASSERT_EQ(pano.size(), cv::Size(760, 620));
+
+  const double f = o.feather_px;
+  std::vector<Eigen::Matrix3d> inv;
+  std::vector<Eigen::Vector2d> centre;
+  for (int k = 0; k < 4; ++k) {
+    inv.push_back(placement[k].inverse());
+    centre.push_back(apply_homography(placement[k], {199.5, 159.5}));
+  }
+  auto sample = [&](int k, double u, double v) {
+    const int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
+    const int x1 = std::min(x0 + 1, 399), y1 = std::min(y0 + 1, 319);
+    const double fx = u - x0, fy = v - y0;
+    cv::Vec3d out;
+    for (int c = 0; c < 3; ++c) {
+      const auto at = [&](int x, int y) { return static_cast<double>(images[k].at<cv::Vec3b>(y, x)[c]); };
+      out[c] = (1 - fy) * ((1 - fx) * at(x0, y0) + fx * at(x1, y0)) + fy * ((1 - fx) * at(x0, y1) + fx * at(x1, y1));
+    }
+    return out;
+  };
+  std::vector<double> diffs;
+  int covered = 0, blended = 0;
+  for (int y = 0; y < canvas.height; ++y) {
+    for (int x = 0; x < canvas.width; ++x) {
+      double u[4], v[4], border[4], d2[4];
+      bool in[4];
+      int best = -1;
+      for (int k = 0; k < 4; ++k) {
+        const Eigen::Vector2d q = apply_homography(inv[k], {x, y});
+        u[k] = q.x(), v[k] = q.y();
+        in[k] = u[k] >= 0 && v[k] >= 0 && u[k] <= 399 && v[k] <= 319;
+        border[k] = std::min({u[k], v[k], 399 - u[k], 319 - v[k]});
+        d2[k] = (Eigen::Vector2d(x, y) - centre[k]).squaredNorm();
+        if (in[k] && (best < 0 || d2[k] < d2[best])) best = k;
+      }
+      cv::Vec3d want(0, 0, 0);
+      if (best >= 0) {
+        ++covered;
+        double total = 0;
+        int contributing = 0;
+        for (int k = 0; k < 4; ++k) {
+          if (!in[k]) continue;
+          double w = k == best ? 1.0 : 1.0 - (d2[k] - d2[best]) / (2 * (centre[k] - centre[best]).norm()) / f;
+          w *= std::min(1.0, border[k] / f);
+          if (w <= 0) continue;
+          want += w * sample(k, u[k], v[k]);
+          total += w;
+          ++contributing;
+        }
+        want = total > 0 ? want / total : sample(best, u[best], v[best]);
+        blended += contributing > 1;
+      }
+      const cv::Vec3b got = pano.at<cv::Vec3b>(y, x);
+      for (int c = 0; c < 3; ++c) diffs.push_back(std::abs(got[c] - want[c]));
+    }
+  }
+  ASSERT_GT(blended, 20000);  // the seams and the junction are a real part of the canvas
+  std::sort(diffs.begin(), diffs.end());
+  const double mean = std::accumulate(diffs.begin(), diffs.end(), 0.0) / diffs.size();
+  EXPECT_LT(mean, 0.35);
+  EXPECT_LE(diffs[diffs.size() * 999 / 1000], 2.0);  // rounding and OpenCV's fixed-point interpolation
+  EXPECT_LE(diffs[diffs.size() - 20], 40.0);          // the frame edge's outermost half pixel
+  EXPECT_NEAR(report.covered_pixels, covered, covered / 200);
 }
 
 }  // namespace

@@ -382,7 +382,10 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
   std::vector<int> cand;
   for (size_t s = 0; s < ps.size(); ++s)
     if (ps[s].valid && (ps[s].bbox & rect).area() > 0) cand.push_back(static_cast<int>(s));
-  if (cand.empty()) return counts;
+  if (cand.empty()) {
+    (*pano)(rect).setTo(cv::Scalar::all(0));
+    return counts;
+  }
   // Where a canvas point falls in source s: false when outside its frame; *border the distance to
   // the frame's edge (px of the frame).
   auto map = [&](int s, double x, double y, double* u, double* v, double* border) {
@@ -458,10 +461,29 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     // One frame only (the panorama's edge): a warp with black beyond the frame.
     const int s = cand.front();
     const Placement& p = ps[s];
-    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_CONSTANT, p.lut);
-    const Polygon inside = clip_convex(rectangle(rect.x - 0.5, rect.y - 0.5, rect.x + rect.width - 0.5, rect.y + rect.height - 0.5),
-                                       transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1)));
-    counts.pixels[s] = static_cast<int>(std::lround(polygon_area(inside)));
+    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p.lut);
+    // Black beyond the frame: per row, the span of pixel centres inside its outline (convex).
+    const Polygon outline = transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1));
+    for (int y = rect.y; y < rect.y + rect.height; ++y) {
+      double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+      for (size_t e = 0; e < outline.size(); ++e) {
+        const Eigen::Vector2d& a = outline[e];
+        const Eigen::Vector2d& b = outline[(e + 1) % outline.size()];
+        if ((a.y() > y) == (b.y() > y) && a.y() != y) continue;
+        if (a.y() == b.y()) {
+          lo = std::min({lo, a.x(), b.x()}), hi = std::max({hi, a.x(), b.x()});
+          continue;
+        }
+        const double x = a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
+        lo = std::min(lo, x), hi = std::max(hi, x);
+      }
+      const int first = std::clamp(static_cast<int>(std::ceil(lo - 1e-9)), rect.x, rect.x + rect.width);
+      const int last = std::clamp(static_cast<int>(std::floor(hi + 1e-9)) + 1, first, rect.x + rect.width);
+      cv::Vec3b* row = pano->ptr<cv::Vec3b>(y);
+      std::fill(row + rect.x, row + first, cv::Vec3b(0, 0, 0));
+      std::fill(row + last, row + rect.x + rect.width, cv::Vec3b(0, 0, 0));
+      counts.pixels[s] += last - first;
+    }
     return counts;
   }
   counts.seam = true;
@@ -681,8 +703,6 @@ ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource
                                    kTile) &
                           cv::Rect(0, 0, canvas.width, canvas.height);
     counts[i] = render_tile(rect, ps, feather, pano);
-    if (counts[i].pixels.empty() || std::all_of(counts[i].pixels.begin(), counts[i].pixels.end(), [](int v) { return v == 0; }))
-      (*pano)(rect).setTo(cv::Scalar::all(0));
   });
   for (const TileCounts& c : counts) {
     report.seam_tiles += c.seam;

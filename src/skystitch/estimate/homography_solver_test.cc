@@ -28,6 +28,27 @@ TEST(Homography4pt, RecoversAnExactHomography) {
   EXPECT_LT(testing::homography_rms(est, h), 1e-7);
 }
 
+TEST(Homography4pt, ExactForAnyOrderOfFourPointsInGeneralPosition) {
+  // RANSAC draws samples in any order: convex, crossed and non-convex quadrilaterals alike.
+  const Eigen::Matrix3d h = test_homography();
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> ux(0, 1279), uy(0, 1023);
+  int solved = 0;
+  for (int trial = 0; trial < 2000; ++trial) {
+    std::array<Eigen::Vector2d, 4> s, d;
+    for (int k = 0; k < 4; ++k) {
+      s[k] = Eigen::Vector2d(ux(rng), uy(rng));
+      d[k] = apply_homography(h, s[k]);
+    }
+    Eigen::Matrix3d est;
+    if (!solve_homography_4pt(s, d, &est)) continue;  // nearly collinear draws
+    ++solved;
+    for (int k = 0; k < 4; ++k) EXPECT_LT((apply_homography(est, s[k]) - d[k]).norm(), 1e-6) << trial;
+    EXPECT_LT(testing::homography_rms(est, h), 1e-5) << trial;
+  }
+  EXPECT_GT(solved, 1950);
+}
+
 TEST(Homography4pt, RefusesDegenerateSamples) {
   std::array<Eigen::Vector2d, 4> collinear{Eigen::Vector2d(0, 0), Eigen::Vector2d(1, 1), Eigen::Vector2d(2, 2),
                                            Eigen::Vector2d(50, 3)};

@@ -62,6 +62,42 @@ TEST_P(RansacOutliers, FindsTheModelAndItsInliers) {
 
 INSTANTIATE_TEST_SUITE_P(Ratios, RansacOutliers, ::testing::Values(0.0, 0.3, 0.5, 0.7));
 
+TEST(Ransac, PackedScoreAgreesWithTheExactResiduals) {
+  // HomographyEstimator::tally (single precision, vectorised) against squared_error (double), for
+  // models near and far from the data's: the same inliers up to the rare residual within float
+  // rounding of the threshold, and the same spread sums.
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> ux(0, 1279), uy(0, 1023);
+  std::normal_distribution<double> noise(0.0, 2.0);
+  const Eigen::Matrix3d h = (Eigen::Matrix3d() << 1.01, -0.05, 300, 0.04, 0.99, -80, 1e-5, -2e-5, 1).finished();
+  std::vector<Eigen::Vector2d> src, dst;
+  for (int i = 0; i < 997; ++i) {  // not a multiple of the vector width
+    src.emplace_back(ux(rng), uy(rng));
+    dst.push_back(apply_homography(h, src.back()) + Eigen::Vector2d(noise(rng), noise(rng)));
+  }
+  const HomographyEstimator est(&src, &dst);
+  for (int m = 0; m < 20; ++m) {
+    Eigen::Matrix3d model = h;
+    model(0, 2) += 0.3 * m;
+    model(2, 0) += 1e-6 * m;
+    const double t2 = 9.0;
+    int inliers = 0;
+    double sx = 0, sxx = 0;
+    for (int i = 0; i < est.num_data(); ++i) {
+      if (est.squared_error(model, i) >= t2) continue;
+      ++inliers;
+      sx += src[i].x();
+      sxx += src[i].x() * src[i].x();
+    }
+    const auto t = est.tally(model, t2);
+    EXPECT_NEAR(t.inliers, inliers, 2) << m;
+    ASSERT_GT(inliers, 0);
+    const double var = sxx / inliers - (sx / inliers) * (sx / inliers);
+    const double var_t = t.sxx / t.inliers - (t.sx / t.inliers) * (t.sx / t.inliers);
+    EXPECT_NEAR(std::sqrt(var_t), std::sqrt(var), 0.01 * std::sqrt(var)) << m;
+  }
+}
+
 TEST(Ransac, PureOutliersGiveNoModel) {
   Problem p = make_problem(1.0, 200, 5);
   HomographyEstimator est(&p.src, &p.dst);

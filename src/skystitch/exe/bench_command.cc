@@ -164,7 +164,7 @@ CLI::App* add_bench_command(CLI::App& app, BenchCommandArgs& a) {
                   "Afterwards run the largest size this long over the frame sets, reporting memory (s)")
       ->check(CLI::Range(0.0, 1e6))
       ->capture_default_str();
-  sub->add_option("--json", a.json_path, "Also write every figure to this file (path)");
+  sub->add_option("--json", a.json_path, "Also write every figure to this file (path)")->default_str("none");
   sub->add_option("--threads", a.threads, "Ground-station worker threads, 0 = one per core (count)")
       ->check(CLI::Range(0, 256))
       ->capture_default_str();

@@ -2,8 +2,10 @@
 // clear message and a non-zero exit, and a real run of the binary.
 #include <sys/wait.h>
 
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <regex>
 #include <set>
 #include <string>
@@ -11,6 +13,9 @@
 #include <CLI/CLI.hpp>
 #include <gtest/gtest.h>
 
+#include <nlohmann/json.hpp>
+
+#include "skystitch/exe/bench_command.h"
 #include "skystitch/exe/ground_command.h"
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
@@ -247,6 +252,64 @@ TEST(Cli, StitchesATexturelessSceneLoggingEachReasonOnce) {
   EXPECT_NE(r.output.find("success rate"), std::string::npos);
   EXPECT_TRUE(std::filesystem::exists(out + "/eval.json"));
   EXPECT_GT(std::filesystem::file_size(out + "/panorama.mp4"), 1000u);
+}
+
+TEST(Cli, EveryBenchOptionStatesItsUnitAndDefault) {
+  CLI::App app;
+  BenchCommandArgs bench;
+  std::vector<const CLI::Option*> options;
+  collect_options(add_bench_command(app, bench), &options);
+  ASSERT_GT(options.size(), 40u);
+  const std::regex unit(R"(\((m|deg|px|ms|s|m/px|fraction|count|counts|integer|path|name|flag|CRF|grey levels)\)$)");
+  expect_units_and_defaults(options, unit);
+}
+
+// The speed harness end to end on a tiny scene: every size measured, stages within the total, the
+// pairs from the overlap graph, and OpenCV's stitcher timed on the same frames (and slower: a
+// harness that timed nothing, or the wrong thing, would not show it an order of magnitude behind).
+TEST(Cli, BenchTimesTheGroundStationBesideOpenCv) {
+  skystitch::testing::TempDir dir("cli_bench");
+  const std::string scene = dir.file("scene"), json = dir.file("bench.json");
+  ASSERT_EQ(run_binary("simulate --rows 1 --cols 3 --width 320 --height 256 --seconds 0.4 --quiet --out " + scene).exit_code,
+            0);
+  const CommandResult r = run_binary("bench " + scene + " --sizes 2,3,7 --frames 6 --reps 2 --vs-opencv --opencv-reps 1 --json " + json);
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  EXPECT_NE(r.output.find("the scene has only 3 UAVs"), std::string::npos) << r.output;  // 7 is skipped, said once
+  std::ifstream f(json);
+  const nlohmann::json j = nlohmann::json::parse(f);
+  ASSERT_EQ(j["runs"].size(), 2u);
+  EXPECT_GT(j["uav_ms"].get<double>(), 0.0);
+  EXPECT_GT(j["decode_ms"].get<double>(), 0.0);
+  for (const auto& run : j["runs"]) {
+    const int n = run["sources"].get<int>();
+    const double ms = run["ground_ms"].get<double>();
+    EXPECT_GT(ms, 0.0);
+    EXPECT_NEAR(run["ground_sets_per_s"].get<double>(), 1000.0 / ms, 1e-6 * ms);
+    // A 1 x 3 strip: 1 pair for two sources, 3 (every pair overlaps) for three.
+    EXPECT_EQ(run["pairs"].get<double>(), n == 2 ? 1.0 : 3.0);
+    EXPECT_GE(run["accepted_pairs"].get<double>(), n - 1.0);
+    double stages = 0;
+    for (const char* k : {"match", "ransac", "subpixel", "align", "compose"}) stages += run["stages_ms"][k].get<double>();
+    EXPECT_LT(stages, 1.5 * run["ground_ms_p90"].get<double>()) << n;  // medians of parts, p90 of the whole
+    EXPECT_GT(run["stages_ms"]["compose"].get<double>(), 0.0);
+    ASSERT_EQ(run["opencv"]["compose_status"], "ok") << run.dump();
+    EXPECT_GT(run["opencv"]["speedup_compose"].get<double>(), 3.0) << run.dump();
+    EXPECT_GT(run["opencv"]["full_ms"].get<double>(), run["opencv"]["compose_ms"].get<double>() * 0.8) << run.dump();
+  }
+  EXPECT_NE(r.output.find("cv comp"), std::string::npos);
+}
+
+TEST(Cli, BenchRefusesBadInputWithAClearMessage) {
+  skystitch::testing::TempDir dir("cli_bench_bad");
+  for (const auto& [args, needle] : std::vector<std::pair<std::string, std::string>>{
+           {"bench " + dir.file("none"), "cannot open"},
+           {"bench " + dir.file("none") + " --sizes 2,x", "--sizes"},
+           {"bench " + dir.file("none") + " --frames 1", "--frames"},
+           {"bench", "SCENE_DIR"}}) {
+    const CommandResult r = run_binary(args);
+    EXPECT_NE(r.exit_code, 0) << args;
+    EXPECT_NE(r.output.find(needle), std::string::npos) << args << ": " << r.output;
+  }
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #include <gtest/gtest.h>
 
+#include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "skystitch/feature/feature_set.h"
@@ -29,6 +30,31 @@ TEST(Orb, KeepsTheRequestedNumberSpreadOverTheImage) {
   int cells[16] = {0};
   for (const Keypoint& k : f.keypoints) cells[std::min(3, int(k.y * 4 / 480)) * 4 + std::min(3, int(k.x * 4 / 640))]++;
   for (int c : cells) EXPECT_GE(c, 500 / 16 / 4);
+}
+
+TEST(Orb, TunedThresholdFindsAboutTheWantedCornersAndSpreadsTheFeatures) {
+  // Busy ground: at the usual threshold FAST finds many times the wanted corners; tuning raises the
+  // threshold until a full-resolution FAST pass finds about the target, and the features stay spread.
+  const cv::Mat img = textured(1280, 1024, 3);
+  const double target = 8000;
+  std::vector<cv::KeyPoint> k;
+  cv::FAST(img, k, 20, true);
+  ASSERT_GT(k.size(), 3 * target);
+  int t = 20;
+  for (int frame = 0; frame < 6; ++frame) t = tune_fast_threshold(img, t, 20, target);
+  EXPECT_GT(t, 20);
+  cv::FAST(img, k, t, true);
+  EXPECT_GT(k.size(), target / 2.5);
+  EXPECT_LT(k.size(), target * 2.5);
+  OrbOptions o;
+  const FeatureSet f = extract_orb(img, o, t);
+  EXPECT_EQ(f.size(), 1000u);
+  int cells[16] = {0};
+  for (const Keypoint& kp : f.keypoints) cells[std::min(3, int(kp.y * 4 / 1024)) * 4 + std::min(3, int(kp.x * 4 / 1280))]++;
+  for (int c : cells) EXPECT_GE(c, 1000 / 16 / 4);
+  // Flat ground: never below the floor.
+  const cv::Mat flat(1024, 1280, CV_8U, cv::Scalar(100));
+  EXPECT_EQ(tune_fast_threshold(flat, 30, 20, target), 20);
 }
 
 TEST(Orb, TexturelessImageGivesFewFeaturesWithoutFailing) {
