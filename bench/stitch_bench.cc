@@ -201,18 +201,20 @@ BENCHMARK(BM_Compose2x3)
     ->Arg(static_cast<int>(BlendMode::kNone))
     ->Unit(benchmark::kMillisecond);
 
-// Twelve 1280x1024 frames in a 2x6 grid at 80 % overlap (the default scene's formation), each
+// Twelve (or 2 x columns) 1280x1024 frames in a 2x6 grid at 80 % overlap (the default scene's formation), each
 // turned a little, onto their 3072x1848 canvas: the issue-6 target is under 35 ms on both cores.
-// Args: blend mode, pool threads, OpenCV threads, feather half-width (0: the default).
+// Args: blend mode, pool threads, OpenCV threads, feather half-width (0: the default), columns
+// (0: 6; 1 gives the N = 2 formation).
 void BM_Compose2x6(benchmark::State& state) {
   const Views& v = views();
   Canvas canvas;
   canvas.gsd_m = 1.0;
-  canvas.width = 1280 + 5 * 256 + 32;
+  const int cols = state.range(4) > 0 ? static_cast<int>(state.range(4)) : 6;
+  canvas.width = 1280 + (cols - 1) * 256 + 32;
   canvas.height = 1024 + 205 + 32;
   std::vector<ComposeSource> sources;
   for (int r = 0; r < 2; ++r) {
-    for (int c = 0; c < 6; ++c) {
+    for (int c = 0; c < cols; ++c) {
       const double t = (0.7 * c - 1.5 * r) * M_PI / 180;
       Eigen::Matrix3d m;
       m << std::cos(t), -std::sin(t), 16 + 256 * c, std::sin(t), std::cos(t), 16 + 205 * r, 0, 0, 1;
@@ -234,12 +236,13 @@ void BM_Compose2x6(benchmark::State& state) {
   state.SetLabel(blend_mode_name(o.blend));
 }
 BENCHMARK(BM_Compose2x6)
-    ->Args({static_cast<int>(BlendMode::kFeather), 2, 2, 0})
-    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 0})
-    ->Args({static_cast<int>(BlendMode::kFeather), 1, 1, 0})
-    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 8})
-    ->Args({static_cast<int>(BlendMode::kNone), 2, 1, 0})
-    ->Args({static_cast<int>(BlendMode::kMultiBand), 2, 2, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 0, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 1, 1, 0, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 8, 0})
+    ->Args({static_cast<int>(BlendMode::kNone), 2, 1, 0, 0})
+    ->Args({static_cast<int>(BlendMode::kMultiBand), 2, 2, 0, 0})
+    ->Args({static_cast<int>(BlendMode::kFeather), 2, 1, 0, 1})
+    ->Args({static_cast<int>(BlendMode::kFeather), 1, 1, 0, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 

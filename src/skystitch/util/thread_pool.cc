@@ -1,14 +1,13 @@
 #include "skystitch/util/thread_pool.h"
 
-#include <atomic>
-#include <exception>
+#include <algorithm>
 
 namespace skystitch {
 
 ThreadPool::ThreadPool(size_t threads) {
   if (threads == 0) threads = std::max(1u, std::thread::hardware_concurrency());
-  workers_.reserve(threads);
-  for (size_t i = 0; i < threads; ++i) workers_.emplace_back([this] { work(); });
+  workers_.reserve(threads - 1);
+  for (size_t i = 0; i + 1 < threads; ++i) workers_.emplace_back([this] { work(); });
 }
 
 ThreadPool::~ThreadPool() {
@@ -20,46 +19,57 @@ ThreadPool::~ThreadPool() {
   for (auto& worker : workers_) worker.join();
 }
 
-void ThreadPool::work() {
-  for (;;) {
-    std::function<void()> task;
-    {
-      std::unique_lock<std::mutex> lock(mutex_);
-      wake_.wait(lock, [this] { return stopping_ || !tasks_.empty(); });
-      if (tasks_.empty()) return;  // stopping and drained
-      task = std::move(tasks_.front());
-      tasks_.pop();
+void ThreadPool::run(Job* job) {
+  for (size_t i = job->next.fetch_add(1); i < job->n; i = job->next.fetch_add(1)) {
+    try {
+      (*job->fn)(i);
+    } catch (...) {
+      std::lock_guard<std::mutex> lock(job->error_mutex);
+      if (!job->error) job->error = std::current_exception();
     }
-    task();
+  }
+}
+
+void ThreadPool::work() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  for (;;) {
+    wake_.wait(lock, [this] { return stopping_ || !jobs_.empty(); });
+    if (jobs_.empty()) return;  // stopping, nothing left
+    Job* job = jobs_.front();
+    ++job->helpers;
+    lock.unlock();
+    run(job);
+    lock.lock();
+    // Every index is handed out: no one else needs to find this job.
+    const auto it = std::find(jobs_.begin(), jobs_.end(), job);
+    if (it != jobs_.end()) jobs_.erase(it);
+    --job->helpers;
+    idle_.notify_all();
   }
 }
 
 void ThreadPool::parallel_for(size_t n, const std::function<void(size_t)>& fn) {
   if (n == 0) return;
-  std::mutex done_mutex;
-  std::condition_variable done_cv;
-  size_t remaining = n;
-  std::exception_ptr first_error;
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    for (size_t i = 0; i < n; ++i) {
-      tasks_.push([&, i] {
-        std::exception_ptr error;
-        try {
-          fn(i);
-        } catch (...) {
-          error = std::current_exception();
-        }
-        std::lock_guard<std::mutex> done_lock(done_mutex);
-        if (error && !first_error) first_error = error;
-        if (--remaining == 0) done_cv.notify_all();
-      });
+  Job job;
+  job.fn = &fn;
+  job.n = n;
+  if (!workers_.empty() && n > 1) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      jobs_.push_back(&job);
     }
+    wake_.notify_all();
   }
-  wake_.notify_all();
-  std::unique_lock<std::mutex> lock(done_mutex);
-  done_cv.wait(lock, [&] { return remaining == 0; });
-  if (first_error) std::rethrow_exception(first_error);
+  run(&job);
+  {
+    // The job lives on this stack: wait until it has left the queue and no worker is inside it.
+    std::unique_lock<std::mutex> lock(mutex_);
+    const auto it = std::find(jobs_.begin(), jobs_.end(), &job);
+    if (it != jobs_.end()) jobs_.erase(it);
+    idle_.wait(lock, [&] { return job.helpers == 0; });
+  }
+  // Every index has been handed out and its holder has left run(): all have finished.
+  if (job.error) std::rethrow_exception(job.error);
 }
 
 void parallel_for(ThreadPool* pool, size_t n, const std::function<void(size_t)>& fn) {
