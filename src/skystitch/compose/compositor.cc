@@ -43,23 +43,30 @@ struct Warped {
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // frame centre in the canvas
 };
 
+// The canvas pixels under the bounding box of a frame's outline, clipped to the canvas. False when
+// the outline is off the canvas, not finite, or absurdly large (a placement near the horizon).
+bool outline_roi(const Canvas& canvas, const Polygon& outline, cv::Rect* roi) {
+  if (outline.empty()) return false;
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (const Eigen::Vector2d& p : outline) {
+    if (!p.allFinite()) return false;
+    x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+  }
+  const double big = 1e7;
+  if (x1 < 0 || y1 < 0 || x0 > canvas.width - 1 || y0 > canvas.height - 1 || x1 - x0 > big || y1 - y0 > big) return false;
+  *roi = cv::Rect(static_cast<int>(std::floor(std::max(x0, 0.0))), static_cast<int>(std::floor(std::max(y0, 0.0))), 0, 0);
+  roi->width = static_cast<int>(std::ceil(std::min(x1, canvas.width - 1.0))) - roi->x + 1;
+  roi->height = static_cast<int>(std::ceil(std::min(y1, canvas.height - 1.0))) - roi->y + 1;
+  *roi &= cv::Rect(0, 0, canvas.width, canvas.height);
+  return roi->width > 0 && roi->height > 0;
+}
+
 Warped warp_source(const Canvas& canvas, const ComposeSource& s) {
   Warped w;
   const cv::Mat& img = *s.image;
   const Polygon outline = transform_polygon(s.pano_from_cam, rectangle(0.5, 0.5, img.cols - 1.5, img.rows - 1.5));
-  if (outline.empty()) return w;
-  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-  for (const Eigen::Vector2d& p : outline) {
-    if (!p.allFinite()) return w;
-    x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
-  }
-  const double big = 1e7;
-  if (x1 < 0 || y1 < 0 || x0 > canvas.width || y0 > canvas.height || x1 - x0 > big || y1 - y0 > big) return w;
-  cv::Rect roi(static_cast<int>(std::floor(std::max(x0, 0.0))), static_cast<int>(std::floor(std::max(y0, 0.0))), 0, 0);
-  roi.width = static_cast<int>(std::ceil(std::min(x1, canvas.width - 1.0))) - roi.x + 1;
-  roi.height = static_cast<int>(std::ceil(std::min(y1, canvas.height - 1.0))) - roi.y + 1;
-  roi &= cv::Rect(0, 0, canvas.width, canvas.height);
-  if (roi.width <= 0 || roi.height <= 0) return w;
+  cv::Rect roi;
+  if (!outline_roi(canvas, outline, &roi)) return w;
   const Eigen::Matrix3d cam_from_roi =
       s.pano_from_cam.inverse() * (Eigen::Matrix3d() << 1, 0, roi.x, 0, 1, roi.y, 0, 0, 1).finished();
   cv::warpPerspective(img, w.image, cv_matrix(cam_from_roi), roi.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
@@ -241,17 +248,7 @@ Placement place_source(const Canvas& canvas, const ComposeSource& s) {
   Placement p;
   const cv::Mat& img = *s.image;
   const Polygon outline = transform_polygon(s.pano_from_cam, rectangle(0, 0, img.cols - 1, img.rows - 1));
-  if (outline.empty()) return p;
-  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-  for (const Eigen::Vector2d& q : outline) {
-    if (!q.allFinite()) return p;
-    x0 = std::min(x0, q.x()), y0 = std::min(y0, q.y()), x1 = std::max(x1, q.x()), y1 = std::max(y1, q.y());
-  }
-  if (x1 < 0 || y1 < 0 || x0 > canvas.width - 1 || y0 > canvas.height - 1 || x1 - x0 > 1e7 || y1 - y0 > 1e7) return p;
-  const int bx = static_cast<int>(std::floor(std::max(x0, 0.0))), by = static_cast<int>(std::floor(std::max(y0, 0.0)));
-  p.bbox = cv::Rect(bx, by, static_cast<int>(std::ceil(std::min(x1, canvas.width - 1.0))) - bx + 1,
-                    static_cast<int>(std::ceil(std::min(y1, canvas.height - 1.0))) - by + 1);
-  if (p.bbox.width <= 0 || p.bbox.height <= 0) return p;
+  if (!outline_roi(canvas, outline, &p.bbox)) return p;
   p.cam_from_pano = s.pano_from_cam.inverse();
   if (!p.cam_from_pano.allFinite()) return p;
   p.image = &img;

@@ -135,6 +135,24 @@ std::vector<int> parse_sizes(const std::string& text) {
   return out;
 }
 
+std::vector<SourceSetup> setups_of(const std::vector<const Source*>& chosen) {
+  std::vector<SourceSetup> out;
+  for (const Source* s : chosen) out.push_back({s->uav.id, s->calibration});
+  return out;
+}
+
+std::vector<std::vector<TelemetrySample>> telemetry_of(const std::vector<const Source*>& chosen) {
+  std::vector<std::vector<TelemetrySample>> out;
+  for (const Source* s : chosen) out.push_back(s->telemetry);
+  return out;
+}
+
+double p90(std::vector<double> v) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[v.size() * 9 / 10];
+}
+
 double med(const std::vector<double>& v) { return v.empty() ? std::nan("") : median(v); }
 double ratio(double a, double b) { return std::isfinite(a) && std::isfinite(b) && b > 0 ? a / b : std::nan(""); }
 
@@ -275,13 +293,8 @@ int run_bench_command(BenchCommandArgs& a) {
       continue;
     }
     const std::vector<const Source*> chosen(order.begin(), order.begin() + n);
-    std::vector<SourceSetup> setups;
-    std::vector<std::vector<TelemetrySample>> rows;
-    for (const Source* s : chosen) {
-      setups.push_back({s->uav.id, s->calibration});
-      rows.push_back(s->telemetry);
-    }
-    auto canvas = telemetry_canvas(enu, setups, rows, a.options.canvas);
+    const std::vector<SourceSetup> setups = setups_of(chosen);
+    auto canvas = telemetry_canvas(enu, setups, telemetry_of(chosen), a.options.canvas);
     if (!canvas.ok()) return fail(canvas.status().message());
     const GroundStation station(setups, scene->reference, *canvas, g, &pool);
     GroundRun run;
@@ -336,14 +349,9 @@ int run_bench_command(BenchCommandArgs& a) {
   if (a.soak_s > 0) {
     const GroundRun& big = runs.back();
     const std::vector<const Source*> chosen(order.begin(), order.begin() + big.n);
-    std::vector<SourceSetup> setups;
-    std::vector<std::vector<TelemetrySample>> rows;
-    for (const Source* s : chosen) {
-      setups.push_back({s->uav.id, s->calibration});
-      rows.push_back(s->telemetry);
-    }
-    const GroundStation station(setups, scene->reference, *telemetry_canvas(enu, setups, rows, a.options.canvas), g,
-                                &pool);
+    const std::vector<SourceSetup> setups = setups_of(chosen);
+    const GroundStation station(setups, scene->reference,
+                                *telemetry_canvas(enu, setups, telemetry_of(chosen), a.options.canvas), g, &pool);
     spdlog::info("bench: soak, {} sources for {:.0f} s", big.n, a.soak_s);
     TemporalState temporal;
     std::set<std::string> logged;
@@ -407,11 +415,7 @@ int run_bench_command(BenchCommandArgs& a) {
                         {"accepted_pairs", med(r.accepted)},
                         {"canvas", {r.canvas_w, r.canvas_h}},
                         {"ground_ms", ms},
-                        {"ground_ms_p90", r.set_ms.empty() ? 0.0 : [&] {
-                           std::vector<double> v = r.set_ms;
-                           std::sort(v.begin(), v.end());
-                           return v[v.size() * 9 / 10];
-                         }()},
+                        {"ground_ms_p90", p90(r.set_ms)},
                         {"ground_sets_per_s", 1000.0 / ms},
                         {"stages_ms", stages},
                         {"stitching_rate_fps", rate},
