@@ -150,8 +150,9 @@ void BM_Ransac1000(benchmark::State& state) {
   for (int i = 0; i < 1000; ++i) {
     const Eigen::Vector2d s(rng.uniform(0.0, 1279.0), rng.uniform(0.0, 1023.0));
     src.push_back(s);
+    const Eigen::Vector2d noise(rng.gaussian(0.7), rng.gaussian(0.7));
     dst.push_back(i < 300 ? Eigen::Vector2d(rng.uniform(0.0, 1279.0), rng.uniform(0.0, 1023.0))
-                          : Eigen::Vector2d(apply_homography(v.b_from_a, s) + Eigen::Vector2d(rng.gaussian(0.7), rng.gaussian(0.7))));
+                          : Eigen::Vector2d(apply_homography(v.b_from_a, s) + noise));
   }
   const HomographyEstimator problem(&src, &dst);
   RansacReport<Eigen::Matrix3d> r;

@@ -53,8 +53,10 @@ bool outline_roi(const Canvas& canvas, const Polygon& outline, cv::Rect* roi) {
     x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
   }
   const double big = 1e7;
-  if (x1 < 0 || y1 < 0 || x0 > canvas.width - 1 || y0 > canvas.height - 1 || x1 - x0 > big || y1 - y0 > big) return false;
-  *roi = cv::Rect(static_cast<int>(std::floor(std::max(x0, 0.0))), static_cast<int>(std::floor(std::max(y0, 0.0))), 0, 0);
+  if (x1 < 0 || y1 < 0 || x0 > canvas.width - 1 || y0 > canvas.height - 1 || x1 - x0 > big || y1 - y0 > big)
+    return false;
+  roi->x = static_cast<int>(std::floor(std::max(x0, 0.0)));
+  roi->y = static_cast<int>(std::floor(std::max(y0, 0.0)));
   roi->width = static_cast<int>(std::ceil(std::min(x1, canvas.width - 1.0))) - roi->x + 1;
   roi->height = static_cast<int>(std::ceil(std::min(y1, canvas.height - 1.0))) - roi->y + 1;
   *roi &= cv::Rect(0, 0, canvas.width, canvas.height);
@@ -474,7 +476,8 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     const Placement& p = ps[s];
     warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p.lut);
     // Black beyond the frame: per row, the span of pixel centres inside its outline (convex).
-    const Polygon outline = transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1));
+    const Polygon outline =
+        transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1));
     for (int y = rect.y; y < rect.y + rect.height; ++y) {
       double lo = std::numeric_limits<double>::infinity(), hi = -lo;
       for (size_t e = 0; e < outline.size(); ++e) {

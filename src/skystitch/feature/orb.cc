@@ -11,7 +11,8 @@ namespace skystitch {
 
 bool OrbOptions::check() const {
   return max_features > 0 && scale_factor > 1.0 && scale_factor < 4.0 && levels >= 1 && levels <= 16 &&
-         fast_threshold >= 1 && fast_threshold < 255 && corners_per_candidate >= 0 && spread_cols >= 1 && spread_rows >= 1 && oversample >= 1.0;
+         fast_threshold >= 1 && fast_threshold < 255 && corners_per_candidate >= 0 && spread_cols >= 1 &&
+         spread_rows >= 1 && oversample >= 1.0;
 }
 
 namespace {

@@ -20,8 +20,9 @@
 namespace skystitch {
 
 bool GroundStationOptions::check() const {
-  return min_pair_overlap > 0 && min_pair_overlap <= 1 && max_pairs_per_source >= 0 && match.check() && ransac.check() && subpixel.check() &&
-         checks.check() && align.check() && prior_sigma_m > 0 && compose.check() && temporal.check();
+  return min_pair_overlap > 0 && min_pair_overlap <= 1 && max_pairs_per_source >= 0 && match.check() &&
+         ransac.check() && subpixel.check() && checks.check() && align.check() && prior_sigma_m > 0 && compose.check() &&
+         temporal.check();
 }
 
 GroundStation::GroundStation(std::vector<SourceSetup> sources, const Geodetic& reference, const Canvas& canvas,
@@ -199,8 +200,8 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
     std::vector<size_t> which;
     for (size_t k = 0; k < candidates.size(); ++k) {
       if (src[k].size() < 4) continue;
-      // One Gauss-Newton step after the DLT in RANSAC's refits: the sub-pixel stage re-solves the pairs
-      // it refines, and one step already takes the DLT to within a hundredth of a pixel of the optimum.
+      // One Gauss-Newton step after the DLT in RANSAC's refits when the sub-pixel stage re-solves the
+      // pairs from re-measured points anyway (composited error on the 2x6 HD scene unchanged).
       problems.emplace_back(&src[k], &dst[k], refine_now ? 1 : 3);
       which.push_back(k);
     }
