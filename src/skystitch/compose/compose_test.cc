@@ -151,9 +151,11 @@ TEST(Compositor, TiledRendererFollowsTheBlendRulePixelByPixel) {
   canvas.height = 620;
   std::vector<ComposeSource> sources;
   for (int k = 0; k < 4; ++k) sources.push_back({&images[k], placement[k]});
+  for (const bool gains : {false, true}) {
+  SCOPED_TRACE(gains ? "with gain compensation" : "without gains");
   ComposeOptions o;
   o.blend = BlendMode::kFeather;
-  o.gain_compensation = false;
+  o.gain_compensation = gains;
   ThreadPool pool(2);
   cv::Mat pano;
   const ComposeReport report = compose_panorama(canvas, sources, o, &pool, &pano);
@@ -202,11 +204,18 @@ TEST(Compositor, TiledRendererFollowsTheBlendRulePixelByPixel) {
           double w = k == best ? 1.0 : 1.0 - (d2[k] - d2[best]) / (2 * (centre[k] - centre[best]).norm()) / f;
           w *= std::min(1.0, border[k] / f);
           if (w <= 0) continue;
-          want += w * sample(k, u[k], v[k]);
+          const cv::Vec3d g = report.gains[k];
+          const cv::Vec3d raw = sample(k, u[k], v[k]);
+          want += w * cv::Vec3d(g[0] * raw[0], g[1] * raw[1], g[2] * raw[2]);
           total += w;
           ++contributing;
         }
-        want = total > 0 ? want / total : sample(best, u[best], v[best]);
+        if (total > 0) {
+          want /= total;
+        } else {
+          const cv::Vec3d g = report.gains[best], raw = sample(best, u[best], v[best]);
+          want = cv::Vec3d(g[0] * raw[0], g[1] * raw[1], g[2] * raw[2]);
+        }
         blended += contributing > 1;
       }
       const cv::Vec3b got = pano.at<cv::Vec3b>(y, x);
@@ -220,6 +229,10 @@ TEST(Compositor, TiledRendererFollowsTheBlendRulePixelByPixel) {
   EXPECT_LE(diffs[diffs.size() * 999 / 1000], 2.0);  // rounding and OpenCV's fixed-point interpolation
   EXPECT_LE(diffs[diffs.size() - 20], 40.0);          // the frame edge's outermost half pixel
   EXPECT_NEAR(report.covered_pixels, covered, covered / 200);
+  if (gains) {  // the tints differ, so the gains do too
+    EXPECT_GT(std::abs(report.gains[0][0] / report.gains[1][0] - 1), 0.05);
+  }
+  }
 }
 
 }  // namespace

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cstdint>
 #include <atomic>
 #include <functional>
 #include <cmath>
@@ -10,6 +11,10 @@
 
 #include <Eigen/Dense>
 #include <opencv2/imgproc.hpp>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/opencv_bridge.h"
@@ -240,11 +245,47 @@ struct Placement {
   Eigen::Matrix3d cam_from_pano = Eigen::Matrix3d::Identity();
   cv::Rect bbox;  // in the canvas
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-  // The gains as one 256-entry table per channel (a plain loop over them beats cv::LUT's
-  // three-channel form by 40 %); empty when every gain is 1.
-  std::vector<std::array<uint8_t, 256>> lut;
   cv::Vec3f gain{1, 1, 1};
+  bool unit_gain = true;                  // every gain within 0.2 % of 1: nothing to apply
+  std::array<uint16_t, 3> gain_q8{256, 256, 256};  // B, G, R gains x 256
 };
+
+// Multiplies a BGR region by per-channel gains in place: v' = min(255, floor((v + 1/2) g_q8 / 256)),
+// which is v for a gain of 1. Sixteen pixels at a time with SSE2 in 16-bit fixed point (a scalar
+// table loop took longer than the warps themselves); the rest of a row one byte at a time.
+void apply_gains(cv::Mat dst, const std::array<uint16_t, 3>& q8) {
+  auto one = [&](uint8_t v, int c) {
+    const uint32_t out = ((static_cast<uint32_t>(v) << 8 | 0x80) * q8[c]) >> 16;
+    return static_cast<uint8_t>(std::min<uint32_t>(out, 255));
+  };
+#if defined(__SSE2__)
+  // The channel pattern repeats every 3 bytes, so 48 bytes (16 pixels) use three pairs of vectors.
+  __m128i mul[6];
+  for (int k = 0; k < 6; ++k) {
+    alignas(16) uint16_t lanes[8];
+    for (int l = 0; l < 8; ++l) lanes[l] = q8[(8 * k + l) % 3];
+    mul[k] = _mm_load_si128(reinterpret_cast<const __m128i*>(lanes));
+  }
+  const __m128i zero = _mm_setzero_si128(), half = _mm_set1_epi16(0x80);
+#endif
+  const int bytes = 3 * dst.cols;
+  for (int y = 0; y < dst.rows; ++y) {
+    uint8_t* p = dst.ptr<uint8_t>(y);
+    int x = 0;
+#if defined(__SSE2__)
+    for (; x + 48 <= bytes; x += 48) {
+      for (int j = 0; j < 3; ++j) {
+        __m128i* at = reinterpret_cast<__m128i*>(p + x + 16 * j);
+        const __m128i v = _mm_loadu_si128(at);
+        const __m128i lo = _mm_mulhi_epu16(_mm_or_si128(_mm_unpacklo_epi8(zero, v), half), mul[2 * j]);
+        const __m128i hi = _mm_mulhi_epu16(_mm_or_si128(_mm_unpackhi_epi8(zero, v), half), mul[2 * j + 1]);
+        _mm_storeu_si128(at, _mm_packus_epi16(lo, hi));
+      }
+    }
+#endif
+    for (; x < bytes; ++x) p[x] = one(p[x], x % 3);
+  }
+}
 
 Placement place_source(const Canvas& canvas, const ComposeSource& s) {
   Placement p;
@@ -336,13 +377,13 @@ inline void bilinear(const cv::Mat& img, float u, float v, float* bgr) {
   }
 }
 
-// Warps `img` into `dst` (a canvas region at `origin`) through cam_from_pano, then applies `lut`
-// (when there is one). Over a tile the homography is its first-order expansion at the tile's centre
+// Warps `img` into `dst` (a canvas region at `origin`) through cam_from_pano, then applies the
+// gains of `gains` (unless they are 1). Over a tile the homography is its first-order expansion at the tile's centre
 // to within a thousandth of a pixel (the error is second order in the perspective terms), and an
 // affine warp costs half a perspective one; the corners check it, and a tile where it is not close
 // enough is warped in perspective.
 void warp_into(const cv::Mat& img, const Eigen::Matrix3d& cam_from_pano, const cv::Point& origin, cv::Mat dst,
-               int border, const std::vector<std::array<uint8_t, 256>>& lut) {
+               int border, const Placement& gains) {
   const Eigen::Matrix3d cam_from_tile =
       cam_from_pano * (Eigen::Matrix3d() << 1, 0, origin.x, 0, 1, origin.y, 0, 0, 1).finished();
   const double cx = (dst.cols - 1) / 2.0, cy = (dst.rows - 1) / 2.0;
@@ -369,18 +410,7 @@ void warp_into(const cv::Mat& img, const Eigen::Matrix3d& cam_from_pano, const c
     cv::warpPerspective(img, dst, cv_matrix(cam_from_tile), dst.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, border,
                         cv::Scalar::all(0));
   }
-  if (lut.empty()) return;
-  const uint8_t* b = lut[0].data();
-  const uint8_t* g = lut[1].data();
-  const uint8_t* r = lut[2].data();
-  for (int y = 0; y < dst.rows; ++y) {
-    uint8_t* p = dst.ptr<uint8_t>(y);
-    for (int x = 0; x < 3 * dst.cols; x += 3) {
-      p[x] = b[p[x]];
-      p[x + 1] = g[p[x + 1]];
-      p[x + 2] = r[p[x + 2]];
-    }
-  }
+  if (!gains.unit_gain) apply_gains(dst, gains.gain_q8);
 }
 
 struct TileCounts {
@@ -452,7 +482,7 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
   }
   if (uniform) {
     const Placement& p = ps[owner];
-    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p.lut);
+    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p);
     counts.pixels[owner] = rect.area();
     return counts;
   }
@@ -474,7 +504,7 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     // One frame only (the panorama's edge): a warp with black beyond the frame.
     const int s = cand.front();
     const Placement& p = ps[s];
-    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p.lut);
+    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p);
     // Black beyond the frame: per row, the span of pixel centres inside its outline (convex).
     const Polygon outline =
         transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1));
@@ -540,8 +570,8 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     if (clear) {
       const int s = cand[0], t = cand[1];
       cv::Mat ws(rect.size(), CV_8UC3), wt(rect.size(), CV_8UC3);
-      warp_into(*ps[s].image, ps[s].cam_from_pano, rect.tl(), ws, cv::BORDER_REPLICATE, ps[s].lut);
-      warp_into(*ps[t].image, ps[t].cam_from_pano, rect.tl(), wt, cv::BORDER_REPLICATE, ps[t].lut);
+      warp_into(*ps[s].image, ps[s].cam_from_pano, rect.tl(), ws, cv::BORDER_REPLICATE, ps[s]);
+      warp_into(*ps[t].image, ps[t].cam_from_pano, rect.tl(), wt, cv::BORDER_REPLICATE, ps[t]);
       // delta: distance beyond the bisector on s's side (nearer s), affine in the tile's pixels.
       const Eigen::Vector2d cs = ps[s].centre - Eigen::Vector2d(rect.x, rect.y);
       const Eigen::Vector2d ct = ps[t].centre - Eigen::Vector2d(rect.x, rect.y);
@@ -700,9 +730,8 @@ ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource
       const cv::Vec3d& g = report.gains[i];
       if (std::abs(g[0] - 1) < 2e-3 && std::abs(g[1] - 1) < 2e-3 && std::abs(g[2] - 1) < 2e-3) continue;  // < 0.5 grey
       ps[i].gain = cv::Vec3f(static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2]));
-      ps[i].lut.resize(3);
-      for (int v = 0; v < 256; ++v)
-        for (int c = 0; c < 3; ++c) ps[i].lut[c][v] = cv::saturate_cast<uint8_t>(v * g[c]);
+      ps[i].unit_gain = false;
+      for (int c = 0; c < 3; ++c) ps[i].gain_q8[c] = static_cast<uint16_t>(std::clamp(std::lround(g[c] * 256), 0L, 65535L));
     }
   }
   ScopedTimer t(&report.blend_ms);
