@@ -471,16 +471,8 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
   };
   const double xs[2] = {static_cast<double>(rect.x), static_cast<double>(rect.x + rect.width - 1)};
   const double ys[2] = {static_cast<double>(rect.y), static_cast<double>(rect.y + rect.height - 1)};
-  int owner = owner_of(rect, cand);
-  const bool uniform = owner >= 0;
-  if (!uniform) {  // the nearest covering source at the first corner, for the pruning below
-    double best = std::numeric_limits<double>::infinity();
-    for (int s : cand) {
-      double u, v, b;
-      if (map(s, xs[0], ys[0], &u, &v, &b) && d2(s, xs[0], ys[0]) < best) best = d2(s, xs[0], ys[0]), owner = s;
-    }
-  }
-  if (uniform) {
+  const int owner = owner_of(rect, cand);
+  if (owner >= 0) {
     const Placement& p = ps[owner];
     warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p);
     counts.pixels[owner] = rect.area();
@@ -531,27 +523,34 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
     return counts;
   }
   counts.seam = true;
-  // Candidates that cannot reach the tile drop out: when a source L covers the whole tile, the
-  // nearest covering centre is never farther than L's, so a source t whose bisector with L lies
-  // beyond feather * (its largest centre gap / its gap to L) at every corner has no weight here.
-  if (owner >= 0 && feather > 0) {
-    bool covers = true;
-    for (int c = 0; c < 4 && covers; ++c) {
-      double u, v, b;
-      covers = map(owner, xs[c & 1], ys[c >> 1], &u, &v, &b) && b >= feather;
+  // Candidates that cannot reach the tile drop out: when a source L covers the whole tile (its
+  // border ramp does not matter: it only lowers weights), the nearest covering centre is never
+  // farther than L's, so a source t whose bisector with L lies beyond
+  // feather * (its largest centre gap / its gap to L) at every corner has no weight here. L is the
+  // covering source nearest the tile's centre, which culls the most.
+  if (feather > 0) {
+    const double cx = (xs[0] + xs[1]) / 2, cy = (ys[0] + ys[1]) / 2;
+    int cover = -1;
+    for (int s : cand) {
+      bool all = true;
+      for (int c = 0; c < 4 && all; ++c) {
+        double u, v, b;
+        all = map(s, xs[c & 1], ys[c >> 1], &u, &v, &b);
+      }
+      if (all && (cover < 0 || d2(s, cx, cy) < d2(cover, cx, cy))) cover = s;
     }
-    if (covers) {
+    if (cover >= 0) {
       std::vector<int> kept;
       for (int t : cand) {
-        if (t == owner) {
+        if (t == cover) {
           kept.push_back(t);
           continue;
         }
         double widest = 0;
         for (int q : cand) widest = std::max(widest, (ps[t].centre - ps[q].centre).norm());
-        const double gap = std::max(1e-9, (ps[t].centre - ps[owner].centre).norm());
+        const double gap = std::max(1e-9, (ps[t].centre - ps[cover].centre).norm());
         bool far = true;
-        for (int c = 0; c < 4 && far; ++c) far = beyond(t, owner, xs[c & 1], ys[c >> 1]) > feather * widest / gap;
+        for (int c = 0; c < 4 && far; ++c) far = beyond(t, cover, xs[c & 1], ys[c >> 1]) > feather * widest / gap;
         if (!far) kept.push_back(t);
       }
       cand = std::move(kept);
