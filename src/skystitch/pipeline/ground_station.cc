@@ -200,13 +200,14 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalState* state
     std::vector<size_t> which;
     for (size_t k = 0; k < candidates.size(); ++k) {
       if (src[k].size() < 4) continue;
-      // One Gauss-Newton step after the DLT in RANSAC's refits when the sub-pixel stage re-solves the
-      // pairs from re-measured points anyway (composited error on the 2x6 HD scene unchanged).
+      // One refit with one Gauss-Newton step after the DLT when the sub-pixel stage re-solves the
+      // pairs from re-measured points anyway (docs/STITCHING.md, section 13, for what it cost).
       problems.emplace_back(&src[k], &dst[k], refine_now ? 1 : 3);
       which.push_back(k);
     }
     RansacOptions ro = o.ransac;
     ro.random_seed = ransac_detail::mix(o.ransac.random_seed, static_cast<uint64_t>(set.index));
+    if (refine_now) ro.refit_rounds = std::min(ro.refit_rounds, 1);  // the sub-pixel stage re-solves
     auto reports = ransac_batch(problems, ro, pool_);
     for (size_t q = 0; q < which.size(); ++q) ransac[which[q]] = std::move(reports[q]);
   }
