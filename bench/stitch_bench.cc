@@ -110,7 +110,7 @@ void BM_MatchSearchRegion(benchmark::State& state) {
   state.counters["matches"] = static_cast<double>(r.matches.size());
   state.counters["comparisons"] = static_cast<double>(r.comparisons);
 }
-BENCHMARK(BM_MatchSearchRegion)->Args({150, 0})->Args({3, 0})->Args({3, 16})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_MatchSearchRegion)->Args({150, 0})->Args({3, 0})->Args({3, 200})->Args({3, 16})->Unit(benchmark::kMillisecond);
 
 void BM_MatchBruteForce(benchmark::State& state) {
   const Views& v = views();
