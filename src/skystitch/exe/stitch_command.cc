@@ -194,7 +194,8 @@ CLI::Option_group* add_uav_feature_options(CLI::App* sub, UavNodeOptions* uav) {
   f->add_option("--features", uav->orb.max_features, "ORB features per frame (count)")
       ->check(CLI::Range(10, 100000))
       ->capture_default_str();
-  f->add_option("--fast-threshold", uav->orb.fast_threshold, "FAST corner threshold (grey levels)")
+  f->add_option("--fast-threshold", uav->orb.fast_threshold,
+                "Lowest FAST corner threshold; the node raises it frame by frame on busy ground (grey levels)")
       ->check(CLI::Range(1, 254))
       ->capture_default_str();
   f->add_option("--flow-points", uav->flow.max_points, "Corners tracked for the inter-frame homography (count)")
