@@ -60,17 +60,17 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
       return report;
     }
     std::vector<Eigen::Vector2d> chosen = spread_points(points_i, overlap, o.min_spacing_px, o.max_points);
-    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-    for (const Eigen::Vector2d& p : overlap) {
-      x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
-    }
-    const int pad = o.window_px << o.pyramid_levels;
-    cv::Rect roi(static_cast<int>(std::floor(x0)) - pad, static_cast<int>(std::floor(y0)) - pad, 0, 0);
-    roi.width = static_cast<int>(std::ceil(x1)) + pad - roi.x + 1;
-    roi.height = static_cast<int>(std::ceil(y1)) + pad - roi.y + 1;
-    roi &= cv::Rect(0, 0, gray_i.cols, gray_i.rows);
     if (static_cast<int>(chosen.size()) < o.min_points) {
-      // Too few offered points: detect corners inside the overlap.
+      // Too few offered points: detect corners inside the overlap (its box, padded by a window).
+      double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+      for (const Eigen::Vector2d& p : overlap) {
+        x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+      }
+      const int pad = o.window_px << o.pyramid_levels;
+      cv::Rect roi(static_cast<int>(std::floor(x0)) - pad, static_cast<int>(std::floor(y0)) - pad, 0, 0);
+      roi.width = static_cast<int>(std::ceil(x1)) + pad - roi.x + 1;
+      roi.height = static_cast<int>(std::ceil(y1)) + pad - roi.y + 1;
+      roi &= cv::Rect(0, 0, gray_i.cols, gray_i.rows);
       cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8U);
       std::vector<cv::Point> poly;
       for (const Eigen::Vector2d& p : overlap) poly.emplace_back(cvRound(p.x() - roi.x), cvRound(p.y() - roi.y));
