@@ -377,15 +377,15 @@ inline void bilinear(const cv::Mat& img, float u, float v, float* bgr) {
   }
 }
 
-// Warps `img` into `dst` (a canvas region at `origin`) through cam_from_pano, then applies the
-// gains of `gains` (unless they are 1). Over a tile the homography is its first-order expansion at the tile's centre
-// to within a thousandth of a pixel (the error is second order in the perspective terms), and an
-// affine warp costs half a perspective one; the corners check it, and a tile where it is not close
-// enough is warped in perspective.
-void warp_into(const cv::Mat& img, const Eigen::Matrix3d& cam_from_pano, const cv::Point& origin, cv::Mat dst,
-               int border, const Placement& gains) {
+// Warps source `p` into `dst` (a canvas region at `origin`), then applies its gains (unless they
+// are 1). Over a tile the homography is its first-order expansion at the tile's centre to within a
+// thousandth of a pixel (the error is second order in the perspective terms), and an affine warp
+// costs half a perspective one; the corners check it, and a tile where it is not close enough is
+// warped in perspective.
+void warp_into(const Placement& p, const cv::Point& origin, cv::Mat dst, int border) {
+  const cv::Mat& img = *p.image;
   const Eigen::Matrix3d cam_from_tile =
-      cam_from_pano * (Eigen::Matrix3d() << 1, 0, origin.x, 0, 1, origin.y, 0, 0, 1).finished();
+      p.cam_from_pano * (Eigen::Matrix3d() << 1, 0, origin.x, 0, 1, origin.y, 0, 0, 1).finished();
   const double cx = (dst.cols - 1) / 2.0, cy = (dst.rows - 1) / 2.0;
   const Eigen::Vector3d q = cam_from_tile * Eigen::Vector3d(cx, cy, 1);
   bool affine = q.z() > 1e-12;
@@ -410,7 +410,7 @@ void warp_into(const cv::Mat& img, const Eigen::Matrix3d& cam_from_pano, const c
     cv::warpPerspective(img, dst, cv_matrix(cam_from_tile), dst.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, border,
                         cv::Scalar::all(0));
   }
-  if (!gains.unit_gain) apply_gains(dst, gains.gain_q8);
+  if (!p.unit_gain) apply_gains(dst, p.gain_q8);
 }
 
 struct TileCounts {
@@ -418,188 +418,157 @@ struct TileCounts {
   bool seam = false;
 };
 
-// Renders canvas tile `rect` into *pano; `feather` is the cross-fade half-width (0: hard seams).
-TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, double feather, cv::Mat* pano) {
-  TileCounts counts;
-  counts.pixels.assign(ps.size(), 0);
-  std::vector<int> cand;
-  for (size_t s = 0; s < ps.size(); ++s)
-    if (ps[s].valid && (ps[s].bbox & rect).area() > 0) cand.push_back(static_cast<int>(s));
-  if (cand.empty()) {
-    (*pano)(rect).setTo(cv::Scalar::all(0));
-    return counts;
-  }
-  // Where a canvas point falls in source s: false when outside its frame; *border the distance to
-  // the frame's edge (px of the frame).
-  auto map = [&](int s, double x, double y, double* u, double* v, double* border) {
-    const Eigen::Matrix3d& h = ps[s].cam_from_pano;
+// The geometry of one frame set on the canvas: where a canvas point falls in each source, the
+// Voronoi distances, and whether one source owns a region outright.
+class TileGeometry {
+ public:
+  TileGeometry(const std::vector<Placement>& ps, double feather) : ps_(ps), feather_(feather) {}
+
+  // Where canvas point (x, y) falls in source s: false when outside its frame; *border the distance
+  // to the frame's edge (px of the frame).
+  bool map(int s, double x, double y, double* u, double* v, double* border) const {
+    const Eigen::Matrix3d& h = ps_[s].cam_from_pano;
     const double z = h(2, 0) * x + h(2, 1) * y + h(2, 2);
     if (!(z > 1e-12)) return false;
     *u = (h(0, 0) * x + h(0, 1) * y + h(0, 2)) / z;
     *v = (h(1, 0) * x + h(1, 1) * y + h(1, 2)) / z;
-    const int wmax = ps[s].image->cols - 1, hmax = ps[s].image->rows - 1;
+    const int wmax = ps_[s].image->cols - 1, hmax = ps_[s].image->rows - 1;
     if (!(*u >= 0 && *v >= 0 && *u <= wmax && *v <= hmax)) return false;
     *border = std::min(std::min(*u, *v), std::min(wmax - *u, hmax - *v));
     return true;
-  };
-  auto d2 = [&](int s, double x, double y) { return (Eigen::Vector2d(x, y) - ps[s].centre).squaredNorm(); };
+  }
+  // Source s covers the four corners of r, at least `margin` inside its frame.
+  bool covers(int s, const cv::Rect& r, double margin) const {
+    for (int c = 0; c < 4; ++c) {
+      double u, v, b;
+      if (!map(s, corner_x(r, c), corner_y(r, c), &u, &v, &b) || b < margin) return false;
+    }
+    return true;
+  }
+  double d2(int s, double x, double y) const { return (Eigen::Vector2d(x, y) - ps_[s].centre).squaredNorm(); }
   // Signed distance of (x, y) from the bisector of s and t, positive on t's side (nearer t).
-  auto beyond = [&](int s, int t, double x, double y) {
-    const double gap = (ps[s].centre - ps[t].centre).norm();
+  double beyond(int s, int t, double x, double y) const {
+    const double gap = (ps_[s].centre - ps_[t].centre).norm();
     return gap > 1e-9 ? (d2(s, x, y) - d2(t, x, y)) / (2 * gap) : 0.0;
-  };
+  }
   // The source that owns all of `r`, or -1: it covers every corner (with `feather` to spare from
   // its border) and lies more than `feather` inside its cell from every other candidate's at every
   // corner (the frame minus its border band is convex, and bisector distances are affine).
-  auto owner_of = [&](const cv::Rect& r, const std::vector<int>& among) {
-    const double bx[2] = {static_cast<double>(r.x), static_cast<double>(r.x + r.width - 1)};
-    const double by[2] = {static_cast<double>(r.y), static_cast<double>(r.y + r.height - 1)};
+  int owner_of(const cv::Rect& r, const std::vector<int>& among) const {
     int who = -1;
     double best = std::numeric_limits<double>::infinity();
     for (int s : among) {
       double u, v, b;
-      if (map(s, bx[0], by[0], &u, &v, &b) && d2(s, bx[0], by[0]) < best) best = d2(s, bx[0], by[0]), who = s;
+      if (map(s, r.x, r.y, &u, &v, &b) && d2(s, r.x, r.y) < best) best = d2(s, r.x, r.y), who = s;
     }
-    for (int c = 0; c < 4 && who >= 0; ++c) {
-      const double x = bx[c & 1], y = by[c >> 1];
-      double u, v, b;
-      if (!map(who, x, y, &u, &v, &b) || b < feather) return -1;
+    if (who < 0 || !covers(who, r, feather_)) return -1;
+    for (int c = 0; c < 4; ++c)
       for (int t : among)
-        if (t != who && !(beyond(t, who, x, y) > std::max(feather, 0.5))) return -1;
-    }
+        if (t != who && !(beyond(t, who, corner_x(r, c), corner_y(r, c)) > std::max(feather_, 0.5))) return -1;
     return who;
-  };
-  const double xs[2] = {static_cast<double>(rect.x), static_cast<double>(rect.x + rect.width - 1)};
-  const double ys[2] = {static_cast<double>(rect.y), static_cast<double>(rect.y + rect.height - 1)};
-  const int owner = owner_of(rect, cand);
-  if (owner >= 0) {
-    const Placement& p = ps[owner];
-    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p);
-    counts.pixels[owner] = rect.area();
-    return counts;
   }
-  // A large tile that is not one source's is split in four, down to 32 px: a warp call costs some
-  // microseconds whatever its size, so the owned parts are warped in as few calls as possible.
-  if (rect.width > 32 || rect.height > 32) {
-    const int hw = (rect.width + 1) / 2, hh = (rect.height + 1) / 2;
-    for (const cv::Rect& q : {cv::Rect(rect.x, rect.y, hw, hh), cv::Rect(rect.x + hw, rect.y, rect.width - hw, hh),
-                              cv::Rect(rect.x, rect.y + hh, hw, rect.height - hh),
-                              cv::Rect(rect.x + hw, rect.y + hh, rect.width - hw, rect.height - hh)}) {
-      if (q.area() <= 0) continue;
-      const TileCounts part = render_tile(q, ps, feather, pano);
-      counts.seam = counts.seam || part.seam;
-      for (size_t k = 0; k < part.pixels.size(); ++k) counts.pixels[k] += part.pixels[k];
-    }
-    return counts;
-  }
-  if (cand.size() == 1) {
-    // One frame only (the panorama's edge): a warp with black beyond the frame.
-    const int s = cand.front();
-    const Placement& p = ps[s];
-    warp_into(*p.image, p.cam_from_pano, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE, p);
-    // Black beyond the frame: per row, the span of pixel centres inside its outline (convex).
-    const Polygon outline =
-        transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1));
-    for (int y = rect.y; y < rect.y + rect.height; ++y) {
-      double lo = std::numeric_limits<double>::infinity(), hi = -lo;
-      for (size_t e = 0; e < outline.size(); ++e) {
-        const Eigen::Vector2d& a = outline[e];
-        const Eigen::Vector2d& b = outline[(e + 1) % outline.size()];
-        if ((a.y() > y) == (b.y() > y) && a.y() != y) continue;
-        if (a.y() == b.y()) {
-          lo = std::min({lo, a.x(), b.x()}), hi = std::max({hi, a.x(), b.x()});
-          continue;
-        }
-        const double x = a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
-        lo = std::min(lo, x), hi = std::max(hi, x);
-      }
-      const int first = std::clamp(static_cast<int>(std::ceil(lo - 1e-9)), rect.x, rect.x + rect.width);
-      const int last = std::clamp(static_cast<int>(std::floor(hi + 1e-9)) + 1, first, rect.x + rect.width);
-      cv::Vec3b* row = pano->ptr<cv::Vec3b>(y);
-      std::fill(row + rect.x, row + first, cv::Vec3b(0, 0, 0));
-      std::fill(row + last, row + rect.x + rect.width, cv::Vec3b(0, 0, 0));
-      counts.pixels[s] += last - first;
-    }
-    return counts;
-  }
-  counts.seam = true;
-  // Candidates that cannot reach the tile drop out: when a source L covers the whole tile (its
-  // border ramp does not matter: it only lowers weights), the nearest covering centre is never
-  // farther than L's, so a source t whose bisector with L lies beyond
-  // feather * (its largest centre gap / its gap to L) at every corner has no weight here. L is the
-  // covering source nearest the tile's centre, which culls the most.
-  if (feather > 0) {
-    const double cx = (xs[0] + xs[1]) / 2, cy = (ys[0] + ys[1]) / 2;
+  // Candidates that cannot reach `r` dropped: when a source L covers the whole region (its border
+  // ramp does not matter: it only lowers weights), the nearest covering centre is never farther
+  // than L's, so a source t whose bisector with L lies beyond feather * (its largest centre gap /
+  // its gap to L) at every corner has no weight there. L is the covering source nearest the
+  // region's centre, which culls the most.
+  std::vector<int> reaching(const cv::Rect& r, const std::vector<int>& cand) const {
+    const double cx = r.x + (r.width - 1) / 2.0, cy = r.y + (r.height - 1) / 2.0;
     int cover = -1;
-    for (int s : cand) {
-      bool all = true;
-      for (int c = 0; c < 4 && all; ++c) {
-        double u, v, b;
-        all = map(s, xs[c & 1], ys[c >> 1], &u, &v, &b);
-      }
-      if (all && (cover < 0 || d2(s, cx, cy) < d2(cover, cx, cy))) cover = s;
-    }
-    if (cover >= 0) {
-      std::vector<int> kept;
-      for (int t : cand) {
-        if (t == cover) {
-          kept.push_back(t);
-          continue;
-        }
-        double widest = 0;
-        for (int q : cand) widest = std::max(widest, (ps[t].centre - ps[q].centre).norm());
-        const double gap = std::max(1e-9, (ps[t].centre - ps[cover].centre).norm());
-        bool far = true;
-        for (int c = 0; c < 4 && far; ++c) far = beyond(t, cover, xs[c & 1], ys[c >> 1]) > feather * widest / gap;
-        if (!far) kept.push_back(t);
-      }
-      cand = std::move(kept);
-    }
-  }
-  if (cand.size() == 2 && feather > 0) {
-    // A seam between two frames that both cover the tile clear of their borders: the weights are a
-    // function of the distance to their bisector, which is affine, so both are warped whole and
-    // cross-faded row by row.
-    bool clear = true;
     for (int s : cand)
-      for (int c = 0; c < 4 && clear; ++c) {
-        double u, v, b;
-        clear = map(s, xs[c & 1], ys[c >> 1], &u, &v, &b) && b >= feather;
+      if (covers(s, r, 0.0) && (cover < 0 || d2(s, cx, cy) < d2(cover, cx, cy))) cover = s;
+    if (cover < 0) return cand;
+    std::vector<int> kept;
+    for (int t : cand) {
+      if (t == cover) {
+        kept.push_back(t);
+        continue;
       }
-    if (clear) {
-      const int s = cand[0], t = cand[1];
-      cv::Mat ws(rect.size(), CV_8UC3), wt(rect.size(), CV_8UC3);
-      warp_into(*ps[s].image, ps[s].cam_from_pano, rect.tl(), ws, cv::BORDER_REPLICATE, ps[s]);
-      warp_into(*ps[t].image, ps[t].cam_from_pano, rect.tl(), wt, cv::BORDER_REPLICATE, ps[t]);
-      // delta: distance beyond the bisector on s's side (nearer s), affine in the tile's pixels.
-      const Eigen::Vector2d cs = ps[s].centre - Eigen::Vector2d(rect.x, rect.y);
-      const Eigen::Vector2d ct = ps[t].centre - Eigen::Vector2d(rect.x, rect.y);
-      const double gap = std::max(1e-9, (cs - ct).norm());
-      const Eigen::Vector2d grad = (cs - ct) / gap;  // d delta / d (x, y)
-      const double delta0 = (ct.squaredNorm() - cs.squaredNorm()) / (2 * gap);
-      const float inv_f = static_cast<float>(1.0 / feather);
-      for (int yy = 0; yy < rect.height; ++yy) {
-        const uint8_t* a = ws.ptr<uint8_t>(yy);
-        const uint8_t* b = wt.ptr<uint8_t>(yy);
-        uint8_t* out = pano->ptr<uint8_t>(rect.y + yy) + 3 * rect.x;
-        const float d0 = static_cast<float>(delta0 + grad.y() * yy), dx = static_cast<float>(grad.x());
-        for (int xx = 0; xx < rect.width; ++xx) {
-          const float d = d0 + dx * static_cast<float>(xx);
-          // Weights 1 on the near side, 1 - |d| / feather on the far side; normalised.
-          const float w_s = d >= 0 ? 1.0f : std::max(0.0f, 1.0f + d * inv_f);
-          const float w_t = d <= 0 ? 1.0f : std::max(0.0f, 1.0f - d * inv_f);
-          const float k = w_s / (w_s + w_t);
-          counts.pixels[d >= 0 ? s : t] += 1;
-          for (int c = 0; c < 3; ++c)
-            out[3 * xx + c] = static_cast<uint8_t>(b[3 * xx + c] + k * (a[3 * xx + c] - b[3 * xx + c]) + 0.5f);
-        }
+      double widest = 0;
+      for (int q : cand) widest = std::max(widest, (ps_[t].centre - ps_[q].centre).norm());
+      const double gap = std::max(1e-9, (ps_[t].centre - ps_[cover].centre).norm());
+      bool far = true;
+      for (int c = 0; c < 4 && far; ++c) far = beyond(t, cover, corner_x(r, c), corner_y(r, c)) > feather_ * widest / gap;
+      if (!far) kept.push_back(t);
+    }
+    return kept;
+  }
+
+  static double corner_x(const cv::Rect& r, int c) { return (c & 1) ? r.x + r.width - 1 : r.x; }
+  static double corner_y(const cv::Rect& r, int c) { return (c & 2) ? r.y + r.height - 1 : r.y; }
+
+ private:
+  const std::vector<Placement>& ps_;
+  double feather_;
+};
+
+// One frame only (the panorama's edge): a warp, black beyond the frame's outline (convex), found
+// per row as the span of pixel centres inside it.
+void render_edge(const cv::Rect& rect, const Placement& p, int s, cv::Mat* pano, TileCounts* counts) {
+  warp_into(p, rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE);
+  const Polygon outline =
+      transform_polygon(p.cam_from_pano.inverse(), rectangle(0, 0, p.image->cols - 1, p.image->rows - 1));
+  for (int y = rect.y; y < rect.y + rect.height; ++y) {
+    double lo = std::numeric_limits<double>::infinity(), hi = -lo;
+    for (size_t e = 0; e < outline.size(); ++e) {
+      const Eigen::Vector2d& a = outline[e];
+      const Eigen::Vector2d& b = outline[(e + 1) % outline.size()];
+      if ((a.y() > y) == (b.y() > y) && a.y() != y) continue;
+      if (a.y() == b.y()) {
+        lo = std::min({lo, a.x(), b.x()}), hi = std::max({hi, a.x(), b.x()});
+        continue;
       }
-      return counts;
+      const double x = a.x() + (y - a.y()) * (b.x() - a.x()) / (b.y() - a.y());
+      lo = std::min(lo, x), hi = std::max(hi, x);
+    }
+    const int first = std::clamp(static_cast<int>(std::ceil(lo - 1e-9)), rect.x, rect.x + rect.width);
+    const int last = std::clamp(static_cast<int>(std::floor(hi + 1e-9)) + 1, first, rect.x + rect.width);
+    cv::Vec3b* row = pano->ptr<cv::Vec3b>(y);
+    std::fill(row + rect.x, row + first, cv::Vec3b(0, 0, 0));
+    std::fill(row + last, row + rect.x + rect.width, cv::Vec3b(0, 0, 0));
+    counts->pixels[s] += last - first;
+  }
+}
+
+// A seam between two frames s and t that both cover the tile clear of their borders: the weights
+// are a function of the distance to their bisector, which is affine, so both are warped whole and
+// cross-faded row by row.
+void render_two(const cv::Rect& rect, const std::vector<Placement>& ps, int s, int t, double feather, cv::Mat* pano,
+                TileCounts* counts) {
+  cv::Mat ws(rect.size(), CV_8UC3), wt(rect.size(), CV_8UC3);
+  warp_into(ps[s], rect.tl(), ws, cv::BORDER_REPLICATE);
+  warp_into(ps[t], rect.tl(), wt, cv::BORDER_REPLICATE);
+  // delta: distance beyond the bisector on s's side (nearer s), affine in the tile's pixels.
+  const Eigen::Vector2d cs = ps[s].centre - Eigen::Vector2d(rect.x, rect.y);
+  const Eigen::Vector2d ct = ps[t].centre - Eigen::Vector2d(rect.x, rect.y);
+  const double gap = std::max(1e-9, (cs - ct).norm());
+  const Eigen::Vector2d grad = (cs - ct) / gap;  // d delta / d (x, y)
+  const double delta0 = (ct.squaredNorm() - cs.squaredNorm()) / (2 * gap);
+  const float inv_f = static_cast<float>(1.0 / feather);
+  for (int yy = 0; yy < rect.height; ++yy) {
+    const uint8_t* a = ws.ptr<uint8_t>(yy);
+    const uint8_t* b = wt.ptr<uint8_t>(yy);
+    uint8_t* out = pano->ptr<uint8_t>(rect.y + yy) + 3 * rect.x;
+    const float d0 = static_cast<float>(delta0 + grad.y() * yy), dx = static_cast<float>(grad.x());
+    for (int xx = 0; xx < rect.width; ++xx) {
+      const float d = d0 + dx * static_cast<float>(xx);
+      // Weights 1 on the near side, 1 - |d| / feather on the far side; normalised.
+      const float w_s = d >= 0 ? 1.0f : std::max(0.0f, 1.0f + d * inv_f);
+      const float w_t = d <= 0 ? 1.0f : std::max(0.0f, 1.0f - d * inv_f);
+      const float k = w_s / (w_s + w_t);
+      counts->pixels[d >= 0 ? s : t] += 1;
+      for (int c = 0; c < 3; ++c)
+        out[3 * xx + c] = static_cast<uint8_t>(b[3 * xx + c] + k * (a[3 * xx + c] - b[3 * xx + c]) + 0.5f);
     }
   }
+}
+
+// The rest (junctions, frame borders): per pixel, in 8 px blocks; a block one source owns is a
+// plain warp of it.
+void render_pixels(const cv::Rect& rect, const std::vector<Placement>& ps, const std::vector<int>& cand,
+                   const TileGeometry& geo, double feather, cv::Mat* pano, TileCounts* counts) {
   const int nc = static_cast<int>(cand.size());
-  // Per candidate: its homography from tile pixels (small numbers, so floats keep 1e-4 px), evaluated
-  // incrementally along each row.
+  // Per candidate: its homography from tile pixels (small numbers, so floats keep 1e-4 px).
   struct Local {
     float h[9];
     float wmax, hmax;
@@ -625,89 +594,125 @@ TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, d
   const float inv_feather = feather > 0 ? static_cast<float>(1.0 / feather) : 0.0f;
   std::vector<float> us(nc), vs(nc), borders(nc), dist2(nc);
   std::vector<char> in(nc);
-  // Blocks of the tile that one source owns are plain warps of it; the rest is blended per pixel.
+  // Candidate i's pixel at (u, v) of its frame, times its gain and `weight`, added to acc.
+  auto add = [&](int i, float u, float v, float weight, float* acc) {
+    float bgr[3];
+    bilinear(*ps[cand[i]].image, u, v, bgr);
+    const cv::Vec3f& g = ps[cand[i]].gain;
+    for (int c = 0; c < 3; ++c) acc[c] += weight * g[c] * bgr[c];
+  };
   constexpr int kBlock = 8;
   for (int by = rect.y; by < rect.y + rect.height; by += kBlock) {
-  for (int bx = rect.x; bx < rect.x + rect.width; bx += kBlock) {
-    const cv::Rect block = cv::Rect(bx, by, kBlock, kBlock) & rect;
-    const int who = owner_of(block, cand);
-    if (who >= 0) {
-      const int i = static_cast<int>(std::find(cand.begin(), cand.end(), who) - cand.begin());
-      const float* h = loc[i].h;
-      const cv::Vec3f& g = ps[who].gain;
+    for (int bx = rect.x; bx < rect.x + rect.width; bx += kBlock) {
+      const cv::Rect block = cv::Rect(bx, by, kBlock, kBlock) & rect;
+      const int who = geo.owner_of(block, cand);
+      const int owned = who < 0 ? -1 : static_cast<int>(std::find(cand.begin(), cand.end(), who) - cand.begin());
       for (int yy = block.y - rect.y; yy < block.y - rect.y + block.height; ++yy) {
         cv::Vec3b* out = pano->ptr<cv::Vec3b>(rect.y + yy) + rect.x;
         const float y = static_cast<float>(yy);
         for (int xx = block.x - rect.x; xx < block.x - rect.x + block.width; ++xx) {
           const float x = static_cast<float>(xx);
-          const float iz = 1.0f / (h[6] * x + h[7] * y + h[8]);
-          const float u = std::clamp((h[0] * x + h[1] * y + h[2]) * iz, 0.0f, loc[i].wmax);
-          const float v = std::clamp((h[3] * x + h[4] * y + h[5]) * iz, 0.0f, loc[i].hmax);
-          float bgr[3];
-          bilinear(*ps[who].image, u, v, bgr);
-          for (int c = 0; c < 3; ++c) out[xx][c] = cv::saturate_cast<uint8_t>(g[c] * bgr[c]);
+          float acc[3] = {0, 0, 0};
+          if (owned >= 0) {
+            const int i = owned;
+            const float* h = loc[i].h;
+            const float iz = 1.0f / (h[6] * x + h[7] * y + h[8]);
+            add(i, std::clamp((h[0] * x + h[1] * y + h[2]) * iz, 0.0f, loc[i].wmax),
+                std::clamp((h[3] * x + h[4] * y + h[5]) * iz, 0.0f, loc[i].hmax), 1.0f, acc);
+            for (int c = 0; c < 3; ++c) out[xx][c] = cv::saturate_cast<uint8_t>(acc[c]);
+            continue;
+          }
+          int best = -1;
+          for (int i = 0; i < nc; ++i) {
+            const float* h = loc[i].h;
+            const float z = h[6] * x + h[7] * y + h[8];
+            in[i] = 0;
+            if (!(z > 1e-20f)) continue;
+            const float iz = 1.0f / z;
+            const float u = (h[0] * x + h[1] * y + h[2]) * iz, v = (h[3] * x + h[4] * y + h[5]) * iz;
+            if (!(u >= 0 && v >= 0 && u <= loc[i].wmax && v <= loc[i].hmax)) continue;
+            in[i] = 1;
+            us[i] = u, vs[i] = v;
+            borders[i] = std::min(std::min(u, v), std::min(loc[i].wmax - u, loc[i].hmax - v));
+            const float dx = x - loc[i].cx, dy = y - loc[i].cy;
+            dist2[i] = dx * dx + dy * dy;
+            if (best < 0 || dist2[i] < dist2[best]) best = i;
+          }
+          if (best < 0) {
+            out[xx] = cv::Vec3b(0, 0, 0);
+            continue;
+          }
+          ++counts->pixels[cand[best]];
+          float total = 0;
+          for (int i = 0; i < nc; ++i) {
+            if (!in[i]) continue;
+            float weight = 1.0f;
+            if (feather > 0) {
+              if (i != best) weight = 1.0f - (dist2[i] - dist2[best]) * inv_gap[best * nc + i] * inv_feather;
+              weight *= std::min(1.0f, borders[i] * inv_feather);
+            } else if (i != best) {
+              continue;
+            }
+            if (weight <= 0) continue;
+            add(i, us[i], vs[i], weight, acc);
+            total += weight;
+          }
+          if (total <= 0) {  // at the very edge of the nearest frame, with no other frame near
+            add(best, us[best], vs[best], 1.0f, acc);
+            total = 1;
+          }
+          const float inv = 1.0f / total;
+          for (int c = 0; c < 3; ++c) out[xx][c] = cv::saturate_cast<uint8_t>(acc[c] * inv);
         }
       }
-      counts.pixels[who] += block.area();
-      continue;
-    }
-    for (int yy = block.y - rect.y; yy < block.y - rect.y + block.height; ++yy) {
-    cv::Vec3b* out = pano->ptr<cv::Vec3b>(rect.y + yy) + rect.x;
-    const float y = static_cast<float>(yy);
-    for (int xx = block.x - rect.x; xx < block.x - rect.x + block.width; ++xx) {
-      const float x = static_cast<float>(xx);
-      int best = -1;
-      for (int i = 0; i < nc; ++i) {
-        const float* h = loc[i].h;
-        const float z = h[6] * x + h[7] * y + h[8];
-        in[i] = 0;
-        if (!(z > 1e-20f)) continue;
-        const float iz = 1.0f / z;
-        const float u = (h[0] * x + h[1] * y + h[2]) * iz, v = (h[3] * x + h[4] * y + h[5]) * iz;
-        if (!(u >= 0 && v >= 0 && u <= loc[i].wmax && v <= loc[i].hmax)) continue;
-        in[i] = 1;
-        us[i] = u, vs[i] = v;
-        borders[i] = std::min(std::min(u, v), std::min(loc[i].wmax - u, loc[i].hmax - v));
-        const float dx = x - loc[i].cx, dy = y - loc[i].cy;
-        dist2[i] = dx * dx + dy * dy;
-        if (best < 0 || dist2[i] < dist2[best]) best = i;
-      }
-      if (best < 0) {
-        out[xx] = cv::Vec3b(0, 0, 0);
-        continue;
-      }
-      ++counts.pixels[cand[best]];
-      float acc[3] = {0, 0, 0};
-      float total = 0;
-      for (int i = 0; i < nc; ++i) {
-        if (!in[i]) continue;
-        float weight = 1.0f;
-        if (feather > 0) {
-          if (i != best) weight = 1.0f - (dist2[i] - dist2[best]) * inv_gap[best * nc + i] * inv_feather;
-          weight *= std::min(1.0f, borders[i] * inv_feather);
-        } else if (i != best) {
-          continue;
-        }
-        if (weight <= 0) continue;
-        float bgr[3];
-        bilinear(*ps[cand[i]].image, us[i], vs[i], bgr);
-        const cv::Vec3f& g = ps[cand[i]].gain;
-        for (int c = 0; c < 3; ++c) acc[c] += weight * g[c] * bgr[c];
-        total += weight;
-      }
-      if (total <= 0) {  // at the very edge of the nearest frame, with no other frame near
-        float bgr[3];
-        bilinear(*ps[cand[best]].image, us[best], vs[best], bgr);
-        const cv::Vec3f& g = ps[cand[best]].gain;
-        for (int c = 0; c < 3; ++c) acc[c] = g[c] * bgr[c];
-        total = 1;
-      }
-      const float inv = 1.0f / total;
-      for (int c = 0; c < 3; ++c) out[xx][c] = cv::saturate_cast<uint8_t>(acc[c] * inv);
+      if (who >= 0) counts->pixels[who] += block.area();
     }
   }
+}
+
+// Renders canvas tile `rect` into *pano; `feather` is the cross-fade half-width (0: hard seams).
+TileCounts render_tile(const cv::Rect& rect, const std::vector<Placement>& ps, double feather, cv::Mat* pano) {
+  TileCounts counts;
+  counts.pixels.assign(ps.size(), 0);
+  std::vector<int> cand;
+  for (size_t s = 0; s < ps.size(); ++s)
+    if (ps[s].valid && (ps[s].bbox & rect).area() > 0) cand.push_back(static_cast<int>(s));
+  if (cand.empty()) {
+    (*pano)(rect).setTo(cv::Scalar::all(0));
+    return counts;
   }
+  const TileGeometry geo(ps, feather);
+  const int owner = geo.owner_of(rect, cand);
+  if (owner >= 0) {
+    warp_into(ps[owner], rect.tl(), (*pano)(rect), cv::BORDER_REPLICATE);
+    counts.pixels[owner] = rect.area();
+    return counts;
   }
+  // A large tile that is not one source's is split in four, down to 32 px: a warp call costs some
+  // microseconds whatever its size, so the owned parts are warped in as few calls as possible.
+  if (rect.width > 32 || rect.height > 32) {
+    const int hw = (rect.width + 1) / 2, hh = (rect.height + 1) / 2;
+    for (const cv::Rect& q : {cv::Rect(rect.x, rect.y, hw, hh), cv::Rect(rect.x + hw, rect.y, rect.width - hw, hh),
+                              cv::Rect(rect.x, rect.y + hh, hw, rect.height - hh),
+                              cv::Rect(rect.x + hw, rect.y + hh, rect.width - hw, rect.height - hh)}) {
+      if (q.area() <= 0) continue;
+      const TileCounts part = render_tile(q, ps, feather, pano);
+      counts.seam = counts.seam || part.seam;
+      for (size_t k = 0; k < part.pixels.size(); ++k) counts.pixels[k] += part.pixels[k];
+    }
+    return counts;
+  }
+  if (cand.size() == 1) {
+    render_edge(rect, ps[cand.front()], cand.front(), pano, &counts);
+    return counts;
+  }
+  counts.seam = true;
+  if (feather > 0) cand = geo.reaching(rect, cand);
+  if (cand.size() == 2 && feather > 0 && geo.covers(cand[0], rect, feather) && geo.covers(cand[1], rect, feather)) {
+    render_two(rect, ps, cand[0], cand[1], feather, pano, &counts);
+    return counts;
+  }
+  render_pixels(rect, ps, cand, geo, feather, pano, &counts);
   return counts;
 }
 
