@@ -488,7 +488,8 @@ class TileGeometry {
       for (int q : cand) widest = std::max(widest, (ps_[t].centre - ps_[q].centre).norm());
       const double gap = std::max(1e-9, (ps_[t].centre - ps_[cover].centre).norm());
       bool far = true;
-      for (int c = 0; c < 4 && far; ++c) far = beyond(t, cover, corner_x(r, c), corner_y(r, c)) > feather_ * widest / gap;
+      for (int c = 0; c < 4 && far; ++c)
+        far = beyond(t, cover, corner_x(r, c), corner_y(r, c)) > feather_ * widest / gap;
       if (!far) kept.push_back(t);
     }
     return kept;
@@ -735,7 +736,8 @@ ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource
       if (std::abs(g[0] - 1) < 2e-3 && std::abs(g[1] - 1) < 2e-3 && std::abs(g[2] - 1) < 2e-3) continue;  // < 0.5 grey
       ps[i].gain = cv::Vec3f(static_cast<float>(g[0]), static_cast<float>(g[1]), static_cast<float>(g[2]));
       ps[i].unit_gain = false;
-      for (int c = 0; c < 3; ++c) ps[i].gain_q8[c] = static_cast<uint16_t>(std::clamp(std::lround(g[c] * 256), 0L, 65535L));
+      for (int c = 0; c < 3; ++c)
+        ps[i].gain_q8[c] = static_cast<uint16_t>(std::clamp(std::lround(g[c] * 256), 0L, 65535L));
     }
   }
   ScopedTimer t(&report.blend_ms);
