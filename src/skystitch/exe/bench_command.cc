@@ -55,7 +55,7 @@ struct GroundRun {
   std::map<std::string, std::vector<double>> stage;  // per stage, per frame set
   std::vector<double> pairs, accepted;
   double peak_mb = 0.0;
-  int canvas_w = 0, canvas_h = 0;
+  Canvas canvas;
 };
 
 struct OpenCvRun {
@@ -145,6 +145,19 @@ std::vector<std::vector<TelemetrySample>> telemetry_of(const std::vector<const S
   std::vector<std::vector<TelemetrySample>> out;
   for (const Source* s : chosen) out.push_back(s->telemetry);
   return out;
+}
+
+// Frame set `index` of the bench: each chosen source's k-th packet, at their median capture time.
+FrameSet frame_set_at(const std::vector<const Source*>& chosen, int k, int64_t index) {
+  FrameSet set;
+  set.index = index;
+  std::vector<double> times;
+  for (const Source* s : chosen) {
+    set.packets.push_back(&s->packets[k]);
+    times.push_back(static_cast<double>(s->packets[k].t_us));
+  }
+  set.t_us = static_cast<int64_t>(median(times));
+  return set;
 }
 
 double p90(std::vector<double> v) {
@@ -282,6 +295,8 @@ int run_bench_command(BenchCommandArgs& a) {
   std::stable_sort(order.begin(), order.end(), [](const Source* x, const Source* y) { return x->east_m < y->east_m; });
 
   ThreadPool pool(a.threads > 0 ? static_cast<size_t>(a.threads) : 0);
+  // The temporal state stitch_frame_set carries over, or none with --temporal stitch.
+  auto temporal_of = [&](TemporalState* t) { return g.temporal.mode == TemporalMode::kStitching ? nullptr : t; };
   std::vector<GroundRun> runs;
   std::vector<OpenCvRun> cv_runs;
   double frames_mb = 0;
@@ -299,8 +314,7 @@ int run_bench_command(BenchCommandArgs& a) {
     const GroundStation station(setups, scene->reference, *canvas, g, &pool);
     GroundRun run;
     run.n = n;
-    run.canvas_w = canvas->width;
-    run.canvas_h = canvas->height;
+    run.canvas = *canvas;
     spdlog::info("bench: ground station, {} sources, {}x{} canvas, {} x {} frame sets", n, canvas->width,
                  canvas->height, a.reps, a.frames);
     reset_peak_memory();
@@ -308,19 +322,10 @@ int run_bench_command(BenchCommandArgs& a) {
     for (int rep = 0; rep < a.reps; ++rep) {
       TemporalState temporal;
       for (int k = 0; k < a.frames; ++k) {
-        FrameSet set;
-        set.index = k;
-        std::vector<double> times;
-        for (const Source* s : chosen) {
-          set.packets.push_back(&s->packets[k]);
-          times.push_back(static_cast<double>(s->packets[k].t_us));
-        }
-        set.t_us = static_cast<int64_t>(median(times));
+        const FrameSet set = frame_set_at(chosen, k, k);
         FrameAlignment alignment;
         Stopwatch w;
-        const cv::Mat pano = stitch_frame_set(station, set,
-                                              g.temporal.mode == TemporalMode::kStitching ? nullptr : &temporal,
-                                              &logged, &alignment);
+        const cv::Mat pano = stitch_frame_set(station, set, temporal_of(&temporal), &logged, &alignment);
         run.set_ms.push_back(w.elapsed_ms());
         for (const auto& [stage, ms] : alignment.timings_ms) run.stage[stage].push_back(ms);
         int accepted = 0;
@@ -349,9 +354,7 @@ int run_bench_command(BenchCommandArgs& a) {
   if (a.soak_s > 0) {
     const GroundRun& big = runs.back();
     const std::vector<const Source*> chosen(order.begin(), order.begin() + big.n);
-    const std::vector<SourceSetup> setups = setups_of(chosen);
-    const GroundStation station(setups, scene->reference,
-                                *telemetry_canvas(enu, setups, telemetry_of(chosen), a.options.canvas), g, &pool);
+    const GroundStation station(setups_of(chosen), scene->reference, big.canvas, g, &pool);
     spdlog::info("bench: soak, {} sources for {:.0f} s", big.n, a.soak_s);
     TemporalState temporal;
     std::set<std::string> logged;
@@ -360,15 +363,12 @@ int run_bench_command(BenchCommandArgs& a) {
     int64_t sets = 0;
     std::vector<double> rss, ms;
     while (total.elapsed_s() < a.soak_s) {
-      FrameSet set;
-      set.index = sets;
       const int k = static_cast<int>(sets % a.frames);
       if (k == 0) temporal = TemporalState{};  // the recording starts over
-      for (const Source* s : chosen) set.packets.push_back(&s->packets[k]);
-      set.t_us = set.packets.front()->t_us;
+      const FrameSet set = frame_set_at(chosen, k, sets);
       FrameAlignment alignment;
       Stopwatch w;
-      (void)stitch_frame_set(station, set, &temporal, &logged, &alignment);
+      (void)stitch_frame_set(station, set, temporal_of(&temporal), &logged, &alignment);
       ms.push_back(w.elapsed_ms());
       ++sets;
       if (total.elapsed_s() >= next_sample) {
@@ -401,7 +401,7 @@ int run_bench_command(BenchCommandArgs& a) {
     auto st = [&](const char* k) { return r.stage.count(k) ? med(r.stage.at(k)) : 0.0; };
     const double rate = 1000.0 / std::max(ms, t_uav);
     char canvas[32];
-    std::snprintf(canvas, sizeof(canvas), "%dx%d", r.canvas_w, r.canvas_h);
+    std::snprintf(canvas, sizeof(canvas), "%dx%d", r.canvas.width, r.canvas.height);
     std::printf("%3d %6.0f %11s %6.1f %9.1f %9.2f %9.2f %9.2f %9.2f %9.2f", r.n, med(r.pairs), canvas, ms, 1000.0 / ms,
                 st("match"), st("ransac"), st("subpixel"), st("align"), st("compose"));
     const double cv_full = med(c.full_ms), cv_comp = med(c.compose_ms);
@@ -413,7 +413,7 @@ int run_bench_command(BenchCommandArgs& a) {
     nlohmann::json j = {{"sources", r.n},
                         {"pairs", med(r.pairs)},
                         {"accepted_pairs", med(r.accepted)},
-                        {"canvas", {r.canvas_w, r.canvas_h}},
+                        {"canvas", {r.canvas.width, r.canvas.height}},
                         {"ground_ms", ms},
                         {"ground_ms_p90", p90(r.set_ms)},
                         {"ground_sets_per_s", 1000.0 / ms},
