@@ -2,17 +2,22 @@
 // against the offline `skystitch stitch` of the same scene, the browser view in headless Chromium,
 // the panorama re-stream's ST 0601 corners, a UAV node killed and restarted under a running ground
 // station, and two minutes of lossy links with the ground station's memory watched.
+#include <arpa/inet.h>
+#include <netinet/in.h>
 #include <signal.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <regex>
+#include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
@@ -105,6 +110,74 @@ size_t lines_written(const std::string& path) {
 }
 
 int port_base(int slot) { return 20000 + static_cast<int>(::getpid() % 1500) * 20 + slot * 10; }
+
+// Whether some socket is bound to local UDP port `port` (/proc/net/udp and udp6).
+bool udp_port_bound(int port) {
+  char hex[8];
+  std::snprintf(hex, sizeof(hex), ":%04X", port);
+  for (const char* table : {"/proc/net/udp", "/proc/net/udp6"}) {
+    std::ifstream in(table);
+    std::string line;
+    std::getline(in, line);  // header
+    while (std::getline(in, line)) {
+      std::istringstream fields(line);
+      std::string slot, local;
+      fields >> slot >> local;
+      if (local.size() > 5 && local.compare(local.size() - 5, 5, hex) == 0) return true;
+    }
+  }
+  return false;
+}
+
+// Forwards UDP datagrams from one loopback port to another once opened, and drops them before: a
+// radio link that comes up in the middle of a stream, at a moment the test chooses.
+class UdpGate {
+ public:
+  UdpGate(int from_port, int to_port) {
+    fd_ = socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = htons(static_cast<uint16_t>(from_port));
+    bound_ = fd_ >= 0 && bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
+    timeval tv{0, 50'000};
+    if (bound_) setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+    to_ = a;
+    to_.sin_port = htons(static_cast<uint16_t>(to_port));
+    if (bound_) thread_ = std::thread([this] { run(); });
+  }
+  ~UdpGate() {
+    stop_ = true;
+    if (thread_.joinable()) thread_.join();
+    if (fd_ >= 0) close(fd_);
+  }
+  bool bound() const { return bound_; }
+  void open() { open_ = true; }
+  int64_t dropped() const { return dropped_; }
+  int64_t forwarded() const { return forwarded_; }
+
+ private:
+  void run() {
+    std::vector<char> buffer(65536);
+    while (!stop_) {
+      const ssize_t n = recv(fd_, buffer.data(), buffer.size(), 0);
+      if (n <= 0) continue;
+      if (!open_) {
+        ++dropped_;
+        continue;
+      }
+      if (sendto(fd_, buffer.data(), static_cast<size_t>(n), 0, reinterpret_cast<const sockaddr*>(&to_),
+                 sizeof(to_)) == n)
+        ++forwarded_;
+    }
+  }
+  int fd_ = -1;
+  bool bound_ = false;
+  sockaddr_in to_{};
+  std::atomic<bool> stop_{false}, open_{false};
+  std::atomic<int64_t> dropped_{0}, forwarded_{0};
+  std::thread thread_;
+};
 
 bool have(const char* tool) { return std::system((std::string("command -v ") + tool + " > /dev/null 2>&1").c_str()) == 0; }
 
@@ -247,7 +320,7 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
 
 // Kill one node (SIGKILL) under a running ground station and start it again: the panorama goes on
 // without it, it is missing within a second, re-admitted when it sends again, and the recording
-// stays playable after SIGTERM.
+// stays playable after SIGTERM. One node's link comes up in the middle of its first GOP.
 TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
   TempDir dir("live_kill");
@@ -257,14 +330,22 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
   for (int k = 0; k < 3; ++k)
     ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
-  // The nodes start first; the ground station joins 0.3 s later (its streams open a little after),
-  // in the middle of their first GOP (key frames at 0 and 1 s).
+  // The ground station listens first. uav00 sends through a gate that opens 0.5 s into the
+  // swarm's time, in the middle of its first GOP (key frames at 0 and 1 s): the join does not
+  // depend on how long the station takes to start on a loaded machine.
+  UdpGate gate(base + 5, base);
+  ASSERT_TRUE(gate.bound()) << "UDP port " << base + 5 << " is taken";
+  Process ground(ground_args, dir.file("ground.log"));
+  for (Stopwatch w; !(udp_port_bound(base) && udp_port_bound(base + 1) && udp_port_bound(base + 2));) {
+    ASSERT_LT(w.elapsed_s(), 20.0) << "the ground station did not open its streams\n" << ground.log();
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
   const int64_t epoch = wall_clock_us() + 1'000'000;
   auto node = [&](int k, const std::string& log) {
     return std::make_unique<Process>(
         std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
-                                 "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", std::to_string(epoch),
-                                 "--quiet"},
+                                 "udp://127.0.0.1:" + std::to_string(k == 0 ? base + 5 : base + k), "--epoch-us",
+                                 std::to_string(epoch), "--quiet"},
         dir.file(log));
   };
   auto sleep_until = [&](double s) {
@@ -273,8 +354,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   };
   std::vector<std::unique_ptr<Process>> nodes;
   for (int k = 0; k < 3; ++k) nodes.push_back(node(k, "uav0" + std::to_string(k) + ".log"));
-  sleep_until(0.3);
-  Process ground(ground_args, dir.file("ground.log"));
+  sleep_until(0.5);
+  gate.open();
   sleep_until(2.5);
   nodes[1]->signal(SIGKILL);
   const int64_t killed_us = wall_clock_us();
@@ -330,10 +411,12 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   // Joined mid-GOP: what came before the first key frame was dropped and counted, not shown.
   std::ifstream sf(out + "/live_summary.json");
   const nlohmann::json live = nlohmann::json::parse(sf);
-  int64_t before_key = 0;
-  for (const auto& u : live["uavs"]) before_key += u["before_key"].get<int64_t>() + u["undecodable"].get<int64_t>();
-  std::printf("[ live ] joined mid-GOP: %lld pictures or packets before the first key frame dropped and counted\n",
-              static_cast<long long>(before_key));
+  const auto& u0 = live["uavs"][0];
+  const int64_t before_key = u0["before_key"].get<int64_t>() + u0["undecodable"].get<int64_t>();
+  std::printf("[ live ] uav00 joined mid-GOP: %lld datagrams held back by the gate; %lld pictures or packets "
+              "before the first key frame dropped and counted\n",
+              static_cast<long long>(gate.dropped()), static_cast<long long>(before_key));
+  ASSERT_GT(gate.dropped(), 0) << "uav00 sent nothing before the gate opened";
   EXPECT_GT(before_key, 0) << live.dump(2);
   EXPECT_NE(ground.log().find("mid-GOP"), std::string::npos) << ground.log();
 }
