@@ -129,6 +129,13 @@ bool udp_port_bound(int port) {
   return false;
 }
 
+// Waits up to 20 s for these UDP ports to be bound (a ground station listening): data sent before is lost.
+bool listening(const std::vector<int>& ports) {
+  for (Stopwatch w; w.elapsed_s() < 20.0; std::this_thread::sleep_for(std::chrono::milliseconds(20)))
+    if (std::all_of(ports.begin(), ports.end(), udp_port_bound)) return true;
+  return false;
+}
+
 // Forwards UDP datagrams from one loopback port to another once opened, and drops them before: a
 // radio link that comes up in the middle of a stream, at a moment the test chooses.
 class UdpGate {
@@ -336,10 +343,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   UdpGate gate(base + 5, base);
   ASSERT_TRUE(gate.bound()) << "UDP port " << base + 5 << " is taken";
   Process ground(ground_args, dir.file("ground.log"));
-  for (Stopwatch w; !(udp_port_bound(base) && udp_port_bound(base + 1) && udp_port_bound(base + 2));) {
-    ASSERT_LT(w.elapsed_s(), 20.0) << "the ground station did not open its streams\n" << ground.log();
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
+  ASSERT_TRUE(listening({base, base + 1, base + 2})) << "the ground station did not open its streams\n"
+                                                            << ground.log();
   const int64_t epoch = wall_clock_us() + 1'000'000;
   auto node = [&](int k, const std::string& log) {
     return std::make_unique<Process>(
@@ -432,6 +437,7 @@ TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
   Process ground({"ground", "--calibration", scene + "/camera.yaml", "--out", out, "--http-port", "-1", "--quiet",
                   "--stream=a=udp://127.0.0.1:" + std::to_string(base), "--stream=b=udp://127.0.0.1:" + std::to_string(base + 1)},
                  dir.file("ground.log"));
+  ASSERT_TRUE(listening({base, base + 1})) << "the ground station did not open its streams\n" << ground.log();
   const int64_t epoch = wall_clock_us() + 1'000'000;
   std::vector<std::unique_ptr<Process>> nodes;
   for (int k = 0; k < 2; ++k)
