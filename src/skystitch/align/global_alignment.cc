@@ -235,7 +235,7 @@ double pair_disagreement_px(const std::vector<Eigen::Matrix3d>& pano, const std:
 
 AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
                           const AlignOptions& o) {
-  if (!o.check()) throw std::invalid_argument("align_sources: invalid AlignOptions");
+  o.check().throw_if_invalid("align_sources");
   const int n = static_cast<int>(priors.size());
   AlignReport r;
   r.pano_from_cam.assign(n, Eigen::Matrix3d::Identity());

@@ -19,6 +19,8 @@
 
 #include <Eigen/Core>
 
+#include "skystitch/util/options.h"
+
 namespace skystitch {
 
 enum class AlignMethod { kJointLeastSquares, kLoopClosing };
@@ -32,9 +34,13 @@ struct AlignOptions {
   double pair_sigma_px = 0.3;     // how far an accepted pair's homography may be off in its overlap
   int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
   double temporal_sigma_px = 0.1; // how far (pano px) a temporal prior may misplace a footprint point
-  bool check() const {
-    return prior_sigma_px > 0 && prior_shape_sigma > 0 && pair_sigma_px > 0 && gauss_newton_steps >= 1 &&
-           temporal_sigma_px > 0;
+  OptionProblems check() const {
+    return OptionProblems()
+        .above("prior_sigma_px", prior_sigma_px, 0.0)
+        .above("prior_shape_sigma", prior_shape_sigma, 0.0)
+        .above("pair_sigma_px", pair_sigma_px, 0.0)
+        .at_least("gauss_newton_steps", gauss_newton_steps, 1)
+        .above("temporal_sigma_px", temporal_sigma_px, 0.0);
   }
 };
 

@@ -6,6 +6,7 @@
 #include <Eigen/Core>
 
 #include "skystitch/geometry/polygon.h"
+#include "skystitch/util/options.h"
 
 namespace skystitch {
 
@@ -24,7 +25,12 @@ struct CanvasOptions {
   double gsd_m = 0.0;        // metres per pixel; 0: the sources' median ground resolution
   double margin_m = 2.0;     // ground added on every side of the formation's footprints
   int max_side_px = 4096;    // longer side cap (the gsd grows to fit); H.264 allows up to 8192
-  bool check() const { return gsd_m >= 0 && margin_m >= 0 && max_side_px >= 64 && max_side_px <= 8192; }
+  OptionProblems check() const {
+    return OptionProblems()
+        .at_least("gsd_m", gsd_m, 0.0)
+        .at_least("margin_m", margin_m, 0.0)
+        .in_range("max_side_px", max_side_px, 64, 8192);
+  }
 };
 
 // A canvas covering the given ground footprints (E, N metres), even-sized for 4:2:0 video.

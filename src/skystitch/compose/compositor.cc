@@ -32,8 +32,13 @@ const char* blend_mode_name(BlendMode m) {
   return "none";
 }
 
-bool ComposeOptions::check() const {
-  return bands >= 1 && bands <= 8 && feather_px >= 1 && gain_noise_sigma > 0 && gain_prior_sigma > 0 && tile_px >= 16;
+OptionProblems ComposeOptions::check() const {
+  return OptionProblems()
+      .in_range("bands", bands, 1, 8)
+      .at_least("feather_px", feather_px, 1)
+      .above("gain_noise_sigma", gain_noise_sigma, 0.0)
+      .above("gain_prior_sigma", gain_prior_sigma, 0.0)
+      .at_least("tile_px", tile_px, 16);
 }
 
 namespace {
@@ -765,7 +770,7 @@ ComposeReport render_tiled(const Canvas& canvas, const std::vector<ComposeSource
 
 ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSource>& sources,
                                const ComposeOptions& o, ThreadPool* pool, cv::Mat* pano) {
-  if (!o.check()) throw std::invalid_argument("compose_panorama: invalid ComposeOptions");
+  o.check().throw_if_invalid("compose_panorama");
   if (!canvas.check()) throw std::invalid_argument("compose_panorama: empty canvas");
   if (sources.size() >= kNoLabel) throw std::invalid_argument("compose_panorama: at most 254 sources");
   for (const ComposeSource& s : sources)

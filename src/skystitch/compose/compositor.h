@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "skystitch/compose/canvas.h"
+#include "skystitch/util/options.h"
 #include "skystitch/util/thread_pool.h"
 
 namespace skystitch {
@@ -29,7 +30,7 @@ struct ComposeOptions {
   double gain_noise_sigma = 10.0; // grey levels: how well overlap means agree once gains are right
   double gain_prior_sigma = 0.1;  // how far a gain may stray from 1
   int tile_px = 64;              // multi-band tile side
-  bool check() const;
+  OptionProblems check() const;
 };
 
 struct ComposeSource {

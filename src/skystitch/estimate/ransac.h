@@ -20,6 +20,7 @@
 
 #include <Eigen/Core>
 
+#include "skystitch/util/options.h"
 #include "skystitch/util/thread_pool.h"
 
 namespace skystitch {
@@ -38,8 +39,13 @@ struct RansacOptions {
   int min_inliers = 8;               // fewer: no model
   uint64_t random_seed = 1;
   int chunk = 128;                   // hypotheses per parallel task in the batched form
-  bool check() const {
-    return iterations >= 1 && inlier_threshold_px > 0 && refit_rounds >= 0 && min_inliers >= 4 && chunk >= 1;
+  OptionProblems check() const {
+    return OptionProblems()
+        .at_least("iterations", iterations, 1)
+        .above("inlier_threshold_px", inlier_threshold_px, 0.0)
+        .at_least("refit_rounds", refit_rounds, 0)
+        .at_least("min_inliers", min_inliers, 4)
+        .at_least("chunk", chunk, 1);
   }
 };
 

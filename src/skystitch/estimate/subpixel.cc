@@ -15,10 +15,18 @@
 
 namespace skystitch {
 
-bool SubpixelOptions::check() const {
-  return every_k_frames >= 1 && max_points >= 4 && min_spacing_px >= 0 && window_px >= 5 && window_px % 2 == 1 &&
-         pyramid_levels >= 0 && pyramid_levels <= 6 && margin_px >= 0 && max_forward_backward_px > 0 &&
-         max_shift_px > 0 && min_points >= 4 && iterations >= 1;
+OptionProblems SubpixelOptions::check() const {
+  return OptionProblems()
+      .at_least("every_k_frames", every_k_frames, 1)
+      .at_least("max_points", max_points, 4)
+      .at_least("min_spacing_px", min_spacing_px, 0.0)
+      .require(window_px >= 5 && window_px % 2 == 1, "window_px", window_px, "must be odd and >= 5")
+      .in_range("pyramid_levels", pyramid_levels, 0, 6)
+      .at_least("margin_px", margin_px, 0)
+      .above("max_forward_backward_px", max_forward_backward_px, 0.0)
+      .above("max_shift_px", max_shift_px, 0.0)
+      .at_least("min_points", min_points, 4)
+      .at_least("iterations", iterations, 1);
 }
 
 namespace {
@@ -44,7 +52,7 @@ SubpixelReport refine_subpixel(const cv::Mat& gray_i, const cv::Mat& gray_j, con
                                const std::vector<Eigen::Vector2d>& points_i, const SubpixelOptions& o) {
   SubpixelReport report;
   report.cam_j_from_cam_i = h_in;
-  if (!o.check()) throw std::invalid_argument("refine_subpixel: invalid SubpixelOptions");
+  o.check().throw_if_invalid("refine_subpixel");
   if (gray_i.type() != CV_8UC1 || gray_j.type() != CV_8UC1) throw std::invalid_argument("refine_subpixel: expects CV_8UC1");
 
   Eigen::Matrix3d h = h_in;

@@ -11,6 +11,8 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "skystitch/util/options.h"
+
 namespace skystitch {
 
 struct SubpixelOptions {
@@ -27,7 +29,7 @@ struct SubpixelOptions {
   double max_shift_px = 4.0;           // residual shift beyond which the start homography was wrong there
   int min_points = 16;                 // fewer consistent points: keep the input homography
   int iterations = 1;                  // warp-track-solve rounds (a second starts from the first's result)
-  bool check() const;
+  OptionProblems check() const;
 };
 
 struct SubpixelReport {

@@ -5,9 +5,166 @@
 #include <spdlog/spdlog.h>
 
 #include "skystitch/exe/cancel_on_signal.h"
+#include "skystitch/exe/cli_options.h"
 #include "skystitch/exe/data_paths.h"
 
 namespace skystitch {
+
+namespace {
+
+using CLI::Range;
+
+constexpr EnumName<bool> kTerrainNames[] = {{false, "texture"}, {true, "uniform"}};
+
+void add_formation_options(CLI::App* sub, FormationOptions& f) {
+  auto* grid = sub->add_option_group("Formation", "Hover grid (default) or --path for one UAV on a line");
+  auto* path = grid->add_flag("--path", f.path, "One UAV flying a straight line instead of a hover grid (flag)");
+  grid->add_option("--rows", f.rows, "Grid rows, front to back (count)")
+      ->check(Range(1, 16))
+      ->capture_default_str()
+      ->excludes(path);
+  grid->add_option("--cols", f.cols, "Grid columns, left to right (count)")
+      ->check(Range(1, 16))
+      ->capture_default_str()
+      ->excludes(path);
+  grid->add_option("--overlap", f.overlap,
+                   "Share of a footprint's width/height that grid neighbours share (fraction, 0..1)")
+      ->check(Range(0.0, 0.999))
+      ->capture_default_str()
+      ->excludes(path);
+  grid->add_option("--altitude", f.altitude_m, "Altitude above ground (m)")->check(Range(1.0, 2000.0))->capture_default_str();
+  grid->add_option("--heading", f.heading_deg, "Grid mode: heading of every UAV, clockwise from north (deg)")
+      ->capture_default_str();
+  grid->add_option("--speed", f.speed_mps, "Path mode: ground speed (m/s)")->check(Range(0.0, 100.0))->capture_default_str();
+  grid->add_option("--path-heading", f.path_heading_deg, "Path mode: direction of flight, clockwise from north (deg)")
+      ->capture_default_str();
+}
+
+void add_camera_and_ground_options(CLI::App* sub, SimulatorOptions& o) {
+  auto* cam = sub->add_option_group("Camera");
+  cam->add_option("--width", o.camera.width, "Image width, even (px)")
+      ->check(Range(16, 8192) & kEvenNumber)
+      ->capture_default_str();
+  cam->add_option("--height", o.camera.height, "Image height, even (px)")
+      ->check(Range(16, 8192) & kEvenNumber)
+      ->capture_default_str();
+  cam->add_option("--fov", o.camera.diagonal_fov_deg, "Diagonal field of view (deg)")
+      ->check(Range(5.0, 150.0))
+      ->capture_default_str();
+  cam->add_option("--supersample", o.camera.supersample,
+                  "Samples per pixel along each axis; the sensor integrates its pixel area (count)")
+      ->check(Range(1, 8))
+      ->capture_default_str();
+
+  auto* ground = sub->add_option_group("Ground");
+  ground->add_option("--texture", o.ground.texture_path, "Ground texture image, centred on the origin, north up (path)")
+      ->capture_default_str();
+  ground->add_option("--texture-gsd", o.ground.texture_gsd_m, "Ground size of one texture pixel (m/px)")
+      ->check(Range(1e-4, 10.0))
+      ->capture_default_str();
+  add_enum_option(ground, "--terrain", o.ground.uniform, kTerrainNames,
+                  "'texture', or 'uniform' for textureless ground of its mean colour (name)");
+  ground->add_option("--objects", o.ground.objects, "Moving objects, 2 m x 1 m textured patches (count)")
+      ->check(Range(0, 100))
+      ->capture_default_str();
+  ground->add_option("--object-speed", o.ground.object_speed_mps, "Mean speed of the moving objects (m/s)")
+      ->check(Range(0.0, 50.0))
+      ->capture_default_str();
+}
+
+void add_motion_options(CLI::App* sub, MotionOptions& m) {
+  auto* motion = sub->add_option_group("Disturbances", "True motion of the airframes");
+  motion->add_option("--wind", m.wind_deg, "Std of roll and pitch from wind turbulence (deg)")
+      ->check(Range(0.0, 20.0))
+      ->capture_default_str();
+  motion->add_option("--wind-tau", m.wind_tau_s, "Correlation time of the turbulence (s)")
+      ->check(Range(0.05, 600.0))
+      ->capture_default_str();
+  motion->add_option("--yaw-wander", m.yaw_wander_deg, "Std of heading wander, correlation 5 s (deg)")
+      ->check(Range(0.0, 45.0))
+      ->capture_default_str();
+  motion->add_option("--position-wander", m.position_wander_m,
+                     "Std of horizontal hover wander per axis, correlation 4 s (m)")
+      ->check(Range(0.0, 50.0))
+      ->capture_default_str();
+  motion->add_option("--altitude-wander", m.altitude_wander_m,
+                     "Std of true altitude wander, correlation 4 s; at most a quarter of --altitude (m)")
+      ->check(Range(0.0, 500.0))
+      ->capture_default_str();
+  motion->add_option("--lateral-drift", m.lateral_drift_m, "Path mode: std of cross-track drift, correlation 6 s (m)")
+      ->check(Range(0.0, 50.0))
+      ->capture_default_str();
+}
+
+void add_sensor_error_options(CLI::App* sub, SensorErrorOptions& e) {
+  auto* errors = sub->add_option_group("Sensor errors", "What the UAVs report against the truth");
+  errors->add_option("--gps-error", e.gps_error_m, "Std of the GPS horizontal error per axis, slowly drifting (m)")
+      ->check(Range(0.0, 100.0))
+      ->capture_default_str();
+  errors->add_option("--gps-tau", e.gps_tau_s, "Correlation time of the GPS error (s)")
+      ->check(Range(0.1, 3600.0))
+      ->capture_default_str();
+  errors->add_option("--altitude-noise", e.altitude_noise_m, "Std of the reported altitude error, correlation 1 s (m)")
+      ->check(Range(0.0, 50.0))
+      ->capture_default_str();
+  errors->add_option("--attitude-noise", e.attitude_noise_deg,
+                     "Std of the reported roll and pitch error, correlation 3 s (deg)")
+      ->check(Range(0.0, 20.0))
+      ->capture_default_str();
+  errors->add_option("--yaw-noise", e.yaw_noise_deg, "Std of the reported yaw error, correlation 10 s (deg)")
+      ->check(Range(0.0, 90.0))
+      ->capture_default_str();
+  errors->add_option("--time-offset", e.time_offset_ms,
+                     "Capture-time offset of each UAV, uniform in +-this, fixed per UAV (ms)")
+      ->check(Range(0.0, 10000.0))
+      ->capture_default_str();
+}
+
+void add_photometry_and_failure_options(CLI::App* sub, SimulatorOptions& o) {
+  auto* photo = sub->add_option_group("Photometry");
+  photo->add_option("--exposure-spread", o.photometric.exposure_spread,
+                    "Std of each camera's exposure gain around 1 (fraction)")
+      ->check(Range(0.0, 0.5))
+      ->capture_default_str();
+  photo->add_option("--wb-spread", o.photometric.white_balance_spread,
+                    "Std of each camera's red and blue gain relative to green (fraction)")
+      ->check(Range(0.0, 0.5))
+      ->capture_default_str();
+  photo->add_option("--noise", o.photometric.noise_sigma, "Std of additive sensor noise (grey levels)")
+      ->check(Range(0.0, 50.0))
+      ->capture_default_str();
+
+  auto* fail = sub->add_option_group("Provoked failures", "Frames no matcher can use, to test recovery");
+  fail->add_option("--failure-bursts", o.failures.bursts, "Bursts of unusable frames, each on one UAV (count)")
+      ->check(Range(0, 1000))
+      ->capture_default_str();
+  fail->add_option("--failure-frames", o.failures.burst_frames, "Consecutive frames per burst (count)")
+      ->check(Range(1, 1000))
+      ->capture_default_str();
+  add_enum_option(fail, "--failure-kind", o.failures.kind, kFailureKindNames,
+                  "'blur' (strong blur) or 'flat' (uniform grey frame) (name)");
+  fail->add_option("--failure-blur", o.failures.blur_sigma_px, "Gaussian sigma of a blurred frame (px)")
+      ->check(Range(0.5, 100.0))
+      ->capture_default_str();
+}
+
+void add_output_options(CLI::App* sub, SimulateCommandArgs& a) {
+  auto* output = sub->add_option_group("Output");
+  output->add_option("--crf", a.run.video.crf, "x264 quality, 0 lossless .. 51 worst (CRF)")
+      ->check(Range(0, 51))
+      ->capture_default_str();
+  output->add_option("--preset", a.run.video.preset, "x264 speed preset, ultrafast .. veryslow (name)")
+      ->capture_default_str();
+  output->add_option("--threads", a.run.threads, "UAVs rendered at once, 0 = one per core (count)")
+      ->check(Range(0, 256))
+      ->capture_default_str();
+  output->add_flag("--no-video", [&a](int64_t) { a.run.write_video = false; },
+                   "Write telemetry and truth only, no video (flag)");
+  output->add_flag("--force", a.run.overwrite, "Replace a scene already in --out (flag)");
+  output->add_flag("--quiet", a.quiet, "No progress bar (flag)");
+}
+
+}  // namespace
 
 CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
   CLI::App* sub = app.add_subcommand(
@@ -16,123 +173,33 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
       "(docs/FORMATS.md, docs/SIMULATOR.md).");
   SimulatorOptions& o = a.options;
   o.ground.texture_path = default_texture_path();
-
   sub->add_option("--out", a.out_dir, "Scene directory to write (path)")->required();
-  sub->add_option("--seconds", o.seconds, "Duration of the recording (s)")->capture_default_str();
-  sub->add_option("--fps", o.fps, "Frame rate of every camera (Hz)")->capture_default_str();
+  sub->add_option("--seconds", o.seconds, "Duration of the recording (s)")
+      ->check(Range(1e-3, 3600.0))
+      ->capture_default_str();
+  sub->add_option("--fps", o.fps, "Frame rate of every camera, a whole number (Hz)")
+      ->check(Range(1.0, 240.0))
+      ->capture_default_str();
   sub->add_option("--seed", o.seed, "Seed of every random draw; same seed, same scene (integer)")->capture_default_str();
   sub->add_option("--start-time-us", o.start_time_us, "Capture time of frame 0 since the UNIX epoch (us)")
       ->capture_default_str();
   sub->add_option("--ref-lat", o.reference.lat_deg, "Latitude of the ENU origin, WGS84 (deg)")
+      ->check(Range(-89.0, 89.0))
       ->default_str(std::to_string(o.reference.lat_deg));
   sub->add_option("--ref-lon", o.reference.lon_deg, "Longitude of the ENU origin, WGS84 (deg)")
+      ->check(Range(-180.0, 180.0))
       ->default_str(std::to_string(o.reference.lon_deg));
   sub->add_option("--ref-alt", o.reference.alt_m, "Ellipsoidal height of the ground plane (m)")->capture_default_str();
-
-  auto* grid = sub->add_option_group("Formation", "Hover grid (default) or --path for one UAV on a line");
-  FormationOptions& f = o.formation;
-  auto* path = grid->add_flag("--path", f.path, "One UAV flying a straight line instead of a hover grid (flag)");
-  grid->add_option("--rows", f.rows, "Grid rows, front to back (count)")->capture_default_str()->excludes(path);
-  grid->add_option("--cols", f.cols, "Grid columns, left to right (count)")->capture_default_str()->excludes(path);
-  grid->add_option("--overlap", f.overlap,
-                   "Share of a footprint's width/height that grid neighbours share (fraction, 0..1)")
-      ->capture_default_str()
-      ->excludes(path);
-  grid->add_option("--altitude", f.altitude_m, "Altitude above ground (m)")->capture_default_str();
-  grid->add_option("--heading", f.heading_deg, "Grid mode: heading of every UAV, clockwise from north (deg)")
-      ->capture_default_str();
-  grid->add_option("--speed", f.speed_mps, "Path mode: ground speed (m/s)")->capture_default_str();
-  grid->add_option("--path-heading", f.path_heading_deg, "Path mode: direction of flight, clockwise from north (deg)")
-      ->capture_default_str();
-
-  auto* cam = sub->add_option_group("Camera");
-  cam->add_option("--width", o.camera.width, "Image width, even (px)")->capture_default_str();
-  cam->add_option("--height", o.camera.height, "Image height, even (px)")->capture_default_str();
-  cam->add_option("--fov", o.camera.diagonal_fov_deg, "Diagonal field of view (deg)")->capture_default_str();
-  cam->add_option("--supersample", o.camera.supersample,
-                  "Samples per pixel along each axis; the sensor integrates its pixel area (count)")
-      ->capture_default_str();
-
-  auto* ground = sub->add_option_group("Ground");
-  ground->add_option("--texture", o.ground.texture_path, "Ground texture image, centred on the origin, north up (path)")
-      ->capture_default_str();
-  ground->add_option("--texture-gsd", o.ground.texture_gsd_m, "Ground size of one texture pixel (m/px)")
-      ->capture_default_str();
-  ground->add_option("--terrain", a.terrain, "'texture', or 'uniform' for textureless ground of its mean colour (name)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"texture", "uniform"}));
-  ground->add_option("--objects", o.ground.objects, "Moving objects, 2 m x 1 m textured patches (count)")
-      ->capture_default_str();
-  ground->add_option("--object-speed", o.ground.object_speed_mps, "Mean speed of the moving objects (m/s)")
-      ->capture_default_str();
-
-  auto* motion = sub->add_option_group("Disturbances", "True motion of the airframes");
-  MotionOptions& m = o.motion;
-  motion->add_option("--wind", m.wind_deg, "Std of roll and pitch from wind turbulence (deg)")->capture_default_str();
-  motion->add_option("--wind-tau", m.wind_tau_s, "Correlation time of the turbulence (s)")->capture_default_str();
-  motion->add_option("--yaw-wander", m.yaw_wander_deg, "Std of heading wander, correlation 5 s (deg)")
-      ->capture_default_str();
-  motion->add_option("--position-wander", m.position_wander_m,
-                     "Std of horizontal hover wander per axis, correlation 4 s (m)")
-      ->capture_default_str();
-  motion->add_option("--altitude-wander", m.altitude_wander_m, "Std of true altitude wander, correlation 4 s (m)")
-      ->capture_default_str();
-  motion->add_option("--lateral-drift", m.lateral_drift_m, "Path mode: std of cross-track drift, correlation 6 s (m)")
-      ->capture_default_str();
-
-  auto* errors = sub->add_option_group("Sensor errors", "What the UAVs report against the truth");
-  SensorErrorOptions& e = o.errors;
-  errors->add_option("--gps-error", e.gps_error_m, "Std of the GPS horizontal error per axis, slowly drifting (m)")
-      ->capture_default_str();
-  errors->add_option("--gps-tau", e.gps_tau_s, "Correlation time of the GPS error (s)")->capture_default_str();
-  errors->add_option("--altitude-noise", e.altitude_noise_m, "Std of the reported altitude error, correlation 1 s (m)")
-      ->capture_default_str();
-  errors->add_option("--attitude-noise", e.attitude_noise_deg,
-                     "Std of the reported roll and pitch error, correlation 3 s (deg)")
-      ->capture_default_str();
-  errors->add_option("--yaw-noise", e.yaw_noise_deg, "Std of the reported yaw error, correlation 10 s (deg)")
-      ->capture_default_str();
-  errors->add_option("--time-offset", e.time_offset_ms,
-                     "Capture-time offset of each UAV, uniform in +-this, fixed per UAV (ms)")
-      ->capture_default_str();
-
-  auto* photo = sub->add_option_group("Photometry");
-  photo->add_option("--exposure-spread", o.photometric.exposure_spread,
-                    "Std of each camera's exposure gain around 1 (fraction)")
-      ->capture_default_str();
-  photo->add_option("--wb-spread", o.photometric.white_balance_spread,
-                    "Std of each camera's red and blue gain relative to green (fraction)")
-      ->capture_default_str();
-  photo->add_option("--noise", o.photometric.noise_sigma, "Std of additive sensor noise (grey levels)")
-      ->capture_default_str();
-
-  auto* fail = sub->add_option_group("Provoked failures", "Frames no matcher can use, to test recovery");
-  fail->add_option("--failure-bursts", o.failures.bursts, "Bursts of unusable frames, each on one UAV (count)")
-      ->capture_default_str();
-  fail->add_option("--failure-frames", o.failures.burst_frames, "Consecutive frames per burst (count)")
-      ->capture_default_str();
-  fail->add_option("--failure-kind", a.failure_kind, "'blur' (strong blur) or 'flat' (uniform grey frame) (name)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"blur", "flat"}));
-  fail->add_option("--failure-blur", o.failures.blur_sigma_px, "Gaussian sigma of a blurred frame (px)")
-      ->capture_default_str();
-
-  auto* output = sub->add_option_group("Output");
-  output->add_option("--crf", a.run.video.crf, "x264 quality, 0 lossless .. 51 worst (CRF)")->capture_default_str();
-  output->add_option("--preset", a.run.video.preset, "x264 speed preset, ultrafast .. veryslow (name)")
-      ->capture_default_str();
-  output->add_option("--threads", a.run.threads, "UAVs rendered at once, 0 = one per core (count)")
-      ->capture_default_str();
-  output->add_flag("--no-video", [&a](int64_t) { a.run.write_video = false; },
-                   "Write telemetry and truth only, no video (flag)");
-  output->add_flag("--force", a.run.overwrite, "Replace a scene already in --out (flag)");
-  output->add_flag("--quiet", a.quiet, "No progress bar (flag)");
+  add_formation_options(sub, o.formation);
+  add_camera_and_ground_options(sub, o);
+  add_motion_options(sub, o.motion);
+  add_sensor_error_options(sub, o.errors);
+  add_photometry_and_failure_options(sub, o);
+  add_output_options(sub, a);
   return sub;
 }
 
 int run_simulate_command(SimulateCommandArgs& a) {
-  a.options.ground.uniform = a.terrain == "uniform";
-  a.options.failures.kind = a.failure_kind == "flat" ? FailureKind::kFlat : FailureKind::kBlur;
   a.run.progress = !a.quiet;
   auto report = [&] {
     const CancelOnSignal cancel({SIGINT, SIGTERM});

@@ -11,8 +11,6 @@ namespace skystitch {
 
 struct SimulateCommandArgs {
   std::string out_dir;
-  std::string terrain = "texture";
-  std::string failure_kind = "blur";
   bool quiet = false;
   SimulatorOptions options;
   SimulateRunOptions run;

@@ -9,10 +9,16 @@
 
 namespace skystitch {
 
-bool OrbOptions::check() const {
-  return max_features > 0 && scale_factor > 1.0 && scale_factor < 4.0 && levels >= 1 && levels <= 16 &&
-         fast_threshold >= 1 && fast_threshold < 255 && corners_per_candidate >= 0 && spread_cols >= 1 &&
-         spread_rows >= 1 && oversample >= 1.0;
+OptionProblems OrbOptions::check() const {
+  return OptionProblems()
+      .at_least("max_features", max_features, 1)
+      .require(scale_factor > 1.0 && scale_factor < 4.0, "scale_factor", scale_factor, "must be in (1, 4)")
+      .in_range("levels", levels, 1, 16)
+      .in_range("fast_threshold", fast_threshold, 1, 254)
+      .at_least("corners_per_candidate", corners_per_candidate, 0.0)
+      .at_least("spread_cols", spread_cols, 1)
+      .at_least("spread_rows", spread_rows, 1)
+      .at_least("oversample", oversample, 1.0);
 }
 
 namespace {
@@ -50,7 +56,7 @@ std::vector<int> spread(const std::vector<cv::KeyPoint>& kps, int width, int hei
 }  // namespace
 
 FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o, int threshold) {
-  if (!o.check()) throw std::invalid_argument("extract_orb: invalid OrbOptions");
+  o.check().throw_if_invalid("extract_orb");
   if (image.empty() || (image.type() != CV_8UC1 && image.type() != CV_8UC3))
     throw std::invalid_argument("extract_orb: expects a non-empty CV_8UC1 or CV_8UC3 image");
   cv::Mat gray;

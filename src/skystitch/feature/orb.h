@@ -7,6 +7,7 @@
 #include <opencv2/core.hpp>
 
 #include "skystitch/feature/feature_set.h"
+#include "skystitch/util/options.h"
 
 namespace skystitch {
 
@@ -23,7 +24,7 @@ struct OrbOptions {
   // about this many corners per candidate: on busy ground a low threshold finds tens of thousands,
   // and sorting them costs more than the rest of ORB. 0: the threshold stays fast_threshold.
   double corners_per_candidate = 4.0;
-  bool check() const;
+  OptionProblems check() const;
 };
 
 // Features of a grey (CV_8UC1) or BGR (CV_8UC3) image. A textureless image gives few or none.

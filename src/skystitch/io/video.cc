@@ -37,9 +37,16 @@ std::string av_error_text(int code) {
 
 }  // namespace
 
-bool VideoWriterOptions::check() const {
-  return fps > 0 && fps <= 1000 && crf >= 0 && crf <= 51 && gop > 0 && threads >= 0 && !preset.empty() &&
-         drop_share >= 0 && corrupt_share >= 0 && drop_share + corrupt_share <= 1;
+OptionProblems VideoWriterOptions::check() const {
+  return OptionProblems()
+      .in_range("fps", fps, 1, 1000)
+      .in_range("crf", crf, 0, 51)
+      .at_least("gop", gop, 1)
+      .at_least("threads", threads, 0)
+      .require(!preset.empty(), "preset", preset, "must name an x264 preset")
+      .at_least("drop_share", drop_share, 0.0)
+      .at_least("corrupt_share", corrupt_share, 0.0)
+      .at_most("drop_share + corrupt_share", drop_share + corrupt_share, 1.0);
 }
 
 // ---------------------------------------------------------------------------------------------------
@@ -140,7 +147,7 @@ VideoWriter::~VideoWriter() {
 Result<std::unique_ptr<VideoWriter>> VideoWriter::open(const std::string& path, int width, int height,
                                                        const VideoWriterOptions& options) {
   quiet_ffmpeg_logging();
-  if (!options.check()) return Status::error(path + ": invalid video writer options");
+  if (Status s = options.check().status(path + ": video writer"); !s) return s;
   if (width <= 0 || height <= 0 || width % 2 || height % 2) {
     return Status::error(path + ": frame size " + std::to_string(width) + "x" + std::to_string(height) +
                          " must be positive and even for H.264 4:2:0");

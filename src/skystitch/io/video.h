@@ -11,6 +11,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -36,7 +37,7 @@ struct VideoWriterOptions {
   // the encoder as it is written instead of ~10 frames later.
   bool zero_latency = false;
 
-  bool check() const;
+  OptionProblems check() const;
 };
 
 class VideoWriter {

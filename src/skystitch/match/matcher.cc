@@ -11,9 +11,16 @@
 
 namespace skystitch {
 
-bool MatchOptions::check() const {
-  return grid_cols >= 1 && grid_rows >= 1 && radius_px > 0 && ratio > 0 && ratio <= 1.0 && max_distance > 0 &&
-         coarse_radius_fraction > 0 && coarse_features > 0 && coarse_min_votes >= 1;
+OptionProblems MatchOptions::check() const {
+  return OptionProblems()
+      .at_least("grid_cols", grid_cols, 1)
+      .at_least("grid_rows", grid_rows, 1)
+      .above("radius_px", radius_px, 0.0)
+      .above_at_most("ratio", ratio, 0.0, 1.0)
+      .above("max_distance", max_distance, 0)
+      .above("coarse_radius_fraction", coarse_radius_fraction, 0.0)
+      .at_least("coarse_features", coarse_features, 1)
+      .at_least("coarse_min_votes", coarse_min_votes, 1);
 }
 
 FeatureGrid::FeatureGrid(const FeatureSet& f, int cols, int rows)
@@ -150,7 +157,7 @@ MatchReport match_brute_force(const FeatureSet& a, const FeatureSet& b, const Ma
 
 MatchReport match_search_region(const FeatureSet& a, const FeatureGrid& grid_b, const Eigen::Matrix3d& b_from_a,
                                 const MatchOptions& o) {
-  if (!o.check()) throw std::invalid_argument("match_search_region: invalid MatchOptions");
+  o.check().throw_if_invalid("match_search_region");
   MatchReport report;
   if (grid_b.features() == nullptr || a.size() == 0 || grid_b.features()->size() == 0) return report;
   const FeatureSet& b = *grid_b.features();

@@ -9,6 +9,7 @@
 #include <Eigen/Core>
 
 #include "skystitch/feature/feature_set.h"
+#include "skystitch/util/options.h"
 
 namespace skystitch {
 
@@ -26,7 +27,7 @@ struct MatchOptions {
   double coarse_radius_fraction = 0.6;  // coarse radius as a share of b's image diagonal
   int coarse_features = 300;            // strongest features of a used by the coarse pass
   int coarse_min_votes = 8;             // fewer agreeing votes: keep the prior uncorrected
-  bool check() const;
+  OptionProblems check() const;
 };
 
 struct FeatureMatch {

@@ -36,69 +36,84 @@ Eigen::Vector2d right_of(double heading_deg) {
   return {std::cos(heading_deg * kDegToRad), -std::sin(heading_deg * kDegToRad)};
 }
 
-void require(std::vector<std::string>* out, bool ok, const char* text) {
-  if (!ok) out->emplace_back(text);
-}
-
-// Requires a finite value in [lo, hi]; the message names the option and its unit.
-void require_in(std::vector<std::string>* out, double value, double lo, double hi, const char* option,
-                const char* unit) {
-  if (std::isfinite(value) && value >= lo && value <= hi) return;
-  char text[160];
-  std::snprintf(text, sizeof(text), "%s must be in [%g, %g]%s%s", option, lo, hi, *unit ? " " : "", unit);
-  out->emplace_back(text);
-}
-
 }  // namespace
 
-std::vector<std::string> SimulatorOptions::problems() const {
-  std::vector<std::string> p;
-  auto finite = [](double v) { return std::isfinite(v); };
-  require(&p, finite(seconds) && seconds > 0 && seconds <= 3600, "--seconds must be in (0, 3600]");
-  require(&p, finite(fps) && fps > 0 && fps <= 240, "--fps must be in (0, 240]");
-  require_in(&p, reference.lat_deg, -89.0, 89.0, "--ref-lat", "degrees");
-  require_in(&p, reference.lon_deg, -180.0, 180.0, "--ref-lon", "degrees");
-  require(&p, finite(reference.alt_m), "--ref-alt must be finite");
-  const FormationOptions& f = formation;
-  require(&p, f.rows >= 1 && f.rows <= 16, "--rows must be in [1, 16]");
-  require(&p, f.cols >= 1 && f.cols <= 16, "--cols must be in [1, 16]");
-  require(&p, finite(f.overlap) && f.overlap >= 0.0 && f.overlap < 1.0, "--overlap must be in [0, 1)");
-  require_in(&p, f.altitude_m, 1.0, 2000.0, "--altitude", "m");
-  require(&p, finite(f.heading_deg), "--heading must be finite");
-  require_in(&p, f.speed_mps, 0.0, 100.0, "--speed", "m/s");
-  require(&p, finite(f.path_heading_deg), "--path-heading must be finite");
-  const CameraSimOptions& c = camera;
-  require(&p, c.width >= 16 && c.width <= 8192 && c.width % 2 == 0, "--width must be even and in [16, 8192]");
-  require(&p, c.height >= 16 && c.height <= 8192 && c.height % 2 == 0, "--height must be even and in [16, 8192]");
-  require_in(&p, c.diagonal_fov_deg, 5.0, 150.0, "--fov", "degrees");
-  require(&p, c.supersample >= 1 && c.supersample <= 8, "--supersample must be in [1, 8]");
-  const MotionOptions& m = motion;
-  require_in(&p, m.wind_deg, 0, 20, "--wind", "degrees");
-  require_in(&p, m.wind_tau_s, 0.05, 600, "--wind-tau", "s");
-  require_in(&p, m.yaw_wander_deg, 0, 45, "--yaw-wander", "degrees");
-  require_in(&p, m.position_wander_m, 0, 50, "--position-wander", "m");
-  require_in(&p, m.altitude_wander_m, 0, 0.25 * f.altitude_m, "--altitude-wander", "m");
-  require_in(&p, m.lateral_drift_m, 0, 50, "--lateral-drift", "m");
-  const SensorErrorOptions& e = errors;
-  require_in(&p, e.gps_error_m, 0, 100, "--gps-error", "m");
-  require_in(&p, e.gps_tau_s, 0.1, 3600, "--gps-tau", "s");
-  require_in(&p, e.altitude_noise_m, 0, 50, "--altitude-noise", "m");
-  require_in(&p, e.attitude_noise_deg, 0, 20, "--attitude-noise", "degrees");
-  require_in(&p, e.yaw_noise_deg, 0, 90, "--yaw-noise", "degrees");
-  require_in(&p, e.time_offset_ms, 0, 10000, "--time-offset", "ms");
-  const PhotometricOptions& ph = photometric;
-  require_in(&p, ph.exposure_spread, 0, 0.5, "--exposure-spread", "");
-  require_in(&p, ph.white_balance_spread, 0, 0.5, "--wb-spread", "");
-  require_in(&p, ph.noise_sigma, 0, 50, "--noise", "grey levels");
-  const GroundOptions& g = ground;
-  require(&p, finite(g.texture_gsd_m) && g.texture_gsd_m > 1e-4 && g.texture_gsd_m <= 10.0,
-          "--texture-gsd must be in (0.0001, 10] m per pixel");
-  require(&p, g.objects >= 0 && g.objects <= 100, "--objects must be in [0, 100]");
-  require_in(&p, g.object_speed_mps, 0, 50, "--object-speed", "m/s");
-  require(&p, failures.bursts >= 0 && failures.bursts <= 1000, "--failure-bursts must be in [0, 1000]");
-  require(&p, failures.burst_frames >= 1 && failures.burst_frames <= 1000, "--failure-frames must be in [1, 1000]");
-  require_in(&p, failures.blur_sigma_px, 0.5, 100, "--failure-blur", "px");
-  return p;
+OptionProblems FormationOptions::check() const {
+  return OptionProblems()
+      .in_range("rows", rows, 1, 16)
+      .in_range("cols", cols, 1, 16)
+      .require(overlap >= 0.0 && overlap < 1.0, "overlap", overlap, "must be in [0, 1)")
+      .in_range("altitude_m", altitude_m, 1.0, 2000.0)
+      .require(std::isfinite(heading_deg), "heading_deg", heading_deg, "must be finite")
+      .in_range("speed_mps", speed_mps, 0.0, 100.0)
+      .require(std::isfinite(path_heading_deg), "path_heading_deg", path_heading_deg, "must be finite");
+}
+
+OptionProblems CameraSimOptions::check() const {
+  return OptionProblems()
+      .require(width >= 16 && width <= 8192 && width % 2 == 0, "width", width, "must be even and in [16, 8192]")
+      .require(height >= 16 && height <= 8192 && height % 2 == 0, "height", height, "must be even and in [16, 8192]")
+      .in_range("diagonal_fov_deg", diagonal_fov_deg, 5.0, 150.0)
+      .in_range("supersample", supersample, 1, 8);
+}
+
+// `altitude_m`: the formation's, which bounds the altitude wander.
+OptionProblems MotionOptions::check(double altitude_m) const {
+  return OptionProblems()
+      .in_range("wind_deg", wind_deg, 0.0, 20.0)
+      .in_range("wind_tau_s", wind_tau_s, 0.05, 600.0)
+      .in_range("yaw_wander_deg", yaw_wander_deg, 0.0, 45.0)
+      .in_range("position_wander_m", position_wander_m, 0.0, 50.0)
+      .require(altitude_wander_m >= 0 && altitude_wander_m <= 0.25 * altitude_m, "altitude_wander_m", altitude_wander_m,
+               "must be in [0, a quarter of formation.altitude_m]")
+      .in_range("lateral_drift_m", lateral_drift_m, 0.0, 50.0);
+}
+
+OptionProblems SensorErrorOptions::check() const {
+  return OptionProblems()
+      .in_range("gps_error_m", gps_error_m, 0.0, 100.0)
+      .in_range("gps_tau_s", gps_tau_s, 0.1, 3600.0)
+      .in_range("altitude_noise_m", altitude_noise_m, 0.0, 50.0)
+      .in_range("attitude_noise_deg", attitude_noise_deg, 0.0, 20.0)
+      .in_range("yaw_noise_deg", yaw_noise_deg, 0.0, 90.0)
+      .in_range("time_offset_ms", time_offset_ms, 0.0, 10000.0);
+}
+
+OptionProblems PhotometricOptions::check() const {
+  return OptionProblems()
+      .in_range("exposure_spread", exposure_spread, 0.0, 0.5)
+      .in_range("white_balance_spread", white_balance_spread, 0.0, 0.5)
+      .in_range("noise_sigma", noise_sigma, 0.0, 50.0);
+}
+
+OptionProblems GroundOptions::check() const {
+  return OptionProblems()
+      .require(texture_gsd_m > 1e-4 && texture_gsd_m <= 10.0, "texture_gsd_m", texture_gsd_m, "must be in (0.0001, 10]")
+      .in_range("objects", objects, 0, 100)
+      .in_range("object_speed_mps", object_speed_mps, 0.0, 50.0);
+}
+
+OptionProblems FailureOptions::check() const {
+  return OptionProblems()
+      .in_range("bursts", bursts, 0, 1000)
+      .in_range("burst_frames", burst_frames, 1, 1000)
+      .in_range("blur_sigma_px", blur_sigma_px, 0.5, 100.0);
+}
+
+OptionProblems SimulatorOptions::check() const {
+  return OptionProblems()
+      .above_at_most("seconds", seconds, 0.0, 3600.0)
+      .above_at_most("fps", fps, 0.0, 240.0)
+      .in_range("reference.lat_deg", reference.lat_deg, -89.0, 89.0)
+      .in_range("reference.lon_deg", reference.lon_deg, -180.0, 180.0)
+      .require(std::isfinite(reference.alt_m), "reference.alt_m", reference.alt_m, "must be finite")
+      .nested("formation", formation.check())
+      .nested("camera", camera.check())
+      .nested("motion", motion.check(formation.altitude_m))
+      .nested("errors", errors.check())
+      .nested("photometric", photometric.check())
+      .nested("ground", ground.check())
+      .nested("failures", failures.check());
 }
 
 std::vector<FailureBurst> SimulatorOptions::failure_bursts() const {

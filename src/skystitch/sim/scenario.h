@@ -16,6 +16,8 @@
 #include "skystitch/geometry/camera.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/sim/noise_process.h"
+#include "skystitch/util/enum_names.h"
+#include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -29,6 +31,7 @@ struct FormationOptions {
   double heading_deg = 0.0;       // grid mode: heading of every UAV and of the grid's front
   double speed_mps = 3.0;         // path mode: ground speed
   double path_heading_deg = 90.0; // path mode: direction of flight, clockwise from north
+  OptionProblems check() const;
 };
 
 struct CameraSimOptions {
@@ -36,6 +39,7 @@ struct CameraSimOptions {
   int height = 1024;              // image height, pixels (even)
   double diagonal_fov_deg = 62.3; // field of view across the image diagonal
   int supersample = 2;            // samples per pixel along each axis: the sensor integrates its pixel area
+  OptionProblems check() const;
 };
 
 // True motion of the airframes.
@@ -46,6 +50,7 @@ struct MotionOptions {
   double position_wander_m = 0.3; // std of horizontal position wander while hovering, per axis (tau 4 s)
   double altitude_wander_m = 0.1; // std of true altitude wander (tau 4 s)
   double lateral_drift_m = 0.5;   // path mode: std of cross-track drift (tau 6 s)
+  OptionProblems check(double altitude_m) const;
 };
 
 // Errors of what the UAV reports against the truth.
@@ -56,6 +61,7 @@ struct SensorErrorOptions {
   double attitude_noise_deg = 0.3;// std of the reported roll and pitch error (tau 3 s)
   double yaw_noise_deg = 1.0;     // std of the reported yaw (compass) error (tau 10 s)
   double time_offset_ms = 0.0;    // capture times of UAVs are offset by up to +- this, uniformly per UAV
+  OptionProblems check() const;
 };
 
 // Camera-to-camera photometric differences and sensor noise.
@@ -63,6 +69,7 @@ struct PhotometricOptions {
   double exposure_spread = 0.10;  // std of each camera's overall exposure gain around 1
   double white_balance_spread = 0.05; // std of each camera's red and blue gains relative to green
   double noise_sigma = 1.0;       // std of additive sensor noise, 8-bit grey levels
+  OptionProblems check() const;
 };
 
 // The ground and what moves on it.
@@ -72,6 +79,7 @@ struct GroundOptions {
   bool uniform = false;           // textureless ground: the texture's mean colour everywhere in its extent
   int objects = 0;                // moving objects (flat textured patches, 2 m x 1 m)
   double object_speed_mps = 1.5;  // mean speed of the moving objects
+  OptionProblems check() const;
 };
 
 // Provoked failures: short bursts of frames that no matcher can use, for testing recovery.
@@ -79,11 +87,13 @@ enum class FailureKind {
   kBlur,  // strong defocus/motion blur (Gaussian, blur_sigma_px)
   kFlat,  // the camera sees nothing but a uniform grey (lens covered, fog, overexposure)
 };
+inline constexpr EnumName<FailureKind> kFailureKindNames[] = {{FailureKind::kBlur, "blur"}, {FailureKind::kFlat, "flat"}};
 struct FailureOptions {
   int bursts = 0;               // bursts in the whole recording, each on one UAV chosen by the seed
   int burst_frames = 5;         // consecutive frames per burst
   FailureKind kind = FailureKind::kBlur;
   double blur_sigma_px = 8.0;   // kBlur: Gaussian sigma
+  OptionProblems check() const;
 };
 struct FailureBurst {
   int uav = 0;
@@ -105,9 +115,7 @@ struct SimulatorOptions {
   GroundOptions ground;
   FailureOptions failures;
 
-  // Empty when valid, else one line per problem naming the option.
-  std::vector<std::string> problems() const;
-  bool check() const { return problems().empty(); }
+  OptionProblems check() const;
   int frame_count() const;
   int uav_count() const { return formation.path ? 1 : formation.rows * formation.cols; }
   // The provoked failure bursts, drawn from the seed (the same options give the same bursts).

@@ -124,11 +124,11 @@ TEST(Scenario, RejectsBadOptionsByName) {
   o.formation.overlap = 1.0;
   o.camera.width = 1279;
   o.errors.gps_error_m = std::nan("");
-  const auto problems = o.problems();
-  ASSERT_EQ(problems.size(), 3u);
-  EXPECT_NE(problems[0].find("--overlap"), std::string::npos);
-  EXPECT_NE(problems[1].find("--width"), std::string::npos);
-  EXPECT_NE(problems[2].find("--gps-error"), std::string::npos);
+  const OptionProblems problems = o.check();
+  ASSERT_EQ(problems.list().size(), 3u) << problems.message();
+  EXPECT_EQ(problems.list()[0].text(), "formation.overlap = 1: must be in [0, 1)");
+  EXPECT_EQ(problems.list()[1].text(), "camera.width = 1279: must be even and in [16, 8192]");
+  EXPECT_EQ(problems.list()[2].text(), "errors.gps_error_m = nan: must be in [0, 100]");
   EXPECT_TRUE(SimulatorOptions().check());
 }
 

@@ -71,7 +71,7 @@ nlohmann::json options_json(const SimulatorOptions& o) {
                   {"terrain", g.uniform ? "uniform" : "texture"}, {"objects", g.objects},
                   {"object_speed_mps", g.object_speed_mps}}},
       {"failures", {{"bursts", o.failures.bursts}, {"burst_frames", o.failures.burst_frames},
-                    {"kind", o.failures.kind == FailureKind::kFlat ? "flat" : "blur"},
+                    {"kind", enum_name(kFailureKindNames, o.failures.kind)},
                     {"blur_sigma_px", o.failures.blur_sigma_px}}},
   };
 }
@@ -100,16 +100,12 @@ class OpenCvThreads {
 Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std::string& out_dir,
                                       const SimulateRunOptions& run) {
   const Stopwatch watch;
-  if (const auto problems = options.problems(); !problems.empty()) {
-    std::string text = "invalid simulation options:";
-    for (const std::string& p : problems) text += "\n  " + p;
-    return Status::error(text);
-  }
+  if (Status s = options.check().status("simulate"); !s) return s;
   VideoWriterOptions video = run.video;
   video.fps = static_cast<int>(std::lround(options.fps));
   if (std::abs(video.fps - options.fps) > 1e-9) return Status::error("--fps must be a whole number for H.264 output");
   video.gop = std::max(1, video.fps);
-  if (!video.check()) return Status::error("invalid video encoder settings (--crf 0..51, --preset name)");
+  if (Status s = video.check().status("simulate: video encoder"); !s) return s;
 
   auto ground = GroundTexture::load(options.ground);
   if (!ground.ok()) return ground.status();
@@ -229,7 +225,7 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
     failures_json.push_back({{"id", scenario.uav_id(b.uav)},
                              {"first_frame", b.first_frame},
                              {"frames", b.frames},
-                             {"kind", options.failures.kind == FailureKind::kFlat ? "flat" : "blur"}});
+                             {"kind", enum_name(kFailureKindNames, options.failures.kind)}});
   }
   nlohmann::json truth_uavs = nlohmann::json::array();
   for (int uav = 0; uav < uavs; ++uav) {

@@ -364,7 +364,7 @@ TEST(Simulator, RefusesBadInputWithClearErrors) {
   o.formation.overlap = 1.5;
   auto bad = simulate_scene(o, dir.file("a"), quiet_run());
   ASSERT_FALSE(bad.ok());
-  EXPECT_NE(bad.status().message().find("--overlap"), std::string::npos);
+  EXPECT_NE(bad.status().message().find("formation.overlap = 1.5"), std::string::npos) << bad.status().message();
   EXPECT_FALSE(fs::exists(dir.file("a")));  // nothing written for refused options
 
   o = SimulatorOptions();

@@ -13,11 +13,18 @@
 
 namespace skystitch {
 
-bool FlowOptions::check() const {
-  return max_points >= 8 && min_spacing_px >= 0 && corner_quality > 0 && corner_quality < 1 && window_px >= 5 &&
-         window_px % 2 == 1 && pyramid_levels >= 0 && pyramid_levels <= 8 && max_forward_backward_px > 0 &&
-         inlier_threshold_px > 0 && ransac_iterations >= 1 && min_inliers >= 8 && reduced_retry_factor >= 0 &&
-         reduced_retry_factor <= 16;
+OptionProblems FlowOptions::check() const {
+  return OptionProblems()
+      .at_least("max_points", max_points, 8)
+      .at_least("min_spacing_px", min_spacing_px, 0.0)
+      .require(corner_quality > 0 && corner_quality < 1, "corner_quality", corner_quality, "must be in (0, 1)")
+      .require(window_px >= 5 && window_px % 2 == 1, "window_px", window_px, "must be odd and >= 5")
+      .in_range("pyramid_levels", pyramid_levels, 0, 8)
+      .above("max_forward_backward_px", max_forward_backward_px, 0.0)
+      .above("inlier_threshold_px", inlier_threshold_px, 0.0)
+      .at_least("ransac_iterations", ransac_iterations, 1)
+      .at_least("min_inliers", min_inliers, 8)
+      .in_range("reduced_retry_factor", reduced_retry_factor, 0, 16);
 }
 
 namespace {
@@ -98,7 +105,7 @@ std::vector<cv::Mat> flow_pyramid(const cv::Mat& gray, const FlowOptions& o) {
 FlowReport estimate_frame_flow(const cv::Mat& prev, const cv::Mat& now, const FlowOptions& o,
                                const std::vector<cv::Point2f>& corners, const std::vector<cv::Mat>* prev_pyramid,
                                const std::vector<cv::Mat>* pyramid) {
-  if (!o.check()) throw std::invalid_argument("estimate_frame_flow: invalid FlowOptions");
+  o.check().throw_if_invalid("estimate_frame_flow");
   if (prev.type() != CV_8UC1 || now.type() != CV_8UC1 || prev.size() != now.size())
     throw std::invalid_argument("estimate_frame_flow: expects two CV_8UC1 frames of one size");
   FlowReport full = track_frames(prev, now, o, corners, prev_pyramid, pyramid);

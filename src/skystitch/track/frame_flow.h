@@ -10,6 +10,8 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "skystitch/util/options.h"
+
 namespace skystitch {
 
 struct FlowOptions {
@@ -27,7 +29,7 @@ struct FlowOptions {
   // corners no longer look alike), retry on both frames reduced by this factor and equally smoothed,
   // where blur differences shrink. 0: no retry.
   int reduced_retry_factor = 4;
-  bool check() const;
+  OptionProblems check() const;
 };
 
 struct FlowReport {

@@ -9,6 +9,7 @@
 
 #include <cmath>
 #include <sstream>
+#include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -38,6 +39,12 @@ class OptionProblems {
   // OK, or an error "<what>: invalid options: <message()>".
   Status status(const std::string& what) const {
     return ok() ? Status() : Status::error(what + ": invalid options: " + message());
+  }
+
+  // For a library call given invalid options (a broken contract): throws std::invalid_argument with
+  // status(what)'s message.
+  void throw_if_invalid(const std::string& what) const {
+    if (!ok()) throw std::invalid_argument(status(what).message());
   }
 
   // The checks: each records a problem when it fails (NaN fails every one) and returns *this.
