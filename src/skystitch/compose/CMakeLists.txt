@@ -1,5 +1,5 @@
 skystitch_add_module(NAME compose
-  SOURCES canvas.cc compositor.cc
+  SOURCES canvas.cc compositor.cc placement.cc exposure.cc seams.cc tiled_renderer.cc multiband.cc
   PUBLIC_LIBS skystitch_geometry skystitch_util opencv_core Eigen3::Eigen
   PRIVATE_LIBS opencv_imgproc)
 

@@ -11,6 +11,7 @@
 
 #include "skystitch/compose/canvas.h"
 #include "skystitch/compose/compositor.h"
+#include "skystitch/compose/exposure.h"
 #include "skystitch/geometry/homography.h"
 #include "skystitch/util/testing.h"
 
@@ -96,6 +97,52 @@ TEST(Compositor, GainCompensationEqualisesExposure) {
   };
   EXPECT_GT(step(without), 15.0);
   EXPECT_LT(step(with), 0.25 * step(without));
+}
+
+// An exposure model estimated once is applied unchanged to later frames (a fixed rig's): when a
+// camera's exposure then changes, the kept model shows the step, a re-estimated one removes it, and
+// applying the model by hand gives what the compositor draws.
+TEST(Compositor, AnExposureModelEstimatedOnceIsReusedAsItIs) {
+  Pair p = make_pair(1.3);
+  ComposeOptions o;
+  o.blend = BlendMode::kNone;
+  const ExposureModel model = ExposureModel::estimate(p.canvas, p.sources, o);
+  ASSERT_EQ(model.size(), 2u);
+  cv::Mat estimated, reused;
+  const ComposeReport r = compose_panorama(p.canvas, p.sources, o, nullptr, &estimated);
+  const ComposeReport k = compose_panorama(p.canvas, p.sources, o, nullptr, &reused, &model);
+  for (int s = 0; s < 2; ++s)
+    for (int c = 0; c < 3; ++c) EXPECT_DOUBLE_EQ(k.gains[s][c], r.gains[s][c]);
+  EXPECT_EQ(mean_abs_diff(estimated, reused), 0.0);  // the same gains as the per-call estimate
+  for (const BlendMode blend : {BlendMode::kMultiBand, BlendMode::kFeather}) {
+    o.blend = blend;
+    cv::Mat per_call, kept;
+    compose_panorama(p.canvas, p.sources, o, nullptr, &per_call);
+    const ComposeReport kr = compose_panorama(p.canvas, p.sources, o, nullptr, &kept, &model);
+    EXPECT_DOUBLE_EQ(kr.gains[1][1], model.gains()[1][1]) << blend_mode_name(blend);
+    EXPECT_LT(mean_abs_diff(per_call, kept), 0.5) << blend_mode_name(blend);
+  }
+  // Later, camera b's exposure drops by a fifth; the rig keeps its model.
+  o.blend = BlendMode::kNone;
+  cv::Mat darker;
+  p.b.convertTo(darker, CV_8U, 0.8);
+  const std::vector<ComposeSource> later = {p.sources[0], {&darker, p.sources[1].pano_from_cam}};
+  cv::Mat kept, fresh;
+  compose_panorama(p.canvas, later, o, nullptr, &kept, &model);
+  compose_panorama(p.canvas, later, o, nullptr, &fresh);
+  auto step = [](const cv::Mat& m) {
+    return std::abs(cv::mean(m(cv::Rect(300, 20, 6, 280)))[1] - cv::mean(m(cv::Rect(314, 20, 6, 280)))[1]);
+  };
+  EXPECT_GT(step(kept), 10.0);
+  EXPECT_LT(step(fresh), 0.3 * step(kept));
+  // apply() is the renderer's own gain: b's frame drawn through it matches the panorama there.
+  cv::Mat b = p.b.clone();
+  model.apply(1, b);
+  EXPECT_FALSE(model.is_unit(1));
+  EXPECT_LT(mean_abs_diff(reused(cv::Rect(320, 20, 280, 280)), b(cv::Rect(110, 10, 280, 280))), 0.01);
+  // A model for another number of sources is a broken contract.
+  const ExposureModel one({cv::Vec3d(1, 1, 1)});
+  EXPECT_THROW(compose_panorama(p.canvas, p.sources, o, nullptr, &kept, &one), std::invalid_argument);
 }
 
 TEST(Compositor, BlendingSmoothsTheSeamAndLeavesTheRestAlone) {

@@ -1,6 +1,8 @@
-// Composing a frame set into the panorama: each frame warped once into its part of the canvas,
-// Voronoi seams (each canvas pixel from the source whose frame centre is nearest, in panorama
-// space), per-source per-channel gain compensation, and blending across the seams.
+// Composing a frame set into the panorama: Voronoi seams (each canvas pixel from the source whose
+// frame centre is nearest, in panorama space, compose/seams.h), per-source per-channel gains
+// (compose/exposure.h: estimated per call, or a model estimated once and reused), and blending
+// across the seams by the tiled renderer (feather or hard seams, compose/tiled_renderer.h) or by
+// multi-band pyramids (compose/multiband.h).
 #pragma once
 
 #include <string>
@@ -10,6 +12,7 @@
 #include <opencv2/core.hpp>
 
 #include "skystitch/compose/canvas.h"
+#include "skystitch/util/enum_names.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/thread_pool.h"
 
@@ -20,7 +23,9 @@ enum class BlendMode {
   kFeather,    // linear cross-fade over feather_px on each side of a seam, rendered tile by tile (fast)
   kNone,       // hard seams, rendered tile by tile
 };
-const char* blend_mode_name(BlendMode mode);
+inline constexpr EnumName<BlendMode> kBlendModeNames[] = {
+    {BlendMode::kMultiBand, "multiband"}, {BlendMode::kFeather, "feather"}, {BlendMode::kNone, "none"}};
+inline const char* blend_mode_name(BlendMode mode) { return enum_name(kBlendModeNames, mode); }
 
 struct ComposeOptions {
   BlendMode blend = BlendMode::kFeather;  // real time; kMultiBand hides exposure steps best, ~7x slower
@@ -46,8 +51,13 @@ struct ComposeReport {
   double warp_ms = 0, seam_ms = 0, gain_ms = 0, blend_ms = 0;
 };
 
-// Composes into *pano (resized to the canvas, CV_8UC3; uncovered pixels black).
+class ExposureModel;
+
+// Composes into *pano (resized to the canvas, CV_8UC3; uncovered pixels black). `exposure`: a model
+// to draw the sources with (one entry per source) instead of estimating one (null: estimated when
+// options.gain_compensation).
 ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSource>& sources,
-                               const ComposeOptions& options, ThreadPool* pool, cv::Mat* pano);
+                               const ComposeOptions& options, ThreadPool* pool, cv::Mat* pano,
+                               const ExposureModel* exposure = nullptr);
 
 }  // namespace skystitch

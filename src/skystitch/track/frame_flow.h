@@ -32,6 +32,15 @@ struct FlowOptions {
   OptionProblems check() const;
 };
 
+// A frame's motion as its UAV sends it with the frame: cam_(frame)_from_cam_(from_frame), pixels to
+// pixels. The ground station's temporal stage (temporal_filter.h) reads it.
+struct InterFrameMotion {
+  bool valid = false;       // the node's estimate succeeded
+  int64_t from_frame = -1;  // the frame it moves from; -1: none was sent (the first frame, or no flow)
+  Eigen::Matrix3d now_from_prev = Eigen::Matrix3d::Identity();
+  int inliers = 0;
+};
+
 struct FlowReport {
   bool success = false;
   Eigen::Matrix3d now_from_prev = Eigen::Matrix3d::Identity();  // cam_k_from_cam_(k-1), pixels to pixels
