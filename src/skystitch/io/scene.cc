@@ -57,7 +57,8 @@ Result<SceneInfo> read_scene(const std::string& scene_dir) {
     return Status::error(ref_where + ": latitude/longitude out of range");
   }
   if (Status s = require_number(j, "fps", path, &scene.fps); !s) return s;
-  if (scene.fps <= 0) return Status::error(path + ": 'fps' must be positive");
+  if (!(scene.fps > 0 && scene.fps <= 1000))
+    return Status::error(path + ": 'fps' is " + std::to_string(scene.fps) + "; it must be in (0, 1000] frames per second");
   if (!j.contains("uavs") || !j["uavs"].is_array() || j["uavs"].empty()) {
     return Status::error(path + ": 'uavs' must be a non-empty array");
   }

@@ -12,9 +12,12 @@
 
 namespace skystitch {
 
+// The video entry of a UAV in a scene simulated without video (`simulate --no-video`).
+inline constexpr const char* kNotRendered = "(not rendered)";
+
 struct SceneUav {
   std::string id;           // what every output calls this source ("uav00")
-  std::string video;        // relative to the scene directory
+  std::string video;        // relative to the scene directory, or kNotRendered
   std::string telemetry;    // relative to the scene directory
   std::string calibration;  // relative to the scene directory
 };
@@ -29,7 +32,8 @@ struct SceneInfo {
   static std::string resolve(const std::string& scene_dir, const std::string& relative);
 };
 
-// Reads DIR/scene.json; errors name the file and the key.
+// Reads DIR/scene.json; errors name the file and the key. The frame rate must be in (0, 1000] Hz
+// (tools divide time into frame periods of at least a millisecond).
 Result<SceneInfo> read_scene(const std::string& scene_dir);
 Status write_scene(const std::string& scene_dir, const SceneInfo& scene);
 

@@ -21,7 +21,7 @@ Status read_matrix(const cv::FileStorage& fs, const std::string& path, const cha
   cv::Mat m;
   try {
     node >> m;
-  } catch (const cv::Exception&) {
+  } catch (const std::exception&) {
     return Status::error(path + ": field '" + name + "' is not an OpenCV matrix");
   }
   if (m.empty() || (rows > 0 && m.rows != rows) || (cols > 0 && m.cols != cols)) {
@@ -33,50 +33,70 @@ Status read_matrix(const cv::FileStorage& fs, const std::string& path, const cha
   return Status();
 }
 
-}  // namespace
 
-Result<CameraCalibration> read_calibration(const std::string& path) {
-  cv::FileStorage fs;
-  try {
-    if (!fs.open(path, cv::FileStorage::READ)) return Status::error(path + ": cannot open calibration file");
-  } catch (const cv::Exception& e) {
-    return Status::error(path + ": not a valid OpenCV YAML/XML file");
+Status read_size(const cv::FileStorage& fs, const std::string& path, CameraIntrinsics* in) {
+  for (const char* key : {"image_width", "image_height"}) {
+    if (fs[key].empty() || !fs[key].isInt()) return Status::error(path + ": missing or non-integer field '" + key + "'");
   }
-  CameraCalibration c;
-  if (fs["image_width"].empty() || !fs["image_width"].isInt()) {
-    return Status::error(path + ": missing or non-integer field 'image_width'");
-  }
-  if (fs["image_height"].empty() || !fs["image_height"].isInt()) {
-    return Status::error(path + ": missing or non-integer field 'image_height'");
-  }
-  c.intrinsics.width = static_cast<int>(fs["image_width"]);
-  c.intrinsics.height = static_cast<int>(fs["image_height"]);
-  if (c.intrinsics.width <= 0 || c.intrinsics.height <= 0) {
-    return Status::error(path + ": 'image_width' and 'image_height' must be positive");
-  }
+  in->width = static_cast<int>(fs["image_width"]);
+  in->height = static_cast<int>(fs["image_height"]);
+  if (in->width <= 0 || in->height <= 0 || in->width > 65536 || in->height > 65536)
+    return Status::error(path + ": 'image_width' and 'image_height' must be in [1, 65536]");
+  return Status();
+}
+
+Status read_lens(const cv::FileStorage& fs, const std::string& path, CameraIntrinsics* in) {
   cv::Mat k;
   if (Status s = read_matrix(fs, path, "camera_matrix", 3, 3, &k); !s) return s;
-  cv::cv2eigen(k, c.intrinsics.camera_matrix);
-  const Eigen::Matrix3d& km = c.intrinsics.camera_matrix;
+  cv::cv2eigen(k, in->camera_matrix);
+  const Eigen::Matrix3d& km = in->camera_matrix;
   if (km(0, 0) <= 0 || km(1, 1) <= 0 || km(2, 0) != 0 || km(2, 1) != 0 || km(2, 2) != 1) {
     return Status::error(path + ": 'camera_matrix' must be [fx s cx; 0 fy cy; 0 0 1] with fx, fy > 0");
   }
   if (!fs["distortion_coefficients"].empty()) {
     cv::Mat d;
     if (Status s = read_matrix(fs, path, "distortion_coefficients", -1, -1, &d); !s) return s;
-    c.intrinsics.distortion.assign(d.begin<double>(), d.end<double>());
+    in->distortion.assign(d.begin<double>(), d.end<double>());
     if (d.total() < 4) return Status::error(path + ": 'distortion_coefficients' needs at least 4 values");
   }
-  if (!fs["body_from_camera"].empty()) {
-    cv::Mat b;
-    if (Status s = read_matrix(fs, path, "body_from_camera", 3, 3, &b); !s) return s;
-    cv::cv2eigen(b, c.body_from_camera);
-    const Eigen::Matrix3d& r = c.body_from_camera;
-    if ((r * r.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-5 || r.determinant() < 0) {
-      return Status::error(path + ": 'body_from_camera' is not a rotation matrix (orthonormal, det +1)");
-    }
+  return Status();
+}
+
+Status read_mounting(const cv::FileStorage& fs, const std::string& path, Eigen::Matrix3d* body_from_camera) {
+  if (fs["body_from_camera"].empty()) return Status();
+  cv::Mat b;
+  if (Status s = read_matrix(fs, path, "body_from_camera", 3, 3, &b); !s) return s;
+  cv::cv2eigen(b, *body_from_camera);
+  const Eigen::Matrix3d& r = *body_from_camera;
+  if ((r * r.transpose() - Eigen::Matrix3d::Identity()).norm() > 1e-5 || r.determinant() < 0) {
+    return Status::error(path + ": 'body_from_camera' is not a rotation matrix (orthonormal, det +1)");
   }
+  return Status();
+}
+
+Result<CameraCalibration> read_calibration_file(const std::string& path) {
+  cv::FileStorage fs;
+  if (!fs.open(path, cv::FileStorage::READ)) return Status::error(path + ": cannot open calibration file");
+  if (!fs.root().isMap()) return Status::error(path + ": not an OpenCV YAML/XML map of calibration fields");
+  CameraCalibration c;
+  if (Status s = read_size(fs, path, &c.intrinsics); !s) return s;
+  if (Status s = read_lens(fs, path, &c.intrinsics); !s) return s;
+  if (Status s = read_mounting(fs, path, &c.body_from_camera); !s) return s;
   return c;
+}
+
+}  // namespace
+
+Result<CameraCalibration> read_calibration(const std::string& path) {
+  // OpenCV's parser throws on damaged files, and not only cv::Exception (a truncated file has given
+  // std::length_error): whatever the file holds, the answer is a message naming it.
+  try {
+    return read_calibration_file(path);
+  } catch (const std::exception& e) {
+    std::string what = e.what();
+    if (const size_t nl = what.find('\n'); nl != std::string::npos) what.resize(nl);
+    return Status::error(path + ": not a valid OpenCV YAML/XML calibration file (" + what + ")");
+  }
 }
 
 Status write_calibration(const std::string& path, const CameraCalibration& c) {

@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <gtest/gtest.h>
 
+#include "skystitch/geometry/camera.h"
 #include "skystitch/geometry/rotation.h"
 #include "skystitch/sensor/calibration.h"
 #include "skystitch/sensor/telemetry.h"
@@ -115,6 +116,48 @@ TEST_F(SensorFiles, CalibrationRoundTripAndValidation) {
   // Not YAML at all.
   auto g = read_calibration(write("g.yaml", "\x01\x02 this is not yaml {{{"));
   EXPECT_FALSE(g.ok());
+}
+
+// Every truncation of a real calibration file, and random bytes after a YAML header, give a clear
+// error naming the file (or, for a cut that leaves every field whole, the calibration): OpenCV's
+// parser threw cv::Exception and std::length_error on such files, which ended the process.
+TEST_F(SensorFiles, DamagedCalibrationFilesAreErrorsNamingTheFile) {
+  CameraCalibration c;
+  c.intrinsics = intrinsics_from_diagonal_fov(1280, 1024, 62.3);
+  c.intrinsics.distortion = {0.01, -0.002, 0.0, 0.0, 0.0};
+  const std::string whole_path = (dir_ / "whole.yaml").string();
+  ASSERT_TRUE(write_calibration(whole_path, c).ok());
+  std::ifstream in(whole_path, std::ios::binary);
+  const std::string whole((std::istreambuf_iterator<char>(in)), {});
+  ASSERT_GT(whole.size(), 200u);
+  int errors = 0, read = 0;
+  for (size_t n = 0; n < whole.size(); ++n) {
+    const std::string path = write("cut.yaml", whole.substr(0, n));
+    Result<CameraCalibration> r = [&] { return read_calibration(path); }();  // must not throw
+    if (r.ok()) {
+      ++read;
+      EXPECT_EQ(r->intrinsics.width, 1280) << n;
+    } else {
+      ++errors;
+      EXPECT_NE(r.status().message().find("cut.yaml"), std::string::npos) << n << ": " << r.status().message();
+    }
+  }
+  EXPECT_GT(errors, static_cast<int>(whole.size()) / 2);
+  uint32_t state = 12345;
+  for (int k = 0; k < 300; ++k) {
+    std::string junk = k % 2 ? "%YAML:1.0\n" : "%YAML:1.0\n---\n";
+    while (junk.size() < 16 + static_cast<size_t>(k % 40)) {
+      state = state * 1664525u + 1013904223u;
+      junk.push_back(static_cast<char>(state >> 24));
+    }
+    const std::string path = write("junk.yaml", junk);
+    const Result<CameraCalibration> r = read_calibration(path);
+    if (!r.ok()) EXPECT_NE(r.status().message().find("junk.yaml"), std::string::npos) << r.status().message();
+  }
+  // The root must be a map of fields.
+  const Result<CameraCalibration> list = read_calibration(write("list.yaml", "%YAML:1.0\n---\n- 1\n- 2\n"));
+  ASSERT_FALSE(list.ok());
+  EXPECT_NE(list.status().message().find("list.yaml"), std::string::npos);
 }
 
 }  // namespace

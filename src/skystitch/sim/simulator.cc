@@ -240,7 +240,7 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   }
   if (!run.write_video) {
     // Without video the scene is not stitchable: keep the video key honest but empty.
-    for (SceneUav& u : scene.uavs) u.video = "(not rendered)";
+    for (SceneUav& u : scene.uavs) u.video = kNotRendered;
   }
 
   // Moving objects at every capture time of every UAV.
