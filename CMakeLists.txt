@@ -31,6 +31,7 @@ find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libswscale libavutil)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
 
 # Compile options shared by every skystitch target (not global: attached to targets).
 add_library(skystitch_compile_options INTERFACE)
@@ -54,23 +55,11 @@ endif()
 # Where the binary looks for bundled data when SKYSTITCH_DATA_DIR is not set.
 set(SKYSTITCH_INSTALL_DATA_DIR "${CMAKE_INSTALL_FULL_DATADIR}/skystitch")
 
-# Modules, top to bottom: each uses only those above it (see DESIGN.md).
-add_subdirectory(src/skystitch/util)
-add_subdirectory(src/skystitch/geo)
-add_subdirectory(src/skystitch/geometry)
-add_subdirectory(src/skystitch/sensor)
-add_subdirectory(src/skystitch/feature)
-add_subdirectory(src/skystitch/match)
-add_subdirectory(src/skystitch/estimate)
-add_subdirectory(src/skystitch/track)
-add_subdirectory(src/skystitch/align)
-add_subdirectory(src/skystitch/compose)
-add_subdirectory(src/skystitch/io)
-add_subdirectory(src/skystitch/klv)
-add_subdirectory(src/skystitch/sim)
-add_subdirectory(src/skystitch/eval)
-add_subdirectory(src/skystitch/pipeline)
-add_subdirectory(src/skystitch/exe)
+# Modules, top to bottom: each uses only those above it (docs/ARCHITECTURE.md).
+foreach(module util geo geometry klv sensor feature match estimate track align compose io sim eval station offline
+               net live exe)
+  add_subdirectory(src/skystitch/${module})
+endforeach()
 if(SKYSTITCH_ENABLE_BENCHMARKS)
   add_subdirectory(bench)
 endif()
@@ -79,8 +68,9 @@ endif()
 add_library(skystitch INTERFACE)
 add_library(skystitch::skystitch ALIAS skystitch)
 target_link_libraries(skystitch INTERFACE
-  skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_feature skystitch_match
-  skystitch_estimate skystitch_track skystitch_align skystitch_compose skystitch_io skystitch_sim skystitch_eval skystitch_pipeline)
+  skystitch_util skystitch_geo skystitch_geometry skystitch_klv skystitch_sensor skystitch_feature skystitch_match
+  skystitch_estimate skystitch_track skystitch_align skystitch_compose skystitch_io skystitch_sim skystitch_eval
+  skystitch_station skystitch_offline skystitch_net skystitch_live)
 install(TARGETS skystitch EXPORT skystitchTargets)
 
 install(DIRECTORY src/skystitch DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}

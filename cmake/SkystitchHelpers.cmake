@@ -45,3 +45,18 @@ function(skystitch_add_test)
   endif()
   gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 60 PROPERTIES ${properties})
 endfunction()
+
+# skystitch_embed_file(TARGET <target> FILE <path relative to the project> SYMBOL <name>)
+# Compiles the file's bytes into <target> as skystitch::embedded::<name> (and <name>_size),
+# regenerated when the file changes (cmake/EmbedFile.cmake).
+function(skystitch_embed_file)
+  cmake_parse_arguments(ARG "" "TARGET;FILE;SYMBOL" "" ${ARGN})
+  set(input "${PROJECT_SOURCE_DIR}/${ARG_FILE}")
+  set(output "${CMAKE_CURRENT_BINARY_DIR}/embedded_${ARG_SYMBOL}.cc")
+  add_custom_command(OUTPUT "${output}"
+    COMMAND ${CMAKE_COMMAND} -DINPUT=${input} -DOUTPUT=${output} -DSYMBOL=${ARG_SYMBOL}
+            -P "${PROJECT_SOURCE_DIR}/cmake/EmbedFile.cmake"
+    DEPENDS "${input}" "${PROJECT_SOURCE_DIR}/cmake/EmbedFile.cmake"
+    COMMENT "Embedding ${ARG_FILE}" VERBATIM)
+  target_sources(${ARG_TARGET} PRIVATE "${output}")
+endfunction()

@@ -6,6 +6,7 @@
 
 #include "skystitch/align/global_alignment.h"
 #include "skystitch/align/overlap_graph.h"
+#include "skystitch/estimate/testing.h"
 #include "skystitch/geometry/homography.h"
 
 namespace skystitch {
@@ -194,6 +195,39 @@ TEST(Align, FractionalCorrectionInterpolatesFromIdentity) {
   EXPECT_NEAR(half(0, 2), 2.0, 1e-12);
   // Two halves compose to nearly the whole (small corrections commute to first order).
   EXPECT_LT((apply_homography(half * half, {300, 200}) - apply_homography(e, {300, 200})).norm(), 0.05);
+}
+
+// Temporal priors outweigh GPS priors 80 px off; a source without pairs follows its own.
+TEST(Align, AlignmentFollowsTemporalPriorsAndMarksFlowOnlySourcesPredicted) {
+  auto pano = [](double dx, double dy) {
+    Eigen::Matrix3d m;
+    m << 0.5, 0, dx, 0, 0.5, dy, 0, 0, 1;
+    return m;
+  };
+  const std::vector<Eigen::Matrix3d> truth = {pano(0, 0), pano(400, 20), pano(2000, 0)};
+  std::vector<SourcePrior> priors(3);
+  for (int s = 0; s < 3; ++s) {
+    priors[s] = {true, truth[s], 1280, 1024};
+    priors[s].pano_from_cam(0, 2) += 80;  // GPS error
+    priors[s].temporal_valid = true;
+    priors[s].temporal_pano_from_cam = truth[s];
+  }
+  PairConstraint c;
+  c.a = 0;
+  c.b = 1;
+  c.b_from_a = truth[1].inverse() * truth[0];
+  for (int y = 100; y < 1000; y += 200)
+    for (int x = 900; x < 1280; x += 100) c.points_a.emplace_back(x, y);
+  const AlignReport r = align_sources(priors, {c}, AlignOptions{});
+  EXPECT_EQ(r.state[0], SourceState::kStitched);
+  EXPECT_EQ(r.state[1], SourceState::kStitched);
+  EXPECT_EQ(r.state[2], SourceState::kPredicted);
+  for (int s = 0; s < 3; ++s) EXPECT_LT(testing::homography_rms(r.pano_from_cam[s], truth[s], 0, 0, 1279, 1023, 8), 0.5) << s;
+  // Without temporal priors the formation sits on the GPS priors, 80 px off.
+  for (SourcePrior& p : priors) p.temporal_valid = false;
+  const AlignReport g = align_sources(priors, {c}, AlignOptions{});
+  EXPECT_GT(testing::homography_rms(g.pano_from_cam[0], truth[0], 0, 0, 1279, 1023, 8), 60.0);
+  EXPECT_EQ(g.state[2], SourceState::kPrior);
 }
 
 }  // namespace

@@ -12,21 +12,6 @@
 
 namespace skystitch {
 
-const char* align_method_name(AlignMethod m) {
-  return m == AlignMethod::kJointLeastSquares ? "joint-ls" : "loop-closing";
-}
-
-const char* source_state_name(SourceState s) {
-  switch (s) {
-    case SourceState::kStitched: return "stitched";
-    case SourceState::kPredicted: return "predicted";
-    case SourceState::kExtrapolated: return "extrapolated";
-    case SourceState::kPrior: return "prior";
-    case SourceState::kMissing: return "missing";
-  }
-  return "missing";
-}
-
 namespace {
 
 struct Edge {

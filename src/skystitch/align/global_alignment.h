@@ -19,12 +19,15 @@
 
 #include <Eigen/Core>
 
+#include "skystitch/util/enum_names.h"
 #include "skystitch/util/options.h"
 
 namespace skystitch {
 
 enum class AlignMethod { kJointLeastSquares, kLoopClosing };
-const char* align_method_name(AlignMethod method);
+inline constexpr EnumName<AlignMethod> kAlignMethodNames[] = {{AlignMethod::kJointLeastSquares, "joint-ls"},
+                                                              {AlignMethod::kLoopClosing, "loop-closing"}};
+inline const char* align_method_name(AlignMethod method) { return enum_name(kAlignMethodNames, method); }
 
 struct AlignOptions {
   AlignMethod method = AlignMethod::kJointLeastSquares;
@@ -66,7 +69,12 @@ struct PairConstraint {
 // flow or by its own flow-advanced alignment only. kExtrapolated: no frame for this instant; its
 // last frame is shown where its flow extrapolates it. kPrior: telemetry only. kMissing: not shown.
 enum class SourceState { kStitched, kPredicted, kExtrapolated, kPrior, kMissing };
-const char* source_state_name(SourceState state);
+inline constexpr EnumName<SourceState> kSourceStateNames[] = {{SourceState::kStitched, "stitched"},
+                                                              {SourceState::kPredicted, "predicted"},
+                                                              {SourceState::kExtrapolated, "extrapolated"},
+                                                              {SourceState::kPrior, "prior"},
+                                                              {SourceState::kMissing, "missing"}};
+inline const char* source_state_name(SourceState state) { return enum_name(kSourceStateNames, state); }
 
 struct AlignReport {
   std::vector<Eigen::Matrix3d> pano_from_cam;

@@ -20,6 +20,7 @@
 
 #include <Eigen/Core>
 
+#include "skystitch/util/enum_names.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/thread_pool.h"
 
@@ -30,6 +31,8 @@ enum class RansacScore {
                   // hypotheses supported over a wide area, which constrain a homography better
   kInlierCount,   // plain inlier count
 };
+inline constexpr EnumName<RansacScore> kRansacScoreNames[] = {{RansacScore::kInlierSpread, "spread"},
+                                                              {RansacScore::kInlierCount, "count"}};
 
 struct RansacOptions {
   int iterations = 512;              // hypotheses per problem (fixed, as on a GPU: no early exit)

@@ -2,77 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdio>
 #include <fstream>
 #include <map>
 
 #include <Eigen/Dense>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 
 #include "skystitch/geometry/homography.h"
-#include "skystitch/io/scene.h"
-#include "skystitch/sensor/calibration.h"
+#include "skystitch/io/recorded_scene.h"
 #include "skystitch/sim/truth.h"
 
 namespace skystitch {
-
-nlohmann::json ErrorStats::to_json() const {
-  return {{"count", count}, {"median_px", median}, {"p95_px", p95}, {"max_px", max}, {"mean_px", mean}};
-}
-
-ErrorStats error_stats(std::vector<double> v) {
-  ErrorStats s;
-  s.count = static_cast<int>(v.size());
-  if (v.empty()) return s;
-  std::sort(v.begin(), v.end());
-  auto q = [&](double f) {
-    const double pos = f * (v.size() - 1);
-    const size_t lo = static_cast<size_t>(std::floor(pos)), hi = std::min(v.size() - 1, lo + 1);
-    return v[lo] + (pos - lo) * (v[hi] - v[lo]);
-  };
-  s.median = q(0.5);
-  s.p95 = q(0.95);
-  s.max = v.back();
-  double sum = 0;
-  for (double x : v) sum += x;
-  s.mean = sum / v.size();
-  return s;
-}
-
-nlohmann::json EvalReport::to_json() const {
-  nlohmann::json bins = nlohmann::json::array();
-  for (size_t k = 0; k < overlap_bin_pairs.size(); ++k) {
-    bins.push_back({{"true_overlap_from", 0.2 * k},
-                    {"true_overlap_to", 0.2 * (k + 1)},
-                    {"pairs", overlap_bin_pairs[k]},
-                    {"accepted", overlap_bin_accepted[k]},
-                    {"mean_inliers", overlap_bin_mean_inliers[k]}});
-  }
-  return {{"frames", frames},
-          {"frames_with_pairs", frames_with_pairs},
-          {"accepted_pairs_error", accepted.to_json()},
-          {"composited_pairs_error", composited.to_json()},
-          {"prior_pairs_error", priors.to_json()},
-          {"worst_composited_pair_per_frame", worst_composited.to_json()},
-          {"worst_prior_pair_per_frame", worst_prior.to_json()},
-          {"success_rate", success_rate},
-          {"prior_success_rate", prior_success_rate},
-          {"true_pairs", true_pairs},
-          {"accepted_true_pairs", accepted_pairs},
-          {"sources",
-           {{"stitched", sources_stitched},
-            {"predicted", sources_predicted},
-            {"extrapolated", sources_extrapolated},
-            {"prior", sources_prior},
-            {"missing", sources_missing}}},
-          {"inliers_by_true_overlap", bins},
-          {"worst_accepted_pairs", worst_pairs},
-          {"jitter_px", jitter_px},
-          {"jitter_samples", jitter_samples},
-          {"delivery_rate", delivery_rate},
-          {"dropped_rate", dropped_rate}};
-}
 
 namespace {
 
@@ -138,56 +77,295 @@ double transfer_rms(const Eigen::Matrix3d& est_b_from_a, const TrueOverlap& t) {
   return std::sqrt(sum / static_cast<double>(t.points_a.size()));
 }
 
-}  // namespace
 
-Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::string& out_dir, const EvalOptions& o) {
-  auto scene = read_scene(scene_dir);
+// One source of a frames.jsonl record, with its truth.
+struct Src {
+  std::string id, status;
+  bool has_truth = false, has_pano = false, has_prior = false;
+  Eigen::Matrix3d g, pano, prior;
+};
+
+// Per source id, per frame (in order): the composited corners and the true ones, in panorama pixels.
+struct Corners {
+  bool valid = false;
+  Eigen::Matrix<double, 2, 4> est, truth;
+};
+
+// Reads a scene's truth, then frames.jsonl record by record, and sums up the report.
+class StitchEvaluator {
+ public:
+  explicit StitchEvaluator(const EvalOptions& o) : o_(o) {
+    rep_.overlap_bin_pairs.assign(5, 0);
+    rep_.overlap_bin_accepted.assign(5, 0);
+    rep_.overlap_bin_mean_inliers.assign(5, 0.0);
+  }
+  Status load_truth(const std::string& scene_dir);
+  Status frame(const nlohmann::json& j, const std::string& where);
+  Result<EvalReport> finish(const std::string& jsonl_path);
+
+ private:
+  Status read_sources(const nlohmann::json& j, const std::string& where);
+  Status score_accepted_pairs(const nlohmann::json& j, const std::string& where);
+  void record_corners(const nlohmann::json& j);
+  void score_true_pairs();
+  const TrueOverlap& overlap_of(size_t ia, size_t ib);
+
+  const EvalOptions& o_;
+  EvalReport rep_;
+  std::map<std::string, std::vector<TruthSample>> truth_;  // per UAV id, by frame
+  std::map<std::string, std::pair<int, int>> size_;        // image size, from the calibration
+  Extent extent_;
+  std::vector<double> acc_err_, comp_err_, prior_err_, worst_comp_, worst_prior_;
+  std::vector<std::pair<double, nlohmann::json>> worst_;
+  std::map<std::string, std::vector<Corners>> corners_;
+  int delivered_ = 0, dropped_ = 0;
+  // The record being read.
+  std::vector<Src> src_;
+  std::map<std::string, size_t> index_;
+  std::map<std::pair<size_t, size_t>, TrueOverlap> overlaps_;
+  std::map<std::pair<size_t, size_t>, std::pair<bool, int>> pair_info_;  // accepted, inliers
+};
+
+Status StitchEvaluator::load_truth(const std::string& scene_dir) {
+  auto scene = RecordedScene::open(scene_dir, {false, ""});
   if (!scene.ok()) return scene.status();
   auto truth_json = read_scene_truth(scene_dir);
   if (!truth_json.ok())
     return Status::error(truth_json.status().message() + " (eval needs a simulated scene with truth/)");
-  // Truth per UAV id, indexed by frame; image size from the calibration.
-  std::map<std::string, std::vector<TruthSample>> truth;
-  std::map<std::string, std::pair<int, int>> size;
-  for (const SceneUav& u : scene->uavs) {
+  for (const RecordedUav& u : scene->uavs()) {
     std::string path;
     for (const auto& t : (*truth_json)["uavs"])
       if (t.value("id", "") == u.id) path = SceneInfo::resolve(scene_dir, t.value("truth", ""));
     if (path.empty()) path = SceneInfo::resolve(scene_dir, "truth/" + u.id + ".csv");
     auto rows = read_truth_csv(path);
     if (!rows.ok()) return rows.status();
-    truth[u.id] = std::move(*rows);
-    auto cal = read_calibration(SceneInfo::resolve(scene_dir, u.calibration));
-    if (!cal.ok()) return cal.status();
-    size[u.id] = {cal->intrinsics.width, cal->intrinsics.height};
+    truth_[u.id] = std::move(*rows);
+    size_[u.id] = {u.calibration.intrinsics.width, u.calibration.intrinsics.height};
   }
-  Extent extent;
   if (truth_json->contains("ground") && (*truth_json)["ground"].contains("extent_enu_m")) {
     const auto& e = (*truth_json)["ground"]["extent_enu_m"];
     if (e.is_object() && e.contains("e_min") && e.contains("n_min") && e.contains("e_max") && e.contains("n_max"))
-      extent = {true, e["e_min"].get<double>(), e["n_min"].get<double>(), e["e_max"].get<double>(), e["n_max"].get<double>()};
+      extent_ = {true, e["e_min"].get<double>(), e["n_min"].get<double>(), e["e_max"].get<double>(),
+                 e["n_max"].get<double>()};
   }
+  return Status();
+}
+
+// The true overlap of each pair of sources with truth, computed once per record.
+const TrueOverlap& StitchEvaluator::overlap_of(size_t ia, size_t ib) {
+  auto it = overlaps_.find({ia, ib});
+  if (it == overlaps_.end()) {
+    const Src& a = src_[ia];
+    const Src& b = src_[ib];
+    const auto [wa, ha] = size_[a.id];
+    const auto [wb, hb] = size_[b.id];
+    it = overlaps_.emplace(std::make_pair(ia, ib), true_overlap(b.g.inverse() * a.g, wa, ha, wb, hb, o_, extent_, a.g))
+             .first;
+  }
+  return it->second;
+}
+
+Status StitchEvaluator::read_sources(const nlohmann::json& j, const std::string& where) {
+  for (const auto& s : j["sources"]) {
+    Src x;
+    x.id = s.value("id", "");
+    x.status = s.value("status", "missing");
+    if (x.status == "stitched") ++rep_.sources_stitched;
+    if (x.status == "predicted") ++rep_.sources_predicted;
+    if (x.status == "extrapolated") ++rep_.sources_extrapolated;
+    if (x.status == "prior") ++rep_.sources_prior;
+    if (x.status == "missing") ++rep_.sources_missing;
+    const int64_t frame = s.value("frame", int64_t{-1});
+    auto t = truth_.find(x.id);
+    if (t == truth_.end()) return Status::error(where + ": source \"" + x.id + "\" is not in the scene");
+    if (frame >= 0 && frame < static_cast<int64_t>(t->second.size())) {
+      x.g = t->second[frame].ground_from_cam;
+      x.has_truth = true;
+    }
+    for (auto [key, out, has] : {std::tuple{"pano_from_cam", &x.pano, &x.has_pano},
+                                 std::tuple{"prior_pano_from_cam", &x.prior, &x.has_prior}}) {
+      if (!s.contains(key) || s[key].is_null()) continue;
+      auto m = matrix_of(s[key], where + ": " + key + " of " + x.id);
+      if (!m.ok()) return m.status();
+      *out = *m;
+      *has = true;
+    }
+    x.has_pano = x.has_pano && x.status != "missing";
+    index_[x.id] = src_.size();
+    src_.push_back(x);
+  }
+  return Status();
+}
+
+// Accepted pairs with their own homographies.
+Status StitchEvaluator::score_accepted_pairs(const nlohmann::json& j, const std::string& where) {
+  if (!j.contains("pairs")) return Status();
+  const int64_t t_us = j.value("t_us", int64_t{0});
+  for (const auto& p : j["pairs"]) {
+    auto ia = index_.find(p.value("a", "")), ib = index_.find(p.value("b", ""));
+    if (ia == index_.end() || ib == index_.end()) continue;
+    const bool accepted = p.value("accepted", false);
+    pair_info_[{ia->second, ib->second}] = {accepted, p.value("inliers", 0)};
+    const Src& a = src_[ia->second];
+    const Src& b = src_[ib->second];
+    if (!accepted || !a.has_truth || !b.has_truth || !p.contains("cam_b_from_cam_a") || p["cam_b_from_cam_a"].is_null())
+      continue;
+    auto h = matrix_of(p["cam_b_from_cam_a"], where + ": cam_b_from_cam_a");
+    if (!h.ok()) return h.status();
+    const TrueOverlap& overlap = overlap_of(ia->second, ib->second);
+    const double e = overlap.counts ? transfer_rms(*h, overlap) : -1.0;
+    const Eigen::Matrix3d th = b.g.inverse() * a.g;
+    auto angle = [](const Eigen::Matrix3d& m) { return std::atan2(m(1, 0) - m(0, 1), m(0, 0) + m(1, 1)) * 180.0 / M_PI; };
+    rep_.rotations.push_back({t_us, a.id, b.id, angle(*h), angle(th)});
+    if (e < 0) continue;
+    acc_err_.push_back(e);
+    worst_.push_back({e, {{"t_us", t_us}, {"a", a.id}, {"b", b.id}, {"error_px", e}, {"true_overlap", overlap.share},
+                          {"inliers", p.value("inliers", 0)}, {"refined", p.value("refined", false)},
+                          {"predicted_overlap", p.value("predicted_overlap", 0.0)}}});
+  }
+  return Status();
+}
+
+// Each source's composited and true corners in this record's panorama frame (for the jitter).
+void StitchEvaluator::record_corners(const nlohmann::json& j) {
+  bool have_georef = false;
+  Eigen::Matrix3d pano_from_ground = Eigen::Matrix3d::Identity();
+  if (j.contains("georef") && j["georef"].contains("E0_m") && j["georef"].contains("N0_m") &&
+      j["georef"].contains("gsd_m")) {
+    const double e0 = j["georef"]["E0_m"].get<double>(), n0 = j["georef"]["N0_m"].get<double>();
+    const double gsd = j["georef"]["gsd_m"].get<double>();
+    if (gsd > 0) {
+      pano_from_ground << 1 / gsd, 0, -e0 / gsd, 0, -1 / gsd, n0 / gsd, 0, 0, 1;
+      have_georef = true;
+    }
+  }
+  for (const Src& x : src_) {
+    Corners c;
+    if (have_georef && x.has_pano && x.has_truth) {
+      const auto [w, h] = size_[x.id];
+      const Eigen::Matrix3d t = pano_from_ground * x.g;
+      int k = 0;
+      for (const Eigen::Vector2d& p :
+           {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1), Eigen::Vector2d(0, h - 1)}) {
+        c.est.col(k) = apply_homography(x.pano, p);
+        c.truth.col(k) = apply_homography(t, p);
+        ++k;
+      }
+      c.valid = c.est.allFinite() && c.truth.allFinite();
+    }
+    corners_[x.id].push_back(c);
+  }
+}
+
+// Every truly overlapping pair: composited and prior errors, acceptance by overlap, delivery.
+void StitchEvaluator::score_true_pairs() {
+  std::vector<double> worst_of(src_.size(), 0.0);
+  double worst_c = -1, worst_p = -1;
+  for (size_t ia = 0; ia < src_.size(); ++ia) {
+    for (size_t ib = ia + 1; ib < src_.size(); ++ib) {
+      const Src& a = src_[ia];
+      const Src& b = src_[ib];
+      if (!a.has_truth || !b.has_truth) continue;
+      const TrueOverlap& overlap = overlap_of(ia, ib);
+      if (!overlap.counts) continue;
+      ++rep_.true_pairs;
+      const int bin = std::min(4, static_cast<int>(overlap.share * 5));
+      ++rep_.overlap_bin_pairs[bin];
+      auto info = pair_info_.find({ia, ib});
+      if (info != pair_info_.end() && info->second.first) {
+        ++rep_.accepted_pairs;
+        ++rep_.overlap_bin_accepted[bin];
+        rep_.overlap_bin_mean_inliers[bin] += info->second.second;
+      }
+      if (a.has_pano && b.has_pano) {
+        const double e = transfer_rms(b.pano.inverse() * a.pano, overlap);
+        comp_err_.push_back(e);
+        worst_c = std::max(worst_c, e);
+        worst_of[ia] = std::max(worst_of[ia], e);
+        worst_of[ib] = std::max(worst_of[ib], e);
+      }
+      if (a.has_prior && b.has_prior) {
+        const double e = transfer_rms(b.prior.inverse() * a.prior, overlap);
+        prior_err_.push_back(e);
+        worst_p = std::max(worst_p, e);
+      }
+    }
+  }
+  bool all_good = !src_.empty(), any_dropped = false;
+  for (size_t q = 0; q < src_.size(); ++q) {
+    const bool placed = src_[q].status == "stitched" || src_[q].status == "predicted";
+    any_dropped = any_dropped || !placed;
+    all_good = all_good && placed && worst_of[q] < o_.success_px;
+  }
+  delivered_ += all_good;
+  dropped_ += any_dropped;
+  if (worst_c >= 0) {
+    ++rep_.frames_with_pairs;
+    worst_comp_.push_back(worst_c);
+  }
+  if (worst_p >= 0) worst_prior_.push_back(worst_p);
+}
+
+Status StitchEvaluator::frame(const nlohmann::json& j, const std::string& where) {
+  if (!j.contains("sources") || !j["sources"].is_array()) return Status::error(where + ": no \"sources\" list");
+  ++rep_.frames;
+  src_.clear();
+  index_.clear();
+  overlaps_.clear();
+  pair_info_.clear();
+  if (Status s = read_sources(j, where); !s) return s;
+  if (Status s = score_accepted_pairs(j, where); !s) return s;
+  record_corners(j);
+  score_true_pairs();
+  return Status();
+}
+
+Result<EvalReport> StitchEvaluator::finish(const std::string& jsonl_path) {
+  if (rep_.frames == 0) return Status::error(jsonl_path + ": no frames");
+  for (size_t k = 0; k < rep_.overlap_bin_mean_inliers.size(); ++k)
+    if (rep_.overlap_bin_accepted[k] > 0) rep_.overlap_bin_mean_inliers[k] /= rep_.overlap_bin_accepted[k];
+  auto rate = [&](const std::vector<double>& worst) {
+    if (worst.empty()) return 0.0;
+    int ok = 0;
+    for (double w : worst) ok += w < o_.success_px;
+    return static_cast<double>(ok) / worst.size();
+  };
+  rep_.success_rate = rate(worst_comp_);
+  rep_.prior_success_rate = rate(worst_prior_);
+  std::sort(worst_.begin(), worst_.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
+  for (size_t k = 0; k < worst_.size() && k < 20; ++k) rep_.worst_pairs.push_back(worst_[k].second);
+  double jitter_sum = 0;
+  for (const auto& [id, list] : corners_) {
+    for (size_t k = 1; k + 1 < list.size(); ++k) {
+      if (!list[k - 1].valid || !list[k].valid || !list[k + 1].valid) continue;
+      const Eigen::Matrix<double, 2, 4> d2 =
+          (list[k + 1].est - 2 * list[k].est + list[k - 1].est) - (list[k + 1].truth - 2 * list[k].truth + list[k - 1].truth);
+      jitter_sum += d2.squaredNorm() / 4.0;
+      ++rep_.jitter_samples;
+    }
+  }
+  rep_.jitter_px = rep_.jitter_samples > 0 ? std::sqrt(jitter_sum / rep_.jitter_samples) : 0.0;
+  rep_.delivery_rate = static_cast<double>(delivered_) / rep_.frames;
+  rep_.dropped_rate = static_cast<double>(dropped_) / rep_.frames;
+  rep_.accepted = error_stats(acc_err_);
+  rep_.composited = error_stats(comp_err_);
+  rep_.priors = error_stats(prior_err_);
+  rep_.worst_composited = error_stats(worst_comp_);
+  rep_.worst_prior = error_stats(worst_prior_);
+  return rep_;
+}
+
+}  // namespace
+
+Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::string& out_dir, const EvalOptions& o) {
+  if (Status s = o.check().status("eval"); !s) return s;
+  StitchEvaluator evaluator(o);
+  if (Status s = evaluator.load_truth(scene_dir); !s) return s;
   const std::string jsonl_path = out_dir + "/frames.jsonl";
   std::ifstream in(jsonl_path);
   if (!in) return Status::error(jsonl_path + ": cannot open (run skystitch stitch first)");
-
-  EvalReport rep;
-  rep.overlap_bin_pairs.assign(5, 0);
-  rep.overlap_bin_accepted.assign(5, 0);
-  rep.overlap_bin_mean_inliers.assign(5, 0.0);
-  std::vector<double> acc_err, comp_err, prior_err, worst_comp, worst_prior;
-  std::vector<std::pair<double, nlohmann::json>> worst;
-  // Per source id, per frame (in order): the composited corners and the true ones, in panorama pixels.
-  struct Corners {
-    bool valid = false;
-    Eigen::Matrix<double, 2, 4> est, truth;
-  };
-  std::map<std::string, std::vector<Corners>> corners;
-  int delivered = 0, dropped = 0;
   std::string line;
-  int line_no = 0;
-  while (std::getline(in, line)) {
-    ++line_no;
+  for (int line_no = 1; std::getline(in, line); ++line_no) {
     if (line.empty()) continue;
     const std::string where = jsonl_path + ":" + std::to_string(line_no);
     nlohmann::json j;
@@ -196,294 +374,13 @@ Result<EvalReport> evaluate_stitch(const std::string& scene_dir, const std::stri
     } catch (const std::exception& e) {
       return Status::error(where + ": not JSON (" + std::string(e.what()) + ")");
     }
-    if (!j.contains("sources") || !j["sources"].is_array()) return Status::error(where + ": no \"sources\" list");
-    ++rep.frames;
-    struct Src {
-      std::string id, status;
-      bool has_truth = false, has_pano = false, has_prior = false;
-      Eigen::Matrix3d g, pano, prior;
-    };
-    std::vector<Src> src;
-    std::map<std::string, size_t> index;
-    for (const auto& s : j["sources"]) {
-      Src x;
-      x.id = s.value("id", "");
-      x.status = s.value("status", "missing");
-      if (x.status == "stitched") ++rep.sources_stitched;
-      if (x.status == "predicted") ++rep.sources_predicted;
-      if (x.status == "extrapolated") ++rep.sources_extrapolated;
-      if (x.status == "prior") ++rep.sources_prior;
-      if (x.status == "missing") ++rep.sources_missing;
-      const int64_t frame = s.value("frame", int64_t{-1});
-      auto t = truth.find(x.id);
-      if (t == truth.end()) return Status::error(where + ": source \"" + x.id + "\" is not in the scene");
-      if (frame >= 0 && frame < static_cast<int64_t>(t->second.size())) {
-        x.g = t->second[frame].ground_from_cam;
-        x.has_truth = true;
-      }
-      if (s.contains("pano_from_cam") && !s["pano_from_cam"].is_null()) {
-        auto m = matrix_of(s["pano_from_cam"], where + ": pano_from_cam of " + x.id);
-        if (!m.ok()) return m.status();
-        x.pano = *m;
-        x.has_pano = x.status != "missing";
-      }
-      if (s.contains("prior_pano_from_cam") && !s["prior_pano_from_cam"].is_null()) {
-        auto m = matrix_of(s["prior_pano_from_cam"], where + ": prior_pano_from_cam of " + x.id);
-        if (!m.ok()) return m.status();
-        x.prior = *m;
-        x.has_prior = true;
-      }
-      index[x.id] = src.size();
-      src.push_back(x);
-    }
-    // The true overlap of each pair of sources with truth, computed once per frame.
-    std::map<std::pair<size_t, size_t>, TrueOverlap> overlaps;
-    auto overlap_of = [&](size_t ia, size_t ib) -> const TrueOverlap& {
-      auto it = overlaps.find({ia, ib});
-      if (it == overlaps.end()) {
-        const Src& a = src[ia];
-        const Src& b = src[ib];
-        const auto [wa, ha] = size[a.id];
-        const auto [wb, hb] = size[b.id];
-        it = overlaps.emplace(std::make_pair(ia, ib), true_overlap(b.g.inverse() * a.g, wa, ha, wb, hb, o, extent, a.g))
-                 .first;
-      }
-      return it->second;
-    };
-    // Accepted pairs with their own homographies.
-    std::map<std::pair<size_t, size_t>, std::pair<bool, int>> pair_info;  // accepted, inliers
-    if (j.contains("pairs")) {
-      for (const auto& p : j["pairs"]) {
-        auto ia = index.find(p.value("a", "")), ib = index.find(p.value("b", ""));
-        if (ia == index.end() || ib == index.end()) continue;
-        const bool accepted = p.value("accepted", false);
-        pair_info[{ia->second, ib->second}] = {accepted, p.value("inliers", 0)};
-        const Src& a = src[ia->second];
-        const Src& b = src[ib->second];
-        if (!accepted || !a.has_truth || !b.has_truth || !p.contains("cam_b_from_cam_a") ||
-            p["cam_b_from_cam_a"].is_null())
-          continue;
-        auto h = matrix_of(p["cam_b_from_cam_a"], where + ": cam_b_from_cam_a");
-        if (!h.ok()) return h.status();
-        const TrueOverlap& overlap = overlap_of(ia->second, ib->second);
-        const double e = overlap.counts ? transfer_rms(*h, overlap) : -1.0;
-        const double share = overlap.share;
-        const Eigen::Matrix3d th = b.g.inverse() * a.g;
-        auto angle = [](const Eigen::Matrix3d& m) {
-          return std::atan2(m(1, 0) - m(0, 1), m(0, 0) + m(1, 1)) * 180.0 / M_PI;
-        };
-        rep.rotations.push_back({j.value("t_us", int64_t{0}), a.id, b.id, angle(*h), angle(th)});
-        if (e >= 0) {
-          acc_err.push_back(e);
-          worst.push_back({e, {{"t_us", j.value("t_us", int64_t{0})}, {"a", a.id}, {"b", b.id}, {"error_px", e},
-                               {"true_overlap", share}, {"inliers", p.value("inliers", 0)},
-                               {"refined", p.value("refined", false)},
-                               {"predicted_overlap", p.value("predicted_overlap", 0.0)}}});
-        }
-      }
-    }
-    // Panorama frame of this record, for the truth's corners.
-    bool have_georef = false;
-    Eigen::Matrix3d pano_from_ground = Eigen::Matrix3d::Identity();
-    if (j.contains("georef") && j["georef"].contains("E0_m") && j["georef"].contains("N0_m") &&
-        j["georef"].contains("gsd_m")) {
-      const double e0 = j["georef"]["E0_m"].get<double>(), n0 = j["georef"]["N0_m"].get<double>();
-      const double gsd = j["georef"]["gsd_m"].get<double>();
-      if (gsd > 0) {
-        pano_from_ground << 1 / gsd, 0, -e0 / gsd, 0, -1 / gsd, n0 / gsd, 0, 0, 1;
-        have_georef = true;
-      }
-    }
-    for (const Src& x : src) {
-      Corners c;
-      if (have_georef && x.has_pano && x.has_truth) {
-        const auto [w, h] = size[x.id];
-        const Eigen::Matrix3d t = pano_from_ground * x.g;
-        int k = 0;
-        for (const Eigen::Vector2d& p : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
-                                         Eigen::Vector2d(0, h - 1)}) {
-          c.est.col(k) = apply_homography(x.pano, p);
-          c.truth.col(k) = apply_homography(t, p);
-          ++k;
-        }
-        c.valid = c.est.allFinite() && c.truth.allFinite();
-      }
-      corners[x.id].push_back(c);
-    }
-    std::vector<double> worst_of(src.size(), 0.0);
-    double worst_c = -1, worst_p = -1;
-    for (size_t ia = 0; ia < src.size(); ++ia) {
-      for (size_t ib = ia + 1; ib < src.size(); ++ib) {
-        const Src& a = src[ia];
-        const Src& b = src[ib];
-        if (!a.has_truth || !b.has_truth) continue;
-        const TrueOverlap& overlap = overlap_of(ia, ib);
-        if (!overlap.counts) continue;
-        ++rep.true_pairs;
-        const int bin = std::min(4, static_cast<int>(overlap.share * 5));
-        ++rep.overlap_bin_pairs[bin];
-        auto info = pair_info.find({ia, ib});
-        if (info != pair_info.end() && info->second.first) {
-          ++rep.accepted_pairs;
-          ++rep.overlap_bin_accepted[bin];
-          rep.overlap_bin_mean_inliers[bin] += info->second.second;
-        }
-        if (a.has_pano && b.has_pano) {
-          const double e = transfer_rms(b.pano.inverse() * a.pano, overlap);
-          comp_err.push_back(e);
-          worst_c = std::max(worst_c, e);
-          worst_of[ia] = std::max(worst_of[ia], e);
-          worst_of[ib] = std::max(worst_of[ib], e);
-        }
-        if (a.has_prior && b.has_prior) {
-          const double e = transfer_rms(b.prior.inverse() * a.prior, overlap);
-          prior_err.push_back(e);
-          worst_p = std::max(worst_p, e);
-        }
-      }
-    }
-    bool all_good = !src.empty(), any_dropped = false;
-    for (size_t q = 0; q < src.size(); ++q) {
-      const bool placed = src[q].status == "stitched" || src[q].status == "predicted";
-      any_dropped = any_dropped || !placed;
-      all_good = all_good && placed && worst_of[q] < o.success_px;
-    }
-    delivered += all_good;
-    dropped += any_dropped;
-    if (worst_c >= 0) {
-      ++rep.frames_with_pairs;
-      worst_comp.push_back(worst_c);
-    }
-    if (worst_p >= 0) worst_prior.push_back(worst_p);
-  }
-  if (rep.frames == 0) return Status::error(jsonl_path + ": no frames");
-  for (size_t k = 0; k < rep.overlap_bin_mean_inliers.size(); ++k)
-    if (rep.overlap_bin_accepted[k] > 0) rep.overlap_bin_mean_inliers[k] /= rep.overlap_bin_accepted[k];
-  auto rate = [&](const std::vector<double>& worst) {
-    if (worst.empty()) return 0.0;
-    int ok = 0;
-    for (double w : worst) ok += w < o.success_px;
-    return static_cast<double>(ok) / worst.size();
-  };
-  rep.success_rate = rate(worst_comp);
-  rep.prior_success_rate = rate(worst_prior);
-  std::sort(worst.begin(), worst.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
-  for (size_t k = 0; k < worst.size() && k < 20; ++k) rep.worst_pairs.push_back(worst[k].second);
-  double jitter_sum = 0;
-  for (const auto& [id, list] : corners) {
-    for (size_t k = 1; k + 1 < list.size(); ++k) {
-      if (!list[k - 1].valid || !list[k].valid || !list[k + 1].valid) continue;
-      const Eigen::Matrix<double, 2, 4> d2 =
-          (list[k + 1].est - 2 * list[k].est + list[k - 1].est) - (list[k + 1].truth - 2 * list[k].truth + list[k - 1].truth);
-      jitter_sum += d2.squaredNorm() / 4.0;
-      ++rep.jitter_samples;
+    try {
+      if (Status s = evaluator.frame(j, where); !s) return s;
+    } catch (const nlohmann::json::exception& e) {  // a value of the wrong type
+      return Status::error(where + ": " + e.what());
     }
   }
-  rep.jitter_px = rep.jitter_samples > 0 ? std::sqrt(jitter_sum / rep.jitter_samples) : 0.0;
-  rep.delivery_rate = static_cast<double>(delivered) / rep.frames;
-  rep.dropped_rate = static_cast<double>(dropped) / rep.frames;
-  rep.accepted = error_stats(acc_err);
-  rep.composited = error_stats(comp_err);
-  rep.priors = error_stats(prior_err);
-  rep.worst_composited = error_stats(worst_comp);
-  rep.worst_prior = error_stats(worst_prior);
-  return rep;
-}
-
-Status write_rotation_csv(const std::string& path, const std::vector<RotationSample>& rotations) {
-  std::ofstream f(path, std::ios::trunc);
-  if (!f) return Status::error(path + ": cannot write");
-  f << "t_us,a,b,estimated_deg,true_deg\n";
-  char buf[160];
-  for (const RotationSample& r : rotations) {
-    std::snprintf(buf, sizeof(buf), "%lld,%s,%s,%.6f,%.6f\n", static_cast<long long>(r.t_us), r.a.c_str(), r.b.c_str(),
-                  r.estimated_deg, r.true_deg);
-    f << buf;
-  }
-  return f ? Status() : Status::error(path + ": write failed");
-}
-
-Status write_rotation_plot(const std::string& path, const std::vector<RotationSample>& rotations) {
-  // Up to four pairs, each its own panel: estimated (colour) and true (white) angle over time.
-  std::vector<std::pair<std::string, std::string>> pairs;
-  for (const RotationSample& r : rotations) {
-    if (pairs.size() >= 4) break;
-    if (std::find(pairs.begin(), pairs.end(), std::make_pair(r.a, r.b)) == pairs.end()) pairs.emplace_back(r.a, r.b);
-  }
-  const int panel_w = 800, panel_h = 200, margin = 40;
-  cv::Mat img(std::max<int>(1, static_cast<int>(pairs.size())) * panel_h, panel_w, CV_8UC3, cv::Scalar(30, 30, 30));
-  if (rotations.empty()) cv::putText(img, "no accepted pairs", {20, 100}, cv::FONT_HERSHEY_SIMPLEX, 0.8, {255, 255, 255});
-  int64_t t0 = INT64_MAX, t1 = INT64_MIN;
-  for (const RotationSample& r : rotations) t0 = std::min(t0, r.t_us), t1 = std::max(t1, r.t_us);
-  const cv::Scalar colours[4] = {{80, 180, 255}, {120, 255, 120}, {255, 160, 80}, {200, 120, 255}};
-  for (size_t q = 0; q < pairs.size(); ++q) {
-    std::vector<const RotationSample*> mine;
-    double lo = 1e300, hi = -1e300;
-    for (const RotationSample& r : rotations) {
-      if (r.a != pairs[q].first || r.b != pairs[q].second) continue;
-      mine.push_back(&r);
-      lo = std::min({lo, r.estimated_deg, r.true_deg});
-      hi = std::max({hi, r.estimated_deg, r.true_deg});
-    }
-    if (hi - lo < 1e-3) lo -= 0.05, hi += 0.05;
-    const int top = static_cast<int>(q) * panel_h;
-    auto at = [&](int64_t t, double v) {
-      const double x = t1 > t0 ? static_cast<double>(t - t0) / (t1 - t0) : 0.5;
-      return cv::Point(margin + static_cast<int>(x * (panel_w - 2 * margin)),
-                       top + panel_h - 25 - static_cast<int>((v - lo) / (hi - lo) * (panel_h - 50)));
-    };
-    for (size_t k = 1; k < mine.size(); ++k) {
-      cv::line(img, at(mine[k - 1]->t_us, mine[k - 1]->true_deg), at(mine[k]->t_us, mine[k]->true_deg), {255, 255, 255},
-               1, cv::LINE_AA);
-      cv::line(img, at(mine[k - 1]->t_us, mine[k - 1]->estimated_deg), at(mine[k]->t_us, mine[k]->estimated_deg),
-               colours[q], 2, cv::LINE_AA);
-    }
-    char label[160];
-    std::snprintf(label, sizeof(label), "%s-%s rotation (deg): estimated (colour) vs true (white), %.3f .. %.3f",
-                  pairs[q].first.c_str(), pairs[q].second.c_str(), lo, hi);
-    cv::putText(img, label, {10, top + 18}, cv::FONT_HERSHEY_SIMPLEX, 0.45, {230, 230, 230}, 1, cv::LINE_AA);
-  }
-  if (!cv::imwrite(path, img)) return Status::error(path + ": cannot write PNG");
-  return Status();
-}
-
-std::string format_eval_table(const EvalReport& r, double success_px) {
-  std::string out;
-  char buf[256];
-  std::snprintf(buf, sizeof(buf),
-                "frames %d (with overlapping composited pairs: %d); sources stitched %d, predicted %d, extrapolated %d, "
-                "prior %d, missing %d\n",
-                r.frames, r.frames_with_pairs, r.sources_stitched, r.sources_predicted, r.sources_extrapolated,
-                r.sources_prior, r.sources_missing);
-  out += buf;
-  out += "alignment error, px          pairs    median       p95       max      mean\n";
-  auto row = [&](const char* name, const ErrorStats& s) {
-    std::snprintf(buf, sizeof(buf), "%-26s %8d %9.3f %9.3f %9.3f %9.3f\n", name, s.count, s.median, s.p95, s.max, s.mean);
-    out += buf;
-  };
-  row("accepted pairs", r.accepted);
-  row("composited pairs", r.composited);
-  row("telemetry priors alone", r.priors);
-  row("worst pair per frame", r.worst_composited);
-  row("worst prior pair per frame", r.worst_prior);
-  std::snprintf(buf, sizeof(buf), "success rate (worst pair < %.1f px): %.2f %%   priors alone: %.2f %%\n", success_px,
-                100 * r.success_rate, 100 * r.prior_success_rate);
-  out += buf;
-  std::snprintf(buf, sizeof(buf), "jitter (second difference of corners minus truth, RMS): %.3f px over %d samples\n",
-                r.jitter_px, r.jitter_samples);
-  out += buf;
-  std::snprintf(buf, sizeof(buf), "frame delivery (every source placed, all its pairs < %.1f px): %.2f %%   frames that "
-                "dropped a source: %.2f %%\n", success_px, 100 * r.delivery_rate, 100 * r.dropped_rate);
-  out += buf;
-  std::snprintf(buf, sizeof(buf), "overlapping pairs accepted: %d of %d\n", r.accepted_pairs, r.true_pairs);
-  out += buf;
-  out += "true overlap    pairs  accepted  mean inliers\n";
-  for (size_t k = 0; k < r.overlap_bin_pairs.size(); ++k) {
-    std::snprintf(buf, sizeof(buf), "%3.0f-%3.0f %%   %7d  %8d  %12.1f\n", 20.0 * k, 20.0 * (k + 1), r.overlap_bin_pairs[k],
-                  r.overlap_bin_accepted[k], r.overlap_bin_mean_inliers[k]);
-    out += buf;
-  }
-  return out;
+  return evaluator.finish(jsonl_path);
 }
 
 }  // namespace skystitch

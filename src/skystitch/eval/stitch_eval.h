@@ -12,6 +12,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -20,6 +21,12 @@ struct EvalOptions {
   double success_px = 2.0;         // a frame succeeds when its worst composited pair is under this
   int grid = 16;                   // grid x grid points over image a
   double min_true_overlap = 0.05;  // share of the grid in the true overlap for a pair to count
+  OptionProblems check() const {
+    return OptionProblems()
+        .above("success_px", success_px, 0.0)
+        .in_range("grid", grid, 2, 256)
+        .in_range("min_true_overlap", min_true_overlap, 0.0, 1.0);
+  }
 };
 
 struct ErrorStats {

@@ -1,6 +1,7 @@
 skystitch_add_module(NAME cli
   SOURCES data_paths.cc simulate_command.cc stitch_command.cc uav_command.cc ground_command.cc bench_command.cc
-  PUBLIC_LIBS skystitch_sim skystitch_pipeline skystitch_eval CLI11::CLI11 spdlog::spdlog
+          bench_runs.cc
+  PUBLIC_LIBS skystitch_sim skystitch_offline skystitch_live skystitch_eval CLI11::CLI11 spdlog::spdlog
   PRIVATE_LIBS opencv_stitching)
 target_compile_definitions(skystitch_cli PRIVATE
   SKYSTITCH_INSTALL_DATA_DIR="${SKYSTITCH_INSTALL_DATA_DIR}"

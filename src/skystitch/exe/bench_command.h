@@ -24,7 +24,6 @@ struct BenchCommandArgs {
   double soak_s = 0.0;                  // > 0: afterwards loop the largest size this long, watching memory
   std::string json_path;                // default: none
   int threads = 0;                      // ground-station workers, 0: one per core
-  StationArgs station;
   StitchRunOptions options;             // station, canvas and UAV options as `stitch` has them
 };
 CLI::App* add_bench_command(CLI::App& app, BenchCommandArgs& args);

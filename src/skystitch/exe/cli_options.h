@@ -3,11 +3,13 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdio>
 #include <string>
 
 #include <CLI/CLI.hpp>
 
 #include "skystitch/util/enum_names.h"
+#include "skystitch/util/options.h"
 
 namespace skystitch {
 
@@ -51,5 +53,12 @@ inline const CLI::Validator kEvenNumber(
       return "Value " + text + " is not an even whole number";
     },
     "EVEN");
+
+// Prints every problem of a command's options, one per line, and returns the exit code 2.
+inline int report_option_problems(const std::string& command, const OptionProblems& problems) {
+  std::fprintf(stderr, "skystitch %s: error: invalid options (see --help):\n", command.c_str());
+  for (const OptionProblem& p : problems.list()) std::fprintf(stderr, "  %s\n", p.text().c_str());
+  return 2;
+}
 
 }  // namespace skystitch

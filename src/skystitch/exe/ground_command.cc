@@ -5,15 +5,19 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <thread>
 
 #include <nlohmann/json.hpp>
 
 #include "skystitch/exe/cancel_on_signal.h"
+#include "skystitch/exe/cli_options.h"
+#include "skystitch/live/stream_config.h"
 #include "skystitch/io/scene.h"
 #include "skystitch/util/timer.h"
 
@@ -83,13 +87,12 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
   sub->add_flag("--quiet", a.quiet, "No periodic progress lines (flag)");
-  add_station_options(sub, &a.station, &o.station, &o.canvas, &o.sync_tolerance_ms, &o.crf);
+  add_station_options(sub, &o.station, &o.canvas, &o.sync_tolerance_ms, &o.crf);
   return sub;
 }
 
 int run_ground_command(GroundCommandArgs& a) {
   LiveGroundOptions& o = a.options;
-  apply_station_args(a.station, &o.station);
   o.progress = !a.quiet;
   o.streams.clear();
   if (!a.config.empty()) {
@@ -112,10 +115,7 @@ int run_ground_command(GroundCommandArgs& a) {
     std::fprintf(stderr, "skystitch ground: error: no streams: give --stream ID=URL (repeated) or --config FILE\n");
     return 2;
   }
-  if (!o.check()) {
-    std::fprintf(stderr, "skystitch ground: error: an option is out of range (see --help)\n");
-    return 2;
-  }
+  if (const OptionProblems p = o.check(); !p) return report_option_problems("ground", p);
   auto summary = [&] {
     const CancelOnSignal cancel({SIGINT, SIGTERM});
     o.cancel = cancel.cancelled();
@@ -204,76 +204,52 @@ pid_t spawn(const std::vector<std::string>& argv) {
 
 }  // namespace
 
-int run_swarm_command(SwarmCommandArgs& a) {
-  auto scene = read_scene(a.scene_dir);
-  if (!scene.ok()) {
-    std::fprintf(stderr, "skystitch swarm: error: %s\n", scene.status().message().c_str());
-    return 1;
-  }
-  if (scene->uavs.empty()) {
-    std::fprintf(stderr, "skystitch swarm: error: %s/scene.json lists no UAVs\n", a.scene_dir.c_str());
-    return 1;
-  }
-  if (a.base_port + static_cast<int>(scene->uavs.size()) > 65535) {
-    std::fprintf(stderr, "skystitch swarm: error: --base-port leaves no room for %zu UAVs\n", scene->uavs.size());
-    return 2;
-  }
-  std::error_code ec;
-  fs::create_directories(a.out_dir, ec);
-  fs::remove(fs::path(a.out_dir) / "http_url.txt", ec);
-  fs::remove(fs::path(a.out_dir) / "live_summary.json", ec);
-  const std::string self = self_path();
-  const double fps = scene->fps > 0 ? scene->fps : 20.0;
-  const int64_t epoch = wall_clock_us() + static_cast<int64_t>(a.start_delay_s * 1e6);
-  // Waits on the ground station scale with the playback speed: a slowed scene's frames come slower.
-  const double period_wall_s = 1.0 / (fps * a.speed);
+namespace {
+
+std::string fixed(double v, int decimals) {
   char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", decimals, v);
+  return buf;
+}
 
-  std::vector<std::string> ground = {self, "ground", "--scene", a.scene_dir, "--out", a.out_dir, "--http-port",
-                                     std::to_string(a.http_port), "--http-bind", a.http_bind, "--restream", a.restream};
-  std::snprintf(buf, sizeof(buf), "%.3f", std::max(1.0, 3 * period_wall_s));
-  const std::string silence_s = buf;  // a UAV this long without frames is missing, its stream reopened
-  std::snprintf(buf, sizeof(buf), "%.1f", std::max(250.0, 2000 * period_wall_s));
-  ground.insert(ground.end(), {"--missing-after", silence_s, "--stream-timeout", silence_s, "--max-wait", buf});
+// The ground station's command line: waits scale with the playback speed (a slowed scene's frames
+// come slower).
+std::vector<std::string> ground_argv(const SwarmCommandArgs& a, const SceneInfo& scene, const std::string& self) {
+  const double fps = scene.fps > 0 ? scene.fps : 20.0;
+  const double period_wall_s = 1.0 / (fps * a.speed);
+  std::vector<std::string> ground = {self,        "ground",      "--scene", a.scene_dir, "--out",     a.out_dir,
+                                     "--http-port", std::to_string(a.http_port), "--http-bind", a.http_bind,
+                                     "--restream", a.restream};
+  const std::string silence_s = fixed(std::max(1.0, 3 * period_wall_s), 3);  // missing, and the stream reopened
+  ground.insert(ground.end(), {"--missing-after", silence_s, "--stream-timeout", silence_s, "--max-wait",
+                               fixed(std::max(250.0, 2000 * period_wall_s), 1)});
   if (a.quiet) ground.push_back("--quiet");
-  for (size_t k = 0; k < scene->uavs.size(); ++k)
-    ground.push_back("--stream=" + scene->uavs[k].id + "=udp://127.0.0.1:" + std::to_string(a.base_port + static_cast<int>(k)));
+  for (size_t k = 0; k < scene.uavs.size(); ++k)
+    ground.push_back("--stream=" + scene.uavs[k].id + "=udp://127.0.0.1:" + std::to_string(a.base_port + static_cast<int>(k)));
+  return ground;
+}
 
-  const CancelOnSignal cancel({SIGINT, SIGTERM});
-  const pid_t ground_pid = spawn(ground);
-  if (ground_pid < 0) {
-    std::fprintf(stderr, "skystitch swarm: error: cannot start the ground station\n");
-    return 1;
-  }
-  std::vector<pid_t> nodes;
-  for (size_t k = 0; k < scene->uavs.size(); ++k) {
-    std::vector<std::string> node = {self, "uav", a.scene_dir, "--uav", scene->uavs[k].id, "--out",
-                                     "udp://127.0.0.1:" + std::to_string(a.base_port + static_cast<int>(k)),
-                                     "--epoch-us", std::to_string(epoch), "--quiet", "--features",
-                                     std::to_string(a.features), "--crf", std::to_string(a.crf)};
-    std::snprintf(buf, sizeof(buf), "%.4f", a.speed);
-    node.insert(node.end(), {"--speed", buf});
-    if (a.drop > 0) {
-      std::snprintf(buf, sizeof(buf), "%.4f", a.drop);
-      node.insert(node.end(), {"--drop", buf, "--fault-seed", std::to_string(k + 1)});
-    }
-    if (a.corrupt > 0) {
-      std::snprintf(buf, sizeof(buf), "%.4f", a.corrupt);
-      node.insert(node.end(), {"--corrupt", buf});
-      if (a.drop <= 0) node.insert(node.end(), {"--fault-seed", std::to_string(k + 1)});
-    }
-    if (a.loop) node.push_back("--loop");
-    nodes.push_back(spawn(node));
-  }
-  std::printf("swarm: %zu UAV nodes on udp://127.0.0.1:%d..%d and a ground station writing %s\n", nodes.size(),
-              a.base_port, a.base_port + static_cast<int>(nodes.size()) - 1, a.out_dir.c_str());
-  std::fflush(stdout);
+std::vector<std::string> node_argv(const SwarmCommandArgs& a, const SceneInfo& scene, size_t k, int64_t epoch,
+                                   const std::string& self) {
+  std::vector<std::string> node = {self, "uav", a.scene_dir, "--uav", scene.uavs[k].id, "--out",
+                                   "udp://127.0.0.1:" + std::to_string(a.base_port + static_cast<int>(k)),
+                                   "--epoch-us", std::to_string(epoch), "--quiet", "--features",
+                                   std::to_string(a.features), "--crf", std::to_string(a.crf), "--speed", fixed(a.speed, 4)};
+  if (a.drop > 0) node.insert(node.end(), {"--drop", fixed(a.drop, 4)});
+  if (a.corrupt > 0) node.insert(node.end(), {"--corrupt", fixed(a.corrupt, 4)});
+  if (a.drop > 0 || a.corrupt > 0) node.insert(node.end(), {"--fault-seed", std::to_string(k + 1)});
+  if (a.loop) node.push_back("--loop");
+  return node;
+}
 
-  // Watch: print the browser address once the ground station has it; stop when the nodes are done
-  // (after --linger), at --duration, on a signal, or when the ground station fails.
-  Stopwatch watch;
+// Watches the processes: prints the browser address once the ground station has it; stops
+// everything when the nodes are done (after --linger), at --duration, on a signal, or when the
+// ground station fails. Returns the ground station's exit status.
+int watch_swarm(const SwarmCommandArgs& a, pid_t ground_pid, const std::vector<pid_t>& nodes,
+                const std::atomic<bool>* cancelled) {
+  Stopwatch watch, stop_watch;
   std::vector<char> running(nodes.size(), 1);
-  bool ground_running = true, printed_url = false;
+  bool ground_running = true, printed_url = false, stopping = false;
   int ground_status = 0;
   std::optional<Stopwatch> nodes_done;
   auto stop_all = [&](int sig) {
@@ -281,8 +257,6 @@ int run_swarm_command(SwarmCommandArgs& a) {
       if (running[k] && nodes[k] > 0) kill(nodes[k], sig);
     if (ground_running) kill(ground_pid, sig);
   };
-  bool stopping = false;
-  Stopwatch stop_watch;
   while (ground_running) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     for (size_t k = 0; k < nodes.size(); ++k) {
@@ -304,11 +278,9 @@ int run_swarm_command(SwarmCommandArgs& a) {
         printed_url = true;
       }
     }
-    const bool any_node = std::any_of(running.begin(), running.end(), [](char r) { return r != 0; });
-    if (!any_node && !nodes_done) nodes_done.emplace();
+    if (!std::any_of(running.begin(), running.end(), [](char r) { return r != 0; }) && !nodes_done) nodes_done.emplace();
     const bool done = (nodes_done && nodes_done->elapsed_s() >= a.linger_s) ||
-                      (a.duration_s > 0 && watch.elapsed_s() >= a.start_delay_s + a.duration_s) ||
-                      cancel.cancelled()->load();
+                      (a.duration_s > 0 && watch.elapsed_s() >= a.start_delay_s + a.duration_s) || cancelled->load();
     if (done && !stopping) {
       stopping = true;
       stop_watch.restart();
@@ -322,18 +294,53 @@ int run_swarm_command(SwarmCommandArgs& a) {
   if (!stopping) stop_all(SIGTERM);  // the ground station ended first (an error): stop the nodes
   for (size_t k = 0; k < nodes.size(); ++k)
     if (running[k] && nodes[k] > 0) waitpid(nodes[k], nullptr, 0);
-  if (ground_status != 0) {
-    std::fprintf(stderr, "skystitch swarm: error: the ground station exited with status %d\n", ground_status);
+  return ground_status;
+}
+
+void print_live_summary(const std::string& out_dir) {
+  std::ifstream sf(fs::path(out_dir) / "live_summary.json");
+  const nlohmann::json live = nlohmann::json::parse(sf, nullptr, false);
+  if (live.is_discarded()) return;
+  std::printf("swarm: %lld frames out at %.2f frames/s, median capture-to-output latency %.0f ms (p95 %.0f ms), "
+              "peak memory of the ground station %.0f MB\n",
+              static_cast<long long>(live.value("frames_out", 0)), live.value("fps_out", 0.0),
+              live.value("median_latency_ms", 0.0), live.value("p95_latency_ms", 0.0), live.value("peak_rss_mb", 0.0));
+}
+
+}  // namespace
+
+int run_swarm_command(SwarmCommandArgs& a) {
+  auto scene = read_scene(a.scene_dir);
+  if (!scene.ok()) {
+    std::fprintf(stderr, "skystitch swarm: error: %s\n", scene.status().message().c_str());
     return 1;
   }
-  std::ifstream sf(fs::path(a.out_dir) / "live_summary.json");
-  nlohmann::json live = nlohmann::json::parse(sf, nullptr, false);
-  if (!live.is_discarded()) {
-    std::printf("swarm: %lld frames out at %.2f frames/s, median capture-to-output latency %.0f ms (p95 %.0f ms), "
-                "peak memory of the ground station %.0f MB\n",
-                static_cast<long long>(live.value("frames_out", 0)), live.value("fps_out", 0.0),
-                live.value("median_latency_ms", 0.0), live.value("p95_latency_ms", 0.0), live.value("peak_rss_mb", 0.0));
+  if (a.base_port + static_cast<int>(scene->uavs.size()) > 65535) {
+    std::fprintf(stderr, "skystitch swarm: error: --base-port leaves no room for %zu UAVs\n", scene->uavs.size());
+    return 2;
   }
+  std::error_code ec;
+  fs::create_directories(a.out_dir, ec);
+  fs::remove(fs::path(a.out_dir) / "http_url.txt", ec);
+  fs::remove(fs::path(a.out_dir) / "live_summary.json", ec);
+  const std::string self = self_path();
+  const int64_t epoch = wall_clock_us() + static_cast<int64_t>(a.start_delay_s * 1e6);
+  const CancelOnSignal cancel({SIGINT, SIGTERM});
+  const pid_t ground_pid = spawn(ground_argv(a, *scene, self));
+  if (ground_pid < 0) {
+    std::fprintf(stderr, "skystitch swarm: error: cannot start the ground station\n");
+    return 1;
+  }
+  std::vector<pid_t> nodes;
+  for (size_t k = 0; k < scene->uavs.size(); ++k) nodes.push_back(spawn(node_argv(a, *scene, k, epoch, self)));
+  std::printf("swarm: %zu UAV nodes on udp://127.0.0.1:%d..%d and a ground station writing %s\n", nodes.size(),
+              a.base_port, a.base_port + static_cast<int>(nodes.size()) - 1, a.out_dir.c_str());
+  std::fflush(stdout);
+  if (const int status = watch_swarm(a, ground_pid, nodes, cancel.cancelled()); status != 0) {
+    std::fprintf(stderr, "skystitch swarm: error: the ground station exited with status %d\n", status);
+    return 1;
+  }
+  print_live_summary(a.out_dir);
   if (cancel.cancelled()->load()) return 130;
   if (a.no_eval || !fs::exists(fs::path(a.scene_dir) / "truth")) return 0;
   std::printf("\n");

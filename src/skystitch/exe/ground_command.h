@@ -1,5 +1,5 @@
-// `skystitch ground` (pipeline/live_ground.h) and `skystitch swarm`: one UAV node process per UAV
-// of a recorded scene and a ground station, all on loopback, stopped together.
+// `skystitch ground` (live/live_station.h) and `skystitch swarm`: one UAV node process per UAV of a
+// recorded scene and a ground station, all on loopback, stopped together.
 #pragma once
 
 #include <string>
@@ -8,14 +8,13 @@
 #include <CLI/CLI.hpp>
 
 #include "skystitch/exe/stitch_command.h"
-#include "skystitch/pipeline/live_ground.h"
+#include "skystitch/live/live_station.h"
 
 namespace skystitch {
 
 struct GroundCommandArgs {
   std::vector<std::string> streams;  // ID=URL or URL
   std::string config;
-  StationArgs station;
   bool quiet = false;
   LiveGroundOptions options;
 };

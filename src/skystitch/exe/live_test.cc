@@ -29,7 +29,7 @@
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
-#include "skystitch/pipeline/testing.h"
+#include "skystitch/station/testing.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/util/testing.h"
 #include "skystitch/util/timer.h"

@@ -6,6 +6,7 @@
 #include <spdlog/spdlog.h>
 
 #include "skystitch/exe/cancel_on_signal.h"
+#include "skystitch/exe/cli_options.h"
 
 namespace skystitch {
 
@@ -37,156 +38,134 @@ int print_eval(const std::string& scene_dir, const std::string& out_dir, const s
   return 0;
 }
 
-void add_station_options(CLI::App* sub, StationArgs* args, GroundStationOptions* station, CanvasOptions* canvas,
-                         double* sync_tolerance_ms, int* crf) {
-  GroundStationOptions& g = *station;
+namespace {
+
+using CLI::Range;
+
+void add_matching_options(CLI::App* sub, GroundStationOptions& g) {
   auto* m = sub->add_option_group("Matching");
-  m->add_option("--matcher", args->matcher,
-                "search (telemetry-guided search region) or brute (all pairs of features) (name)")
-      ->check(CLI::IsMember({"search", "brute"}))
-      ->capture_default_str();
+  add_enum_option(m, "--matcher", g.matcher, kMatcherKindNames,
+                  "search (telemetry-guided search region) or brute (all pairs of features) (name)");
   m->add_option("--radius", g.match.radius_px, "Search radius around the predicted position (px)")
-      ->check(CLI::Range(1.0, 10000.0))
+      ->check(Range(1.0, 10000.0))
       ->capture_default_str();
   m->add_option("--ratio", g.match.ratio, "Ratio test: best < ratio x second best (fraction)")
-      ->check(CLI::Range(0.01, 1.0))
+      ->check(Range(0.01, 1.0))
       ->capture_default_str();
   m->add_option("--min-overlap", g.min_pair_overlap,
                 "Predicted footprint overlap that makes a candidate pair, share of the smaller (fraction)")
-      ->check(CLI::Range(0.001, 1.0))
+      ->check(Range(0.001, 1.0))
       ->capture_default_str();
   m->add_option("--pairs-per-source", g.max_pairs_per_source,
                 "Candidate pairs kept: each source's strongest overlaps, so pairs grow linearly with the "
                 "sources; 0 = every overlapping pair (count)")
-      ->check(CLI::Range(0, 10000))
-      ->capture_default_str();
-
-  auto* r = sub->add_option_group("Estimation");
-  r->add_option("--ransac-iterations", g.ransac.iterations, "RANSAC hypotheses per pair (count)")
-      ->check(CLI::Range(1, 1000000))
-      ->capture_default_str();
-  r->add_option("--inlier-threshold", g.ransac.inlier_threshold_px, "RANSAC inlier residual (px)")
-      ->check(CLI::Range(0.01, 1000.0))
-      ->capture_default_str();
-  r->add_option("--score", args->score, "spread (inliers x sigma_x x sigma_y) or count (name)")
-      ->check(CLI::IsMember({"spread", "count"}))
-      ->capture_default_str();
-  r->add_option("--seed", g.ransac.random_seed, "RANSAC random seed (integer)")->capture_default_str();
-  r->add_flag("--no-subpixel", args->no_subpixel, "Skip the sub-pixel refinement (flag)");
-  r->add_option("--subpixel-every", g.subpixel.every_k_frames, "Refine every k-th frame set only (count)")
-      ->check(CLI::Range(1, 1000000))
-      ->capture_default_str();
-  r->add_option("--subpixel-points", g.subpixel.max_points,
-                "Points tracked per pair by the sub-pixel stage (count)")
-      ->check(CLI::Range(4, 10000))
-      ->capture_default_str();
-  r->add_option("--subpixel-rounds", g.subpixel.iterations,
-                "Warp-track-solve rounds of the sub-pixel stage (count)")
-      ->check(CLI::Range(1, 10))
-      ->capture_default_str();
-  r->add_option("--min-inliers", g.checks.min_inliers, "Fewer inliers: the pair is ill-formed (count)")
-      ->check(CLI::Range(4, 100000))
-      ->capture_default_str();
-  r->add_option("--max-tilt", g.checks.max_tilt_deg,
-                "Plane tilt after orthorectification above this: ill-formed (deg)")
-      ->check(CLI::Range(0.01, 90.0))
-      ->capture_default_str();
-  r->add_option("--align", args->align, "joint-ls (joint least squares) or loop-closing (SkyStitch) (name)")
-      ->check(CLI::IsMember({"joint-ls", "loop-closing"}))
-      ->capture_default_str();
-  r->add_option("--prior-sigma", g.prior_sigma_m, "Expected horizontal error of a telemetry prior (m)")
-      ->check(CLI::Range(0.001, 10000.0))
-      ->capture_default_str();
-
-  auto* t = sub->add_option_group("Temporal stage");
-  TemporalOptions& to = g.temporal;
-  t->add_option("--temporal", args->temporal,
-                "fused (stitching fused with flow), stitch (every frame set on its own) or flow (flow only "
-                "after the first placement) (name)")
-      ->check(CLI::IsMember({"fused", "stitch", "flow"}))
-      ->capture_default_str();
-  t->add_option("--fusion", args->fusion,
-                "joint (flow as a temporal prior of the joint least squares) or mekf (the paper's: MEKF on "
-                "rotation, least-squares translation) (name)")
-      ->check(CLI::IsMember({"joint", "mekf"}))
-      ->capture_default_str();
-  t->add_option("--temporal-sigma", g.align.temporal_sigma_px,
-                "joint fusion: how far a flow-advanced alignment may be off per footprint point (px)")
-      ->check(CLI::Range(0.001, 1000.0))
-      ->capture_default_str();
-  t->add_option("--mekf-process", to.mekf_process_deg,
-                "mekf fusion: rotation noise the flow prediction adds per frame, 1 sigma (deg)")
-      ->check(CLI::Range(1e-6, 90.0))
-      ->capture_default_str();
-  t->add_option("--mekf-measurement", to.mekf_measurement_deg,
-                "mekf fusion: rotation noise of one frame set's stitched placement, 1 sigma (deg)")
-      ->check(CLI::Range(1e-6, 90.0))
-      ->capture_default_str();
-  t->add_flag("--no-recovery", args->no_recovery, "Do not predict failed pairs from flow (eq. 10) (flag)");
-  t->add_option("--max-predicted", to.max_predicted_frames,
-                "Frames a pair may be predicted in a row before it is dropped (count)")
-      ->check(CLI::Range(1, 100000))
-      ->capture_default_str();
-  t->add_flag("--no-drift-compensation", args->no_drift_compensation,
-              "Keep the raw telemetry priors and the full search radius every frame (flag)");
-  t->add_option("--min-radius", to.min_radius_px, "Smallest search radius drift compensation shrinks to (px)")
-      ->check(CLI::Range(1.0, 10000.0))
-      ->capture_default_str();
-  t->add_option("--sync-tolerance", *sync_tolerance_ms,
-                "A frame belongs to an output instant when its capture time is this close; 0 = half a period (ms)")
-      ->check(CLI::Range(0.0, 10000.0))
-      ->capture_default_str();
-  t->add_option("--late", args->late,
-                "A source with no frame for an instant: extrapolate (its last frame, advanced by its flow) or "
-                "drop (left out) (name)")
-      ->check(CLI::IsMember({"extrapolate", "drop"}))
-      ->capture_default_str();
-  t->add_option("--max-extrapolated", to.max_extrapolated_frames,
-                "Frames a missing source is extrapolated before it is left out (count)")
-      ->check(CLI::Range(0, 100000))
-      ->capture_default_str();
-
-  auto* c = sub->add_option_group("Compositing");
-  c->add_option("--blend", args->blend,
-                "feather (real time), multiband (Laplacian pyramids at the seams, ~7x slower) or none (name)")
-      ->check(CLI::IsMember({"multiband", "feather", "none"}))
-      ->capture_default_str();
-  c->add_option("--bands", g.compose.bands, "Multi-band levels (count)")
-      ->check(CLI::Range(1, 8))
-      ->capture_default_str();
-  c->add_option("--feather", g.compose.feather_px, "Feather half-width (px)")
-      ->check(CLI::Range(1, 1000))
-      ->capture_default_str();
-  c->add_flag("--no-gain", args->no_gain, "No exposure / white-balance compensation (flag)");
-  c->add_option("--gsd", canvas->gsd_m, "Panorama ground resolution, 0 = the cameras' median (m/px)")
-      ->check(CLI::Range(0.0, 1000.0))
-      ->capture_default_str();
-  c->add_option("--max-side", canvas->max_side_px,
-                "Longest panorama side; the resolution coarsens to fit (px)")
-      ->check(CLI::Range(64, 8192))
-      ->capture_default_str();
-  c->add_option("--crf", *crf, "Panorama x264 quality, 0 lossless .. 51 worst (CRF)")
-      ->check(CLI::Range(0, 51))
+      ->check(Range(0, 10000))
       ->capture_default_str();
 }
 
-void apply_station_args(const StationArgs& a, GroundStationOptions* station) {
-  GroundStationOptions& g = *station;
-  g.matcher = a.matcher == "brute" ? MatcherKind::kBruteForce : MatcherKind::kSearchRegion;
-  g.ransac.score = a.score == "count" ? RansacScore::kInlierCount : RansacScore::kInlierSpread;
-  g.align.method = a.align == "loop-closing" ? AlignMethod::kLoopClosing : AlignMethod::kJointLeastSquares;
-  g.compose.blend = a.blend == "feather" ? BlendMode::kFeather
-                    : a.blend == "none"  ? BlendMode::kNone
-                                         : BlendMode::kMultiBand;
-  g.subpixel.enabled = !a.no_subpixel;
-  g.temporal.mode = a.temporal == "stitch" ? TemporalMode::kStitching
-                    : a.temporal == "flow" ? TemporalMode::kFlow
-                                           : TemporalMode::kFused;
-  g.temporal.fusion = a.fusion == "mekf" ? FusionMethod::kMekf : FusionMethod::kJointFilter;
-  g.temporal.late = a.late == "drop" ? LatePolicy::kDrop : LatePolicy::kExtrapolate;
-  g.temporal.recover_pairs = !a.no_recovery;
-  g.temporal.drift_compensation = !a.no_drift_compensation;
-  g.compose.gain_compensation = !a.no_gain;
+void add_estimation_options(CLI::App* sub, GroundStationOptions& g) {
+  auto* r = sub->add_option_group("Estimation");
+  r->add_option("--ransac-iterations", g.ransac.iterations, "RANSAC hypotheses per pair (count)")
+      ->check(Range(1, 1000000))
+      ->capture_default_str();
+  r->add_option("--inlier-threshold", g.ransac.inlier_threshold_px, "RANSAC inlier residual (px)")
+      ->check(Range(0.01, 1000.0))
+      ->capture_default_str();
+  add_enum_option(r, "--score", g.ransac.score, kRansacScoreNames,
+                  "spread (inliers x sigma_x x sigma_y) or count (name)");
+  r->add_option("--seed", g.ransac.random_seed, "RANSAC random seed (integer)")->capture_default_str();
+  r->add_flag("--no-subpixel{false}", g.subpixel.enabled, "Skip the sub-pixel refinement (flag)");
+  r->add_option("--subpixel-every", g.subpixel.every_k_frames, "Refine every k-th frame set only (count)")
+      ->check(Range(1, 1000000))
+      ->capture_default_str();
+  r->add_option("--subpixel-points", g.subpixel.max_points, "Points tracked per pair by the sub-pixel stage (count)")
+      ->check(Range(4, 10000))
+      ->capture_default_str();
+  r->add_option("--subpixel-rounds", g.subpixel.iterations, "Warp-track-solve rounds of the sub-pixel stage (count)")
+      ->check(Range(1, 10))
+      ->capture_default_str();
+  r->add_option("--min-inliers", g.checks.min_inliers, "Fewer inliers: the pair is ill-formed (count)")
+      ->check(Range(4, 100000))
+      ->capture_default_str();
+  r->add_option("--max-tilt", g.checks.max_tilt_deg, "Plane tilt after orthorectification above this: ill-formed (deg)")
+      ->check(Range(0.01, 90.0))
+      ->capture_default_str();
+  add_enum_option(r, "--align", g.align.method, kAlignMethodNames,
+                  "joint-ls (joint least squares) or loop-closing (SkyStitch) (name)");
+  r->add_option("--prior-sigma", g.prior_sigma_m, "Expected horizontal error of a telemetry prior (m)")
+      ->check(Range(0.001, 10000.0))
+      ->capture_default_str();
+}
+
+void add_temporal_options(CLI::App* sub, GroundStationOptions& g, double* sync_tolerance_ms) {
+  auto* t = sub->add_option_group("Temporal stage");
+  TemporalOptions& to = g.temporal;
+  add_enum_option(t, "--temporal", to.mode, kTemporalModeNames,
+                  "fused (stitching fused with flow), stitch (every frame set on its own) or flow (flow only after "
+                  "the first placement) (name)");
+  add_enum_option(t, "--fusion", to.fusion, kFusionMethodNames,
+                  "joint (flow as a temporal prior of the joint least squares) or mekf (the paper's: MEKF on "
+                  "rotation, least-squares translation) (name)");
+  t->add_option("--temporal-sigma", g.align.temporal_sigma_px,
+                "joint fusion: how far a flow-advanced alignment may be off per footprint point (px)")
+      ->check(Range(0.001, 1000.0))
+      ->capture_default_str();
+  t->add_option("--mekf-process", to.mekf_process_deg,
+                "mekf fusion: rotation noise the flow prediction adds per frame, 1 sigma (deg)")
+      ->check(Range(1e-6, 90.0))
+      ->capture_default_str();
+  t->add_option("--mekf-measurement", to.mekf_measurement_deg,
+                "mekf fusion: rotation noise of one frame set's stitched placement, 1 sigma (deg)")
+      ->check(Range(1e-6, 90.0))
+      ->capture_default_str();
+  t->add_flag("--no-recovery{false}", to.recover_pairs, "Do not predict failed pairs from flow (eq. 10) (flag)");
+  t->add_option("--max-predicted", to.max_predicted_frames, "Frames a pair may be predicted in a row before it is dropped (count)")
+      ->check(Range(1, 100000))
+      ->capture_default_str();
+  t->add_flag("--no-drift-compensation{false}", to.drift_compensation,
+              "Keep the raw telemetry priors and the full search radius every frame (flag)");
+  t->add_option("--min-radius", to.min_radius_px, "Smallest search radius drift compensation shrinks to (px)")
+      ->check(Range(1.0, 10000.0))
+      ->capture_default_str();
+  t->add_option("--sync-tolerance", *sync_tolerance_ms,
+                "A frame belongs to an output instant when its capture time is this close; 0 = half a period (ms)")
+      ->check(Range(0.0, 10000.0))
+      ->capture_default_str();
+  add_enum_option(t, "--late", to.late, kLatePolicyNames,
+                  "A source with no frame for an instant: extrapolate (its last frame, advanced by its flow) or drop "
+                  "(left out) (name)");
+  t->add_option("--max-extrapolated", to.max_extrapolated_frames,
+                "Frames a missing source is extrapolated before it is left out (count)")
+      ->check(Range(0, 100000))
+      ->capture_default_str();
+}
+
+void add_compositing_options(CLI::App* sub, GroundStationOptions& g, CanvasOptions* canvas, int* crf) {
+  auto* c = sub->add_option_group("Compositing");
+  add_enum_option(c, "--blend", g.compose.blend, kBlendModeNames,
+                  "feather (real time), multiband (Laplacian pyramids at the seams, ~7x slower) or none (name)");
+  c->add_option("--bands", g.compose.bands, "Multi-band levels (count)")->check(Range(1, 8))->capture_default_str();
+  c->add_option("--feather", g.compose.feather_px, "Feather half-width (px)")->check(Range(1, 1000))->capture_default_str();
+  c->add_flag("--no-gain{false}", g.compose.gain_compensation, "No exposure / white-balance compensation (flag)");
+  c->add_option("--gsd", canvas->gsd_m, "Panorama ground resolution, 0 = the cameras' median (m/px)")
+      ->check(Range(0.0, 1000.0))
+      ->capture_default_str();
+  c->add_option("--max-side", canvas->max_side_px, "Longest panorama side; the resolution coarsens to fit (px)")
+      ->check(Range(64, 8192))
+      ->capture_default_str();
+  c->add_option("--crf", *crf, "Panorama x264 quality, 0 lossless .. 51 worst (CRF)")
+      ->check(Range(0, 51))
+      ->capture_default_str();
+}
+
+}  // namespace
+
+void add_station_options(CLI::App* sub, GroundStationOptions* station, CanvasOptions* canvas, double* sync_tolerance_ms,
+                         int* crf) {
+  add_matching_options(sub, *station);
+  add_estimation_options(sub, *station);
+  add_temporal_options(sub, *station, sync_tolerance_ms);
+  add_compositing_options(sub, *station, canvas, crf);
 }
 
 CLI::Option_group* add_uav_feature_options(CLI::App* sub, UavNodeOptions* uav) {
@@ -212,12 +191,11 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
       "stitch",
       "Stitch a recorded scene (docs/FORMATS.md) into OUT_DIR/panorama.mp4 and OUT_DIR/frames.jsonl.");
   StitchRunOptions& o = a.options;
-  GroundStationOptions& g = o.station;
   sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
   sub->add_option("--out", a.out_dir,
                   "Output directory; its panorama.mp4 and frames.jsonl are replaced (path)")
       ->required();
-  sub->add_option("--frames", o.max_frames, "Output frames to write, 0 = all (count)")
+  sub->add_option("--frames", o.frames.max_frames, "Output frames to write, 0 = all (count)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_option("--threads", o.threads, "Worker threads, 0 = one per core (count)")
@@ -227,24 +205,19 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
   sub->add_flag("--eval", a.eval,
                 "Afterwards evaluate against the scene's truth, as `skystitch eval` (flag)");
 
-  auto* f = add_uav_feature_options(sub, &o.uav);
-  f->add_flag("--flow", o.uav.compute_flow,
+  auto* f = add_uav_feature_options(sub, &o.frames.uav);
+  f->add_flag("--flow", o.frames.uav.compute_flow,
               "Compute each UAV's inter-frame homography even with --temporal stitch (the other temporal "
               "modes always do); it is recorded in frames.jsonl (flag)");
 
-  add_station_options(sub, &a.station, &g, &o.canvas, &o.sync_tolerance_ms, &o.crf);
+  add_station_options(sub, &o.station, &o.canvas, &o.frames.sync_tolerance_ms, &o.crf);
   return sub;
 }
 
 int run_stitch_command(StitchCommandArgs& a) {
   StitchRunOptions& o = a.options;
-  GroundStationOptions& g = o.station;
-  apply_station_args(a.station, &g);
   o.progress = !a.quiet;
-  if (!o.check()) {
-    std::fprintf(stderr, "skystitch stitch: error: an option is out of range (see --help)\n");
-    return 2;
-  }
+  if (const OptionProblems p = o.check(); !p) return report_option_problems("stitch", p);
   auto summary = [&] {
     const CancelOnSignal cancel({SIGINT});
     o.cancel = cancel.cancelled();
@@ -283,10 +256,7 @@ CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
 }
 
 int run_eval_command(EvalCommandArgs& a) {
-  if (!(a.options.success_px > 0) || a.options.grid < 2 || a.options.grid > 256) {
-    std::fprintf(stderr, "skystitch eval: error: --success-px must be > 0 and --grid in 2..256\n");
-    return 2;
-  }
+  if (const OptionProblems p = a.options.check(); !p) return report_option_problems("eval", p);
   return print_eval(a.scene_dir, a.out_dir, a.json_path, a.options);
 }
 

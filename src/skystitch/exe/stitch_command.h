@@ -1,5 +1,5 @@
-// `skystitch stitch` and `skystitch eval`: command-line front ends of pipeline/offline_stitch.h and
-// eval/stitch_eval.h.
+// `skystitch stitch` and `skystitch eval`: command-line front ends of offline/stitch_driver.h and
+// eval/stitch_eval.h, and the ground station's options they share with `ground` and `bench`.
 #pragma once
 
 #include <string>
@@ -7,35 +7,20 @@
 #include <CLI/CLI.hpp>
 
 #include "skystitch/eval/stitch_eval.h"
-#include "skystitch/pipeline/offline_stitch.h"
+#include "skystitch/offline/stitch_driver.h"
 
 namespace skystitch {
 
-// The ground station's options, shared by `stitch` and `ground`: matching, estimation, temporal
-// stage and compositing, as option groups of `sub`.
-struct StationArgs {
-  std::string matcher = "search";
-  std::string score = "spread";
-  std::string align = "joint-ls";
-  std::string blend = "feather";
-  std::string temporal = "fused";
-  std::string fusion = "joint";
-  std::string late = "extrapolate";
-  bool no_recovery = false;
-  bool no_drift_compensation = false;
-  bool no_subpixel = false;
-  bool no_gain = false;
-};
-void add_station_options(CLI::App* sub, StationArgs* args, GroundStationOptions* station, CanvasOptions* canvas,
-                         double* sync_tolerance_ms, int* crf);
-void apply_station_args(const StationArgs& args, GroundStationOptions* station);
+// The ground station's options, shared by `stitch`, `ground` and `bench`: matching, estimation,
+// temporal stage and compositing, as option groups of `sub` writing straight into the options.
+void add_station_options(CLI::App* sub, GroundStationOptions* station, CanvasOptions* canvas, double* sync_tolerance_ms,
+                         int* crf);
 // The UAV-side feature and flow options (group "Features (UAV side)"), shared by `stitch` and `bench`.
 CLI::Option_group* add_uav_feature_options(CLI::App* sub, UavNodeOptions* uav);
 
 struct StitchCommandArgs {
   std::string scene_dir;
   std::string out_dir;
-  StationArgs station;
   bool quiet = false;
   bool eval = false;
   StitchRunOptions options;

@@ -3,6 +3,7 @@
 #include <cstdio>
 
 #include "skystitch/exe/cancel_on_signal.h"
+#include "skystitch/exe/cli_options.h"
 
 namespace skystitch {
 
@@ -69,10 +70,7 @@ int run_uav_command(UavCommandArgs& a) {
   UavStreamOptions& o = a.options;
   o.realtime = !a.fast;
   o.progress = !a.quiet;
-  if (!o.check()) {
-    std::fprintf(stderr, "skystitch uav: error: an option is out of range (see --help)\n");
-    return 2;
-  }
+  if (const OptionProblems p = o.check(); !p) return report_option_problems("uav", p);
   UavSource source;
   if (!a.video.empty()) {
     if (!a.scene_dir.empty() || a.telemetry.empty() || a.calibration.empty()) {

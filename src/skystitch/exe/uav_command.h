@@ -1,11 +1,11 @@
-// `skystitch uav`: command-line front end of pipeline/uav_stream.h.
+// `skystitch uav`: command-line front end of live/uav_stream.h.
 #pragma once
 
 #include <string>
 
 #include <CLI/CLI.hpp>
 
-#include "skystitch/pipeline/uav_stream.h"
+#include "skystitch/live/uav_stream.h"
 
 namespace skystitch {
 

@@ -146,15 +146,6 @@ std::optional<Eigen::Matrix3d> TemporalFilter::predict(int s, const InterFrameMo
   return p;
 }
 
-std::optional<Eigen::Matrix3d> TemporalFilter::search_prior(int s, const Eigen::Matrix3d* prior,
-                                                            const std::optional<Eigen::Matrix3d>& prediction) const {
-  if (prior != nullptr) {
-    if (auto corrected = corrected_prior(s, *prior)) return corrected;
-    return *prior;
-  }
-  return prediction;  // no usable telemetry: search where the flow says
-}
-
 std::optional<Eigen::Matrix3d> TemporalFilter::corrected_prior(int s, const Eigen::Matrix3d& prior) const {
   const Source* ts = source(s);
   if (!options_.drift_compensation || ts == nullptr || !ts->correction_valid) return std::nullopt;

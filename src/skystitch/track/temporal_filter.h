@@ -159,11 +159,6 @@ class TemporalFilter {
   // The source's last alignment advanced by the flow that came with its new frame; none when the
   // filter holds no alignment of the frame the flow starts at.
   std::optional<Eigen::Matrix3d> predict(int source, const InterFrameMotion& flow) const;
-  // Where the matcher searches for a source: its telemetry prior corrected by the last stitched
-  // offset (drift compensation), or the prediction when there is no usable telemetry; none when
-  // there is neither. `prior` is null when the telemetry gives none.
-  std::optional<Eigen::Matrix3d> search_prior(int source, const Eigen::Matrix3d* prior,
-                                              const std::optional<Eigen::Matrix3d>& prediction) const;
   // The search radius of a pair whose corrected prior was verified by the last frame set (below the
   // start radius: no coarse vote is needed); none otherwise.
   std::optional<double> verified_radius(int a, int b) const;

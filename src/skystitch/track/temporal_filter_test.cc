@@ -162,18 +162,18 @@ TEST(TemporalFilter, DriftCompensationCorrectsTheNextSearchPrior) {
   const Eigen::Matrix3d prior = shift(120, 40), stitched = shift(100, 50);  // GPS 20 px east, 10 px south off
   f.advance({placed(5, stitched, &prior)}, {});
   const Eigen::Matrix3d next_prior = shift(123, 41);
-  const auto search = f.search_prior(0, &next_prior, std::nullopt);
-  ASSERT_TRUE(search);
-  EXPECT_LT(distance(*search, shift(103, 51)), 1e-9);  // the same offset taken off
-  // Without telemetry the flow's prediction is searched around; with neither, nothing.
-  const Eigen::Matrix3d predicted = shift(101, 50);
-  EXPECT_LT(distance(*f.search_prior(0, nullptr, predicted), predicted), 1e-12);
-  EXPECT_FALSE(f.search_prior(0, nullptr, std::nullopt));
+  const auto corrected = f.corrected_prior(0, next_prior);
+  ASSERT_TRUE(corrected);
+  EXPECT_LT(distance(*corrected, shift(103, 51)), 1e-9);  // the same offset taken off
+  EXPECT_FALSE(f.corrected_prior(1, next_prior));         // no stitched offset known for another source
   o.drift_compensation = false;
   TemporalFilter off(o, 200);
   off.advance({placed(5, stitched, &prior)}, {});
-  EXPECT_LT(distance(*off.search_prior(0, &next_prior, std::nullopt), next_prior), 1e-12);
   EXPECT_FALSE(off.corrected_prior(0, next_prior));
+  // A source placed without a usable prior keeps the offset it had.
+  SourceOutcome no_prior = placed(6, shift(90, 50));
+  f.advance({no_prior}, {});
+  EXPECT_LT(distance(*f.corrected_prior(0, next_prior), shift(103, 51)), 1e-9);
 }
 
 TEST(TemporalFilter, VerifiedRadiusFollowsTheLastResidualAndResetsOnFailure) {

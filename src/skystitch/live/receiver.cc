@@ -1,0 +1,178 @@
+#include "skystitch/live/receiver.h"
+
+#include <chrono>
+
+#include <spdlog/spdlog.h>
+
+#include "skystitch/io/video.h"
+#include "skystitch/net/uav_link.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+
+namespace {
+
+std::string udp_url(const std::string& url) {
+  if (url.rfind("udp://", 0) != 0) return url;
+  std::string u = url;
+  auto add = [&](const char* key, const char* value) {
+    if (u.find(std::string(key) + "=") != std::string::npos) return;
+    u += (u.find('?') == std::string::npos ? "?" : "&") + std::string(key) + "=" + value;
+  };
+  add("overrun_nonfatal", "1");   // a full receive buffer drops data, it does not end the stream
+  add("buffer_size", "4194304");  // socket buffer, as far as the kernel allows
+  return u;
+}
+
+}  // namespace
+
+Receiver::Receiver(GroundStream spec, ReceiverOptions options, const Clock& clock, std::function<void()> wake)
+    : spec_(std::move(spec)),
+      options_(options),
+      clock_(clock),
+      queue_(static_cast<size_t>(std::max(1, options.queue_frames)), DropPolicy::kDropOldest, std::move(wake)) {}
+
+Receiver::~Receiver() { stop(); }
+
+void Receiver::start() { thread_ = std::thread([this] { run(); }); }
+
+void Receiver::stop() {
+  stop_.store(true);
+  if (thread_.joinable()) thread_.join();
+  queue_.close();
+}
+
+ReceiverStatus Receiver::status() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  ReceiverStatus s;
+  s.counts = counts_;
+  s.counts.queue_dropped = queue_.stats().dropped;
+  s.connected = connected_;
+  s.fps_in = static_cast<double>(recent_.size());
+  s.link_ms = link_ms_;
+  s.queued = queue_.size();
+  return s;
+}
+
+void Receiver::run() {
+  bool logged_wait = false;
+  while (!stop_.load()) {
+    VideoReaderOptions ro;
+    ro.timeout_s = options_.stream_timeout_s;
+    ro.open_timeout_s = std::max(5.0, options_.stream_timeout_s);
+    ro.cancel = &stop_;
+    auto reader = VideoReader::open(udp_url(spec_.url), ro);
+    if (!reader.ok()) {
+      if (stop_.load()) break;
+      if (!logged_wait) spdlog::info("{}: waiting for {} ({})", spec_.id, spec_.url, reader.status().message());
+      logged_wait = true;
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      continue;
+    }
+    logged_wait = false;
+    try {
+      read_stream(**reader);
+    } catch (const std::exception& e) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (counts_.errors++ == 0)
+        spdlog::error("{}: reading the stream failed ({}); it is reopened (counted, logged once)", spec_.id, e.what());
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (connected_ && !stop_.load())
+      spdlog::warn("{}: no data from {} for {:.1f} s: reopening the stream", spec_.id, spec_.url,
+                   options_.stream_timeout_s);
+    connected_ = false;
+    if (any_) ++counts_.reconnects;
+    any_ = false;
+  }
+}
+
+// Refused packets, and packets that gave no picture (one frame per packet on a live link).
+void Receiver::count_undecodable(VideoReader& reader, int64_t* seen) {
+  const int64_t now_corrupt = std::max(reader.corrupt_packets(), reader.video_packets() - reader.frames_read());
+  if (now_corrupt == *seen) return;
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (counts_.undecodable == 0)
+    spdlog::warn("{}: video data the decoder cannot use (a stream joined mid-GOP, or damaged): dropped and counted",
+                 spec_.id);
+  counts_.undecodable += now_corrupt - *seen;
+  *seen = now_corrupt;
+}
+
+void Receiver::read_stream(VideoReader& reader) {
+  cv::Mat image;  // released into each frame's packet, so every read decodes into a fresh buffer
+  bool damaged = false;
+  std::vector<std::vector<uint8_t>> units;
+  int refused_run = 0;
+  int64_t undecodable_seen = 0;
+  while (!stop_.load() && reader.read(&image, nullptr, &damaged, &units)) {
+    count_undecodable(reader, &undecodable_seen);
+    if (!reader.seen_key_frame()) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (counts_.before_key++ == 0)
+        spdlog::info("{}: the stream started mid-GOP: pictures before its first key frame are dropped and counted",
+                     spec_.id);
+      continue;
+    }
+    try {
+      take_picture(std::move(image), damaged, units, &refused_run);
+    } catch (const std::exception& e) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (counts_.errors++ == 0)
+        spdlog::error("{}: a frame could not be read ({}); such frames are dropped (counted, logged once)", spec_.id,
+                      e.what());
+    }
+    image = cv::Mat();
+    // A stream restarted within the timeout (a rebooted node) restarts its timestamps, which the open
+    // demultiplexer cannot pair with their metadata: start over on a fresh open.
+    if (refused_run > 40) break;
+  }
+}
+
+void Receiver::take_picture(cv::Mat image, bool damaged, const std::vector<std::vector<uint8_t>>& units,
+                            int* refused_run) {
+  LinkReport report;
+  auto packet = packet_from_link(image, units, options_.ground_alt_m, &report);
+  if (!packet.ok()) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++counts_.refused;
+    if (counts_.refused == 1 || last_refusal_ != packet.status().message())
+      spdlog::debug("{}: frame dropped: {}", spec_.id, packet.status().message());
+    if (counts_.refused == 1)
+      spdlog::warn("{}: a frame's metadata was missing or damaged ({}); such frames are dropped and counted", spec_.id,
+                   packet.status().message());
+    last_refusal_ = packet.status().message();
+    ++*refused_run;
+    return;
+  }
+  *refused_run = 0;
+  Arrival a;
+  a.arrival_us = clock_.now_us();
+  a.capture_wall_us = report.wall_us;
+  const int64_t arrival_wall = wall_clock_us();
+  a.features_share =
+      report.chunks_expected > 0 ? static_cast<double>(report.chunks_received) / report.chunks_expected : 0.0;
+  a.packet = std::move(*packet);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!connected_)
+      spdlog::info("{}: receiving {} ({}x{}){}", spec_.id, spec_.url, a.packet.image.cols, a.packet.image.rows,
+                   counts_.reconnects > 0 || counts_.frames_in > 0 ? " again: re-admitted" : "");
+    connected_ = true;
+    any_ = true;
+    ++counts_.frames_in;
+    if (damaged) ++counts_.concealed;
+    if (report.chunks_expected > 0) {
+      counts_.chunks_expected += report.chunks_expected;
+      counts_.chunks_received += report.chunks_received;
+    }
+    if (report.wall_us > 0) link_ms_ = (arrival_wall - static_cast<int64_t>(report.wall_us)) / 1000.0;
+    recent_.push_back(a.arrival_us);
+    while (!recent_.empty() && recent_.front() < a.arrival_us - 1'000'000) recent_.pop_front();
+  }
+  if (queue_.push(std::move(a)) == PushResult::kQueuedDropped && queue_.stats().dropped == 1)
+    spdlog::warn("{}: the pipeline is behind: its queue of {} frames is full, the oldest are dropped and counted",
+                 spec_.id, options_.queue_frames);
+}
+
+}  // namespace skystitch

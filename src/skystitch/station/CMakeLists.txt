@@ -1,0 +1,7 @@
+skystitch_add_module(NAME station
+  SOURCES frame_packet.cc uav_node.cc ground_station.cc pair_steps.cc temporal_steps.cc frame_record.cc
+          stitch_run.cc frame_sink.cc
+  PUBLIC_LIBS skystitch_align skystitch_compose skystitch_track skystitch_estimate skystitch_match skystitch_feature
+              skystitch_io skystitch_klv skystitch_sensor skystitch_geometry skystitch_geo skystitch_util
+              opencv_core nlohmann_json::nlohmann_json
+  PRIVATE_LIBS opencv_imgproc spdlog::spdlog)
