@@ -218,6 +218,196 @@ double pair_disagreement_px(const std::vector<Eigen::Matrix3d>& pano, const std:
   return n > 0 ? std::sqrt(sum / n) : 0.0;
 }
 
+namespace {
+
+// Loop closing (SkyStitch): every accepted pair that is not a tree edge, strongest first, closes a
+// loop whose error is split evenly along the loop's tree path.
+void close_loops(const std::vector<PairConstraint>& pairs, const Tree& tree, AlignReport* r) {
+  std::vector<int> loops;
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    const PairConstraint& p = pairs[k];
+    if (r->state[p.a] == SourceState::kMissing || r->state[p.b] == SourceState::kMissing) continue;
+    if (tree.parent_pair[p.a] == static_cast<int>(k) || tree.parent_pair[p.b] == static_cast<int>(k)) continue;
+    loops.push_back(static_cast<int>(k));
+  }
+  std::sort(loops.begin(), loops.end(), [&](int x, int y) { return pairs[x].weight > pairs[y].weight; });
+  for (int k : loops) {
+    const PairConstraint& p = pairs[k];
+    // Tree path a -> ... -> b through their lowest common ancestor.
+    std::vector<int> up_a{p.a}, up_b{p.b};
+    int u = p.a, v = p.b;
+    while (u != v) {
+      if (tree.depth[u] >= tree.depth[v]) {
+        u = tree.parent[u];
+        up_a.push_back(u);
+      } else {
+        v = tree.parent[v];
+        up_b.push_back(v);
+      }
+    }
+    std::vector<int> path = up_a;  // a .. lca
+    for (int q = static_cast<int>(up_b.size()) - 2; q >= 0; --q) path.push_back(up_b[q]);  // .. b
+    const int len = static_cast<int>(path.size()) - 1;
+    if (len < 1) continue;
+    // E maps a's panorama placement to where the b-side chain puts it; should be the identity.
+    const Eigen::Matrix3d e = normalize_homography(r->pano_from_cam[p.b] * p.b_from_a * r->pano_from_cam[p.a].inverse());
+    for (int q = 1; q <= len; ++q) {
+      const int node = path[q];
+      const Eigen::Matrix3d c = fractional_correction(e, static_cast<double>(q) / len).inverse();
+      r->pano_from_cam[node] = normalize_homography(c * r->pano_from_cam[node]);
+    }
+    ++r->loops_closed;
+  }
+}
+
+// The joint least squares over the placed sources' homographies (8 parameters each): pairs,
+// temporal priors and telemetry priors, as a cost and its normal equations.
+class JointProblem {
+ public:
+  JointProblem(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
+               const std::vector<SourceState>& state, const AlignOptions& o)
+      : priors_(priors), pairs_(pairs), o_(o), var_(priors.size(), -1), wp_(1.0 / o.pair_sigma_px),
+        wt_(1.0 / o.temporal_sigma_px) {
+    for (size_t s = 0; s < priors.size(); ++s)
+      if (state[s] != SourceState::kMissing) var_[s] = nv_++;
+  }
+  int variables() const { return nv_; }
+
+  double cost(const std::vector<Eigen::Matrix3d>& pano) const {
+    double c = 0;
+    for (const PairConstraint& p : pairs_) {
+      if (var_[p.a] < 0 || var_[p.b] < 0) continue;
+      for (const Eigen::Vector2d& x : p.points_a) {
+        const Eigen::Vector2d d = apply_homography(pano[p.a], x) - apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
+        c += p.weight * wp_ * wp_ * d.squaredNorm();
+      }
+    }
+    for (size_t s = 0; s < priors_.size(); ++s) {
+      if (var_[s] < 0) continue;
+      if (priors_[s].valid)
+        for (const PriorTerm& t : prior_terms(priors_[s], o_))
+          c += t.weight * t.weight * prior_residual(pano[s], priors_[s], t).squaredNorm();
+      if (priors_[s].temporal_valid)
+        for (const Eigen::Vector2d& x : prior_points(priors_[s]))
+          c += wt_ * wt_ * (apply_homography(pano[s], x) - apply_homography(priors_[s].temporal_pano_from_cam, x)).squaredNorm();
+    }
+    return c;
+  }
+
+  void normal_equations(const std::vector<Eigen::Matrix3d>& pano, Eigen::MatrixXd* jtj, Eigen::VectorXd* jtr) const {
+    *jtj = Eigen::MatrixXd::Zero(8 * nv_, 8 * nv_);
+    *jtr = Eigen::VectorXd::Zero(8 * nv_);
+    add_pairs(pano, jtj, jtr);
+    add_temporal_priors(pano, jtj, jtr);
+    add_telemetry_priors(pano, jtj, jtr);
+  }
+
+  // `delta` applied to every placed source's 8 parameters.
+  std::vector<Eigen::Matrix3d> moved(const std::vector<Eigen::Matrix3d>& pano, const Eigen::VectorXd& delta) const {
+    std::vector<Eigen::Matrix3d> next = pano;
+    for (size_t s = 0; s < pano.size(); ++s) {
+      if (var_[s] < 0) continue;
+      for (int k = 0; k < 8; ++k) next[s](k / 3, k % 3) += delta(8 * var_[s] + k);
+    }
+    return next;
+  }
+
+ private:
+  void add_pairs(const std::vector<Eigen::Matrix3d>& pano, Eigen::MatrixXd* jtj, Eigen::VectorXd* jtr) const {
+    for (const PairConstraint& p : pairs_) {
+      const int va = var_[p.a], vb = var_[p.b];
+      if (va < 0 || vb < 0) continue;
+      const double w2 = p.weight * wp_ * wp_;
+      for (const Eigen::Vector2d& x : p.points_a) {
+        Eigen::Vector2d ua, ub;
+        const Eigen::Matrix<double, 2, 8> ja = jacobian(pano[p.a], x, &ua);
+        const Eigen::Matrix<double, 2, 8> jb = -jacobian(pano[p.b], apply_homography(p.b_from_a, x), &ub);
+        const Eigen::Vector2d res = ua - ub;
+        jtj->block<8, 8>(8 * va, 8 * va) += w2 * ja.transpose() * ja;
+        jtj->block<8, 8>(8 * vb, 8 * vb) += w2 * jb.transpose() * jb;
+        jtj->block<8, 8>(8 * va, 8 * vb) += w2 * ja.transpose() * jb;
+        jtj->block<8, 8>(8 * vb, 8 * va) += w2 * jb.transpose() * ja;
+        jtr->segment<8>(8 * va) += w2 * ja.transpose() * res;
+        jtr->segment<8>(8 * vb) += w2 * jb.transpose() * res;
+      }
+    }
+  }
+  void add_temporal_priors(const std::vector<Eigen::Matrix3d>& pano, Eigen::MatrixXd* jtj, Eigen::VectorXd* jtr) const {
+    for (size_t s = 0; s < priors_.size(); ++s) {
+      const int v = var_[s];
+      if (v < 0 || !priors_[s].temporal_valid) continue;
+      for (const Eigen::Vector2d& x : prior_points(priors_[s])) {
+        Eigen::Vector2d u;
+        const Eigen::Matrix<double, 2, 8> j = jacobian(pano[s], x, &u);
+        const Eigen::Vector2d res = u - apply_homography(priors_[s].temporal_pano_from_cam, x);
+        jtj->block<8, 8>(8 * v, 8 * v) += wt_ * wt_ * j.transpose() * j;
+        jtr->segment<8>(8 * v) += wt_ * wt_ * j.transpose() * res;
+      }
+    }
+  }
+  void add_telemetry_priors(const std::vector<Eigen::Matrix3d>& pano, Eigen::MatrixXd* jtj, Eigen::VectorXd* jtr) const {
+    for (size_t s = 0; s < priors_.size(); ++s) {
+      const int v = var_[s];
+      if (v < 0 || !priors_[s].valid) continue;
+      for (const PriorTerm& t : prior_terms(priors_[s], o_)) {
+        Eigen::Vector2d u, uc;
+        Eigen::Matrix<double, 2, 8> j = jacobian(pano[s], t.point, &u);
+        if (t.relative) j -= jacobian(pano[s], t.centre, &uc);
+        const Eigen::Vector2d res = prior_residual(pano[s], priors_[s], t);
+        const double w2 = t.weight * t.weight;
+        jtj->block<8, 8>(8 * v, 8 * v) += w2 * j.transpose() * j;
+        jtr->segment<8>(8 * v) += w2 * j.transpose() * res;
+      }
+    }
+  }
+
+  const std::vector<SourcePrior>& priors_;
+  const std::vector<PairConstraint>& pairs_;
+  const AlignOptions& o_;
+  std::vector<int> var_;
+  int nv_ = 0;
+  double wp_, wt_;
+};
+
+// Levenberg-Marquardt from the spanning-tree chain: the common (gauge) motion of the formation is
+// only weakly held by the priors and is curved in these parameters, so plain Gauss-Newton
+// overshoots along it.
+void solve_jointly(const JointProblem& problem, const AlignOptions& o, AlignReport* r) {
+  if (problem.variables() == 0) return;
+  const int dim = 8 * problem.variables();
+  double current = problem.cost(r->pano_from_cam);
+  double lambda = 1e-6;
+  for (int attempt = 0; attempt < 4 * o.gauss_newton_steps && r->steps < o.gauss_newton_steps; ++attempt) {
+    Eigen::MatrixXd jtj;
+    Eigen::VectorXd jtr;
+    problem.normal_equations(r->pano_from_cam, &jtj, &jtr);
+    // Jacobi scaling: the 8 entries of a homography differ by orders of magnitude in scale.
+    const Eigen::VectorXd scale = jtj.diagonal().cwiseMax(1e-30).cwiseSqrt().cwiseInverse();
+    const Eigen::MatrixXd scaled = scale.asDiagonal() * jtj * scale.asDiagonal();
+    const Eigen::VectorXd rhs = -(scale.asDiagonal() * jtr);
+    bool improved = false;
+    for (; lambda < 1e6; lambda *= 10) {
+      const Eigen::MatrixXd a = scaled + lambda * Eigen::MatrixXd::Identity(dim, dim);
+      const Eigen::VectorXd delta = scale.asDiagonal() * a.ldlt().solve(rhs);
+      if (!delta.allFinite()) continue;
+      std::vector<Eigen::Matrix3d> next = problem.moved(r->pano_from_cam, delta);
+      const double c = problem.cost(next);
+      if (c < current) {
+        const bool converged = current - c < 1e-9 * (1 + current);
+        r->pano_from_cam = std::move(next);
+        current = c;
+        ++r->steps;
+        lambda = std::max(1e-9, lambda * 0.1);
+        improved = !converged;
+        break;
+      }
+    }
+    if (!improved) break;
+  }
+}
+
+}  // namespace
+
 AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
                           const AlignOptions& o) {
   o.check().throw_if_invalid("align_sources");
@@ -234,152 +424,11 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
   }
   const Tree tree = chain(priors, pairs, adj, &r.pano_from_cam, &r.state);
   fit_gauge(priors, tree, &r.pano_from_cam, r.state);
-
   if (o.method == AlignMethod::kLoopClosing) {
-    // Loops: every accepted pair that is not a tree edge, strongest first.
-    std::vector<int> loops;
-    for (size_t k = 0; k < pairs.size(); ++k) {
-      const PairConstraint& p = pairs[k];
-      if (r.state[p.a] == SourceState::kMissing || r.state[p.b] == SourceState::kMissing) continue;
-      if (tree.parent_pair[p.a] == static_cast<int>(k) || tree.parent_pair[p.b] == static_cast<int>(k)) continue;
-      loops.push_back(static_cast<int>(k));
-    }
-    std::sort(loops.begin(), loops.end(), [&](int x, int y) { return pairs[x].weight > pairs[y].weight; });
-    for (int k : loops) {
-      const PairConstraint& p = pairs[k];
-      // Tree path a -> ... -> b through their lowest common ancestor.
-      std::vector<int> up_a{p.a}, up_b{p.b};
-      int u = p.a, v = p.b;
-      while (u != v) {
-        if (tree.depth[u] >= tree.depth[v]) {
-          u = tree.parent[u];
-          up_a.push_back(u);
-        } else {
-          v = tree.parent[v];
-          up_b.push_back(v);
-        }
-      }
-      std::vector<int> path = up_a;  // a .. lca
-      for (int q = static_cast<int>(up_b.size()) - 2; q >= 0; --q) path.push_back(up_b[q]);  // .. b
-      const int len = static_cast<int>(path.size()) - 1;
-      if (len < 1) continue;
-      // E maps a's panorama placement to where the b-side chain puts it; should be the identity.
-      const Eigen::Matrix3d e = normalize_homography(r.pano_from_cam[p.b] * p.b_from_a * r.pano_from_cam[p.a].inverse());
-      for (int q = 1; q <= len; ++q) {
-        const int node = path[q];
-        const Eigen::Matrix3d c = fractional_correction(e, static_cast<double>(q) / len).inverse();
-        r.pano_from_cam[node] = normalize_homography(c * r.pano_from_cam[node]);
-      }
-      ++r.loops_closed;
-    }
+    close_loops(pairs, tree, &r);
     fit_gauge(priors, tree, &r.pano_from_cam, r.state);
-    r.pair_rms_px = pair_disagreement_px(r.pano_from_cam, r.state, pairs);
-    return r;
-  }
-
-  // Joint least squares over the placed sources.
-  std::vector<int> var(n, -1);
-  int nv = 0;
-  for (int s = 0; s < n; ++s)
-    if (r.state[s] != SourceState::kMissing) var[s] = nv++;
-  if (nv == 0) return r;
-  const double wp = 1.0 / o.pair_sigma_px;
-  const double wt = 1.0 / o.temporal_sigma_px;
-  auto cost = [&](const std::vector<Eigen::Matrix3d>& pano) {
-    double c = 0;
-    for (const PairConstraint& p : pairs) {
-      if (var[p.a] < 0 || var[p.b] < 0) continue;
-      for (const Eigen::Vector2d& x : p.points_a) {
-        const Eigen::Vector2d d =
-            apply_homography(pano[p.a], x) - apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
-        c += p.weight * wp * wp * d.squaredNorm();
-      }
-    }
-    for (int s = 0; s < n; ++s) {
-      if (var[s] < 0) continue;
-      if (priors[s].valid)
-        for (const PriorTerm& t : prior_terms(priors[s], o)) c += t.weight * t.weight * prior_residual(pano[s], priors[s], t).squaredNorm();
-      if (priors[s].temporal_valid)
-        for (const Eigen::Vector2d& x : prior_points(priors[s]))
-          c += wt * wt * (apply_homography(pano[s], x) - apply_homography(priors[s].temporal_pano_from_cam, x)).squaredNorm();
-    }
-    return c;
-  };
-  double current = cost(r.pano_from_cam);
-  const int dim = 8 * nv;
-  // Levenberg-Marquardt: the common (gauge) motion of the formation is only weakly held by the
-  // priors and is curved in these parameters, so plain Gauss-Newton overshoots along it.
-  double lambda = 1e-6;
-  for (int attempt = 0; attempt < 4 * o.gauss_newton_steps && r.steps < o.gauss_newton_steps; ++attempt) {
-    Eigen::MatrixXd jtj = Eigen::MatrixXd::Zero(dim, dim);
-    Eigen::VectorXd jtr = Eigen::VectorXd::Zero(dim);
-    for (const PairConstraint& p : pairs) {
-      const int va = var[p.a], vb = var[p.b];
-      if (va < 0 || vb < 0) continue;
-      const double w2 = p.weight * wp * wp;
-      for (const Eigen::Vector2d& x : p.points_a) {
-        Eigen::Vector2d ua, ub;
-        const Eigen::Matrix<double, 2, 8> ja = jacobian(r.pano_from_cam[p.a], x, &ua);
-        const Eigen::Matrix<double, 2, 8> jb = -jacobian(r.pano_from_cam[p.b], apply_homography(p.b_from_a, x), &ub);
-        const Eigen::Vector2d res = ua - ub;
-        jtj.block<8, 8>(8 * va, 8 * va) += w2 * ja.transpose() * ja;
-        jtj.block<8, 8>(8 * vb, 8 * vb) += w2 * jb.transpose() * jb;
-        jtj.block<8, 8>(8 * va, 8 * vb) += w2 * ja.transpose() * jb;
-        jtj.block<8, 8>(8 * vb, 8 * va) += w2 * jb.transpose() * ja;
-        jtr.segment<8>(8 * va) += w2 * ja.transpose() * res;
-        jtr.segment<8>(8 * vb) += w2 * jb.transpose() * res;
-      }
-    }
-    for (int s = 0; s < n; ++s) {
-      const int v = var[s];
-      if (v < 0 || !priors[s].temporal_valid) continue;
-      for (const Eigen::Vector2d& x : prior_points(priors[s])) {
-        Eigen::Vector2d u;
-        const Eigen::Matrix<double, 2, 8> j = jacobian(r.pano_from_cam[s], x, &u);
-        const Eigen::Vector2d res = u - apply_homography(priors[s].temporal_pano_from_cam, x);
-        jtj.block<8, 8>(8 * v, 8 * v) += wt * wt * j.transpose() * j;
-        jtr.segment<8>(8 * v) += wt * wt * j.transpose() * res;
-      }
-    }
-    for (int s = 0; s < n; ++s) {
-      const int v = var[s];
-      if (v < 0 || !priors[s].valid) continue;
-      for (const PriorTerm& t : prior_terms(priors[s], o)) {
-        Eigen::Vector2d u, uc;
-        Eigen::Matrix<double, 2, 8> j = jacobian(r.pano_from_cam[s], t.point, &u);
-        if (t.relative) j -= jacobian(r.pano_from_cam[s], t.centre, &uc);
-        const Eigen::Vector2d res = prior_residual(r.pano_from_cam[s], priors[s], t);
-        const double w2 = t.weight * t.weight;
-        jtj.block<8, 8>(8 * v, 8 * v) += w2 * j.transpose() * j;
-        jtr.segment<8>(8 * v) += w2 * j.transpose() * res;
-      }
-    }
-    // Jacobi scaling: the 8 entries of a homography differ by orders of magnitude in scale.
-    const Eigen::VectorXd scale = jtj.diagonal().cwiseMax(1e-30).cwiseSqrt().cwiseInverse();
-    const Eigen::MatrixXd scaled = scale.asDiagonal() * jtj * scale.asDiagonal();
-    const Eigen::VectorXd rhs = -(scale.asDiagonal() * jtr);
-    bool improved = false;
-    for (; lambda < 1e6; lambda *= 10) {
-      const Eigen::MatrixXd a = scaled + lambda * Eigen::MatrixXd::Identity(dim, dim);
-      const Eigen::VectorXd delta = scale.asDiagonal() * a.ldlt().solve(rhs);
-      if (!delta.allFinite()) continue;
-      std::vector<Eigen::Matrix3d> next = r.pano_from_cam;
-      for (int s = 0; s < n; ++s) {
-        if (var[s] < 0) continue;
-        for (int k = 0; k < 8; ++k) next[s](k / 3, k % 3) += delta(8 * var[s] + k);
-      }
-      const double c = cost(next);
-      if (c < current) {
-        const bool converged = current - c < 1e-9 * (1 + current);
-        r.pano_from_cam = std::move(next);
-        current = c;
-        ++r.steps;
-        lambda = std::max(1e-9, lambda * 0.1);
-        improved = !converged;
-        break;
-      }
-    }
-    if (!improved) break;
+  } else {
+    solve_jointly(JointProblem(priors, pairs, r.state, o), o, &r);
   }
   r.pair_rms_px = pair_disagreement_px(r.pano_from_cam, r.state, pairs);
   return r;

@@ -228,6 +228,36 @@ TEST(Cli, StitchAndEvalRefuseBadInputWithAClearMessage) {
   }
 }
 
+// Scene files that crashed the binary (a frame rate that made the frame period 0, a truncated
+// calibration that OpenCV's parser threw on) are now errors naming the file and field.
+TEST(Cli, DamagedSceneFilesAreClearErrorsNotCrashes) {
+  skystitch::testing::TempDir dir("cli_damaged");
+  const std::string scene = dir.file("scene");
+  ASSERT_EQ(run_binary("simulate --rows 1 --cols 1 --width 96 --height 64 --seconds 0.2 --quiet --out " + scene).exit_code, 0);
+  std::ifstream in(scene + "/scene.json");
+  std::string json((std::istreambuf_iterator<char>(in)), {});
+  const std::string good_json = json;
+  const std::string fps20 = "\"fps\": 20";
+  json.replace(json.find(fps20), fps20.size(), "\"fps\": 3000000");
+  std::ofstream(scene + "/scene.json") << json;
+  for (const std::string& cmd : {"stitch " + scene + " --out " + dir.file("o"), "bench " + scene,
+                                 "ground --scene " + scene + " --out " + dir.file("g") + " --stream=uav00=udp://127.0.0.1:9"}) {
+    const CommandResult r = run_binary(cmd);
+    EXPECT_EQ(r.exit_code, 1) << cmd << "\n" << r.output;  // an error, not a signal
+    EXPECT_NE(r.output.find("'fps' is 3000000"), std::string::npos) << cmd << "\n" << r.output;
+  }
+  std::ofstream(scene + "/scene.json") << good_json;
+  std::ifstream cin(scene + "/camera.yaml");
+  const std::string yaml((std::istreambuf_iterator<char>(cin)), {});
+  for (size_t cut : {size_t{12}, size_t{16}, yaml.size() / 2}) {
+    std::ofstream(scene + "/camera.yaml") << yaml.substr(0, cut);
+    const CommandResult r = run_binary("stitch " + scene + " --out " + dir.file("o"));
+    EXPECT_EQ(r.exit_code, 1) << cut << "\n" << r.output;
+    EXPECT_NE(r.output.find("camera.yaml"), std::string::npos) << cut << "\n" << r.output;
+    EXPECT_EQ(r.output.find("terminate called"), std::string::npos) << r.output;
+  }
+}
+
 // Textureless ground: every frame written, prior-only, each reason logged once, progress in frames/s.
 TEST(Cli, StitchesATexturelessSceneLoggingEachReasonOnce) {
   skystitch::testing::TempDir dir("cli_stitch");

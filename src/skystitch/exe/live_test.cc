@@ -1,7 +1,7 @@
 // The live system end to end, as separate processes over UDP on loopback: `skystitch swarm`
 // against the offline `skystitch stitch` of the same scene, the browser view in headless Chromium,
-// the panorama re-stream's ST 0601 corners, a UAV node killed and restarted under a running ground
-// station, and two minutes of lossy links with the ground station's memory watched.
+// the panorama re-stream's ST 0601 corners, and a UAV node killed and restarted under a running
+// ground station.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <signal.h>
@@ -31,6 +31,7 @@
 #include "skystitch/klv/st0601.h"
 #include "skystitch/station/testing.h"
 #include "skystitch/sensor/telemetry.h"
+#include "skystitch/exe/live_testing.h"
 #include "skystitch/util/testing.h"
 #include "skystitch/util/timer.h"
 
@@ -38,175 +39,7 @@ namespace skystitch {
 namespace {
 
 namespace fs = std::filesystem;
-using skystitch::testing::TempDir;
-
-std::string run_capture(const std::string& command, int* exit_code = nullptr) {
-  std::string out;
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (!pipe) return out;
-  char buffer[4096];
-  size_t n;
-  while ((n = fread(buffer, 1, sizeof(buffer), pipe)) > 0) out.append(buffer, n);
-  const int status = pclose(pipe);
-  if (exit_code) *exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return out;
-}
-
-// A child process running the skystitch binary, its output in a log file.
-class Process {
- public:
-  Process(const std::vector<std::string>& args, const std::string& log) : log_(log) {
-    std::vector<std::string> argv = {SKYSTITCH_BINARY};
-    argv.insert(argv.end(), args.begin(), args.end());
-    pid_ = fork();
-    if (pid_ == 0) {
-      FILE* f = std::freopen(log.c_str(), "w", stdout);
-      if (f) dup2(fileno(stdout), STDERR_FILENO);
-      std::vector<char*> a;
-      for (std::string& s : argv) a.push_back(s.data());
-      a.push_back(nullptr);
-      execv(a[0], a.data());
-      _exit(127);
-    }
-  }
-  ~Process() {
-    if (pid_ > 0 && !done_) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  void signal(int sig) const { kill(pid_, sig); }
-  // Exit status (128 + signal when killed), or -1 after `timeout_s` (the process is then killed).
-  int wait(double timeout_s) {
-    Stopwatch w;
-    while (w.elapsed_s() < timeout_s) {
-      int st = 0;
-      if (waitpid(pid_, &st, WNOHANG) == pid_) {
-        done_ = true;
-        return WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    kill(pid_, SIGKILL);
-    waitpid(pid_, nullptr, 0);
-    done_ = true;
-    return -1;
-  }
-  std::string log() const {
-    std::ifstream f(log_);
-    return std::string((std::istreambuf_iterator<char>(f)), {});
-  }
-
- private:
-  std::string log_;
-  pid_t pid_ = -1;
-  bool done_ = false;
-};
-
-// Whole lines written so far: counted, not parsed, while the station may be writing the next one.
-size_t lines_written(const std::string& path) {
-  std::ifstream in(path);
-  return static_cast<size_t>(std::count(std::istreambuf_iterator<char>(in), {}, '\n'));
-}
-
-int port_base(int slot) { return 20000 + static_cast<int>(::getpid() % 1500) * 20 + slot * 10; }
-
-// Whether some socket is bound to local UDP port `port` (/proc/net/udp and udp6).
-bool udp_port_bound(int port) {
-  char hex[8];
-  std::snprintf(hex, sizeof(hex), ":%04X", port);
-  for (const char* table : {"/proc/net/udp", "/proc/net/udp6"}) {
-    std::ifstream in(table);
-    std::string line;
-    std::getline(in, line);  // header
-    while (std::getline(in, line)) {
-      std::istringstream fields(line);
-      std::string slot, local;
-      fields >> slot >> local;
-      if (local.size() > 5 && local.compare(local.size() - 5, 5, hex) == 0) return true;
-    }
-  }
-  return false;
-}
-
-// Waits up to 20 s for these UDP ports to be bound (a ground station listening): data sent before is lost.
-bool listening(const std::vector<int>& ports) {
-  for (Stopwatch w; w.elapsed_s() < 20.0; std::this_thread::sleep_for(std::chrono::milliseconds(20)))
-    if (std::all_of(ports.begin(), ports.end(), udp_port_bound)) return true;
-  return false;
-}
-
-// Forwards UDP datagrams from one loopback port to another once opened, and drops them before: a
-// radio link that comes up in the middle of a stream, at a moment the test chooses.
-class UdpGate {
- public:
-  UdpGate(int from_port, int to_port) {
-    fd_ = socket(AF_INET, SOCK_DGRAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    a.sin_port = htons(static_cast<uint16_t>(from_port));
-    bound_ = fd_ >= 0 && bind(fd_, reinterpret_cast<sockaddr*>(&a), sizeof(a)) == 0;
-    timeval tv{0, 50'000};
-    if (bound_) setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
-    to_ = a;
-    to_.sin_port = htons(static_cast<uint16_t>(to_port));
-    if (bound_) thread_ = std::thread([this] { run(); });
-  }
-  ~UdpGate() {
-    stop_ = true;
-    if (thread_.joinable()) thread_.join();
-    if (fd_ >= 0) close(fd_);
-  }
-  bool bound() const { return bound_; }
-  void open() { open_ = true; }
-  int64_t dropped() const { return dropped_; }
-  int64_t forwarded() const { return forwarded_; }
-
- private:
-  void run() {
-    std::vector<char> buffer(65536);
-    while (!stop_) {
-      const ssize_t n = recv(fd_, buffer.data(), buffer.size(), 0);
-      if (n <= 0) continue;
-      if (!open_) {
-        ++dropped_;
-        continue;
-      }
-      if (sendto(fd_, buffer.data(), static_cast<size_t>(n), 0, reinterpret_cast<const sockaddr*>(&to_),
-                 sizeof(to_)) == n)
-        ++forwarded_;
-    }
-  }
-  int fd_ = -1;
-  bool bound_ = false;
-  sockaddr_in to_{};
-  std::atomic<bool> stop_{false}, open_{false};
-  std::atomic<int64_t> dropped_{0}, forwarded_{0};
-  std::thread thread_;
-};
-
-bool have(const char* tool) { return std::system((std::string("command -v ") + tool + " > /dev/null 2>&1").c_str()) == 0; }
-
-// Frames ffprobe decodes in a video file (-1: unreadable).
-int64_t playable_frames(const std::string& path) {
-  int code = 0;
-  const std::string out = run_capture("ffprobe -v error -count_frames -select_streams v:0 -show_entries "
-                                      "stream=nb_read_frames -of csv=p=0 '" + path + "'", &code);
-  if (code != 0) return -1;
-  return std::atoll(out.c_str());
-}
-
-std::string simulate(const TempDir& dir, const std::string& name, const std::string& args) {
-  const std::string scene = dir.file(name);
-  int code = 0;
-  const std::string out = run_capture(std::string(SKYSTITCH_BINARY) + " simulate --quiet --width 320 --height 256 " +
-                                      args + " --out " + scene, &code);
-  EXPECT_EQ(code, 0) << out;
-  return scene;
-}
-
-double relative(double a, double b) { return std::abs(a - b) / std::max(1e-12, std::abs(b)); }
+using namespace skystitch::testing;
 
 // The swarm (6 node processes and a ground station) gives the offline stitch's figures. The link
 // is lossless here (--crf 0), so what is compared is the live system itself: streams, capture-time
@@ -217,7 +50,7 @@ double relative(double a, double b) { return std::abs(a - b) / std::max(1e-12, s
 TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
   if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
   TempDir dir("live_swarm");
-  const std::string scene = simulate(dir, "scene", "--rows 2 --cols 3 --seconds 2");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 2 --cols 3 --seconds 2");
   int code = 0;
   const std::string off = dir.file("offline");
   const std::string stitched = run_capture(std::string(SKYSTITCH_BINARY) + " stitch --quiet " + scene + " --out " + off, &code);
@@ -331,7 +164,7 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
 TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
   TempDir dir("live_kill");
-  const std::string scene = simulate(dir, "scene", "--rows 1 --cols 3 --seconds 9");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 3 --seconds 9");
   const int base = port_base(1);
   const std::string out = dir.file("ground");
   std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
@@ -424,100 +257,6 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   ASSERT_GT(gate.dropped(), 0) << "uav00 sent nothing before the gate opened";
   EXPECT_GT(before_key, 0) << live.dump(2);
   EXPECT_NE(ground.log().find("mid-GOP"), std::string::npos) << ground.log();
-}
-
-// Without a recorded scene: one calibration for every UAV, and the world origin and the canvas from
-// the first frames. The canvas must hold both UAVs' positions, and the pairs must stitch. At half
-// speed: the canvas has a 30 m margin, and on a loaded machine the station would skip sets.
-TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
-  TempDir dir("live_noscene");
-  const std::string scene = simulate(dir, "scene", "--rows 1 --cols 2 --seconds 3");
-  const int base = port_base(3);
-  const std::string out = dir.file("ground");
-  Process ground({"ground", "--calibration", scene + "/camera.yaml", "--out", out, "--http-port", "-1", "--quiet",
-                  "--stream=a=udp://127.0.0.1:" + std::to_string(base), "--stream=b=udp://127.0.0.1:" + std::to_string(base + 1)},
-                 dir.file("ground.log"));
-  ASSERT_TRUE(listening({base, base + 1})) << "the ground station did not open its streams\n" << ground.log();
-  const int64_t epoch = wall_clock_us() + 1'000'000;
-  std::vector<std::unique_ptr<Process>> nodes;
-  for (int k = 0; k < 2; ++k)
-    nodes.push_back(std::make_unique<Process>(
-        std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
-                                 "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", std::to_string(epoch),
-                                 "--speed", "0.5", "--quiet"},
-        dir.file("uav" + std::to_string(k) + ".log")));
-  for (auto& n : nodes) ASSERT_EQ(n->wait(30), 0);
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  ground.signal(SIGTERM);
-  ASSERT_EQ(ground.wait(30), 0) << ground.log();
-  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
-  ASSERT_GE(records.size(), 30u) << ground.log();
-  int both = 0, accepted = 0;
-  for (const auto& r : records) {
-    both += r["sources"][0]["status"] == "stitched" && r["sources"][1]["status"] == "stitched";
-    for (const auto& p : r["pairs"]) accepted += p["accepted"].get<bool>();
-  }
-  EXPECT_GE(both, static_cast<int>(records.size()) * 8 / 10);
-  EXPECT_GE(accepted, static_cast<int>(records.size()) * 8 / 10);
-  // The canvas's corners hold both UAVs' first positions.
-  const auto& c = records.back()["georef"]["corners"];
-  double lat_min = 90, lat_max = -90, lon_min = 180, lon_max = -180;
-  for (const auto& q : c) {
-    lat_min = std::min(lat_min, q["lat_deg"].get<double>());
-    lat_max = std::max(lat_max, q["lat_deg"].get<double>());
-    lon_min = std::min(lon_min, q["lon_deg"].get<double>());
-    lon_max = std::max(lon_max, q["lon_deg"].get<double>());
-  }
-  for (int k = 0; k < 2; ++k) {
-    auto telemetry = read_telemetry_csv(scene + "/uav0" + std::to_string(k) + ".csv");
-    ASSERT_TRUE(telemetry.ok() && !telemetry->empty());
-    const double lat = telemetry->front().lat_deg, lon = telemetry->front().lon_deg;
-    EXPECT_GT(lat, lat_min);
-    EXPECT_LT(lat, lat_max);
-    EXPECT_GT(lon, lon_min);
-    EXPECT_LT(lon, lon_max);
-  }
-  std::printf("[ live ] without a scene: %zu frames, both stitched in %d, canvas %dx%d px\n", records.size(), both,
-              records.back()["georef"]["width_px"].get<int>(), records.back()["georef"]["height_px"].get<int>());
-}
-
-// Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station
-// keeps writing, counts what it drops, and its memory stays flat.
-TEST(Live, FivePercentLossForTwoMinutesKeepsTheGroundStationRunningInBoundedMemory) {
-  TempDir dir("live_lossy");
-  const std::string scene = simulate(dir, "scene", "--rows 1 --cols 2 --seconds 4");
-  const std::string out = dir.file("swarm");
-  Process swarm({"swarm", scene, "--out", out, "--loop", "--duration", "120", "--drop", "0.03", "--corrupt", "0.02",
-                 "--http-port", "-1", "--restream", "", "--no-eval", "--quiet", "--base-port", std::to_string(port_base(2))},
-                dir.file("swarm.log"));
-  ASSERT_EQ(swarm.wait(240), 0) << swarm.log();
-  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
-  std::ifstream sf(out + "/live_summary.json");
-  const nlohmann::json live = nlohmann::json::parse(sf);
-  double early = 0, late = 0;
-  for (const auto& r : records) {
-    const double up = r["live"]["stages"]["uptime_s"].get<double>(), rss = r["live"]["stages"]["rss_mb"].get<double>();
-    if (up > 20 && up <= 60) early = std::max(early, rss);
-    if (up > 60) late = std::max(late, rss);
-  }
-  int64_t refused = 0, concealed = 0;
-  double share = 0;
-  for (const auto& u : live["uavs"]) {
-    refused += u["refused"].get<int64_t>() + u["before_key"].get<int64_t>();
-    concealed += u["concealed"].get<int64_t>();
-    share += u["features_share"].get<double>() / 2;
-  }
-  std::printf("[ live ] 120 s at 5 %% loss: %zu frames out (%.1f frames/s), %lld frames dropped for their metadata, %lld "
-              "pictures with concealed errors, %.1f %% of feature chunks arrived; memory peak 20-60 s %.1f MB, after 60 s "
-              "%.1f MB\n",
-              records.size(), live["fps_out"].get<double>(), static_cast<long long>(refused),
-              static_cast<long long>(concealed), 100 * share, early, late);
-  EXPECT_GT(records.size(), 1200u);  // half the 20 frames/s of two minutes, at least
-  EXPECT_GT(concealed, 0);            // the loss did reach the ground station
-  EXPECT_GT(share, 0.5);
-  EXPECT_LT(share, 0.99);
-  ASSERT_GT(early, 0);
-  EXPECT_LT(late, early + 25.0);  // no growth beyond noise once running
 }
 
 }  // namespace

@@ -1,5 +1,5 @@
 skystitch_add_module(NAME io
-  SOURCES video.cc scene.cc data_stream.cc recorded_scene.cc
+  SOURCES video_writer.cc video_reader.cc scene.cc data_stream.cc recorded_scene.cc
   PUBLIC_LIBS skystitch_sensor skystitch_geo skystitch_util opencv_core nlohmann_json::nlohmann_json
   PRIVATE_LIBS PkgConfig::FFMPEG)
 

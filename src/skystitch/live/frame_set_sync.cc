@@ -131,12 +131,32 @@ void FrameSetSynchronizer::reanchor_if_most_behind(int64_t now, SyncEvents* even
   ++timeline_jumps_;
 }
 
+// Sets further ahead of the consensus than max_lead_s never go out: their frames came from a UAV
+// whose clock the others do not share (one that started first, before the others were heard).
+void FrameSetSynchronizer::drop_sets_ahead(int64_t now) {
+  const std::optional<int64_t> c = consensus(now);
+  if (!c) return;
+  const int64_t base = std::max(*c, last_tick_.value_or(*c));  // as for admitting a frame
+  for (auto it = buckets_.upper_bound(base + lead_ticks_); it != buckets_.end();) {
+    for (size_t k = 0; k < sources_.size(); ++k) {
+      if (!it->second.frames[k]) continue;
+      --sources_[k].counts.admitted;
+      ++sources_[k].counts.ahead;
+      sources_[k].off_timeline = true;
+    }
+    it = buckets_.erase(it);
+  }
+}
+
 void FrameSetSynchronizer::update_liveness(int64_t now, SyncEvents* events) {
   for (size_t k = 0; k < sources_.size(); ++k) {
     Source& s = sources_[k];
     const bool live = s.ever_admitted && now - s.last_admitted_us <= missing_us_;
-    if (events != nullptr && s.live && !live) events->went_missing.push_back(k);
-    if (events != nullptr && !s.live && live && s.counts.admitted > 1) events->readmitted.push_back(k);
+    if (s.live && !live) {
+      s.was_missing = true;
+      if (events != nullptr) events->went_missing.push_back(k);
+    }
+    if (!s.live && live && s.was_missing && events != nullptr) events->readmitted.push_back(k);
     s.live = live;
   }
 }
@@ -160,6 +180,7 @@ std::optional<ReadySet> FrameSetSynchronizer::poll(SyncEvents* events) {
   update_liveness(now, &ev);
   reanchor_if_most_behind(now, &ev);
   if (pending_jump_us_ != 0) ev.timeline_jump_us = pending_jump_us_, pending_jump_us_ = 0;
+  drop_sets_ahead(now);
   // Bounded: at most max_lead_s of sets wait.
   while (static_cast<int64_t>(buckets_.size()) > lead_ticks_ + 2) {
     buckets_.erase(buckets_.begin());

@@ -111,6 +111,7 @@ class FrameSetSynchronizer {
     bool off_timeline = false;       // its latest frame was refused as ahead or far behind
     std::optional<int64_t> behind_since_us;  // far behind the timeline since then
     bool live = false;
+    bool was_missing = false;  // it went missing once (its return is a re-admission)
     SyncCounts counts;
   };
   struct Bucket {
@@ -120,6 +121,7 @@ class FrameSetSynchronizer {
   std::optional<int64_t> tick_of(int64_t t_us) const;
   std::optional<int64_t> consensus(int64_t now) const;
   void update_liveness(int64_t now, SyncEvents* events);
+  void drop_sets_ahead(int64_t now);
   void reanchor_if_most_behind(int64_t now, SyncEvents* events);
   bool complete(int64_t tick, const Bucket& b, bool starting) const;
 

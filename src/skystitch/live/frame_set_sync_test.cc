@@ -196,8 +196,11 @@ TEST_F(Sync, AUavStampingTheFutureCanNeitherAdvanceNorStallTheOthers) {
   for (int64_t k = 0; k < 40; ++k) {
     send(0, k);
     send(1, k);
-    if (k >= 5) EXPECT_EQ(send(2, k, kHour), SyncVerdict::kAhead) << k;
-    else send(2, k);
+    if (k >= 5) {
+      EXPECT_EQ(send(2, k, kHour), SyncVerdict::kAhead) << k;
+    } else {
+      send(2, k);
+    }
     const auto r = poll();
     ASSERT_TRUE(r) << "instant " << k << " was held up";
     EXPECT_EQ(r->t_us, kT0 + k * kPeriod);
@@ -229,7 +232,9 @@ TEST_F(Sync, TwoUavsThatDisagreeKeepTheEstablishedTimeline) {
   for (int64_t k = 0; k < 30; ++k) {
     send(0, k);
     const SyncVerdict v = send(1, k, k >= 3 ? (k % 2 ? kHour : -kHour) : 0);
-    if (k >= 3) EXPECT_NE(v, SyncVerdict::kAdmitted) << k;
+    if (k >= 3) {
+      EXPECT_NE(v, SyncVerdict::kAdmitted) << k;
+    }
     const auto r = poll();
     ASSERT_TRUE(r) << k;
     EXPECT_EQ(r->t_us, kT0 + k * kPeriod);
@@ -263,6 +268,32 @@ TEST_F(Sync, AForgedFirstSenderIsOutvotedByTheOthers) {
   EXPECT_NEAR(static_cast<double>(jump), -static_cast<double>(kHour), 1e6);
   EXPECT_GE(out, 20);  // the honest sets after the half second it takes
   EXPECT_GT(sync_->counts(2).ahead, 20);
+}
+
+// The same sender first by a few milliseconds: its set never goes out, so the timeline is never
+// its own.
+TEST_F(Sync, AForgedSenderFirstByAMomentNeverOwnsTheTimeline) {
+  make(3);
+  EXPECT_EQ(send(2, 0, kHour), SyncVerdict::kAdmitted);  // alone: nothing says it is wrong yet
+  clock_.advance_ms(20);
+  EXPECT_FALSE(poll());
+  send(0, 0);
+  send(1, 0);
+  for (int64_t k = 0; k < 30; ++k) {
+    if (k > 0) {
+      send(0, k);
+      send(1, k);
+      EXPECT_EQ(send(2, k, kHour), SyncVerdict::kAhead) << k;
+    }
+    const auto r = poll();
+    ASSERT_TRUE(r) << k;
+    EXPECT_EQ(r->t_us, kT0 + k * kPeriod);
+    EXPECT_EQ(present(*r), 2);
+    clock_.advance_ms(50);
+  }
+  EXPECT_EQ(sync_->timeline_jumps(), 0);
+  EXPECT_EQ(sync_->counts(2).ahead, 30);  // its first frame's set was dropped too
+  EXPECT_EQ(sync_->waiting(), 0u);
 }
 
 TEST_F(Sync, TheWholeSwarmsClockJumpingIsFollowed) {

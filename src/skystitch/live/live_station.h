@@ -72,6 +72,7 @@ struct LiveUavSummary {
   int64_t reconnects = 0;      // the stream stopped and was reopened
   int64_t missing_events = 0;  // times the UAV went missing
   int64_t errors = 0;          // exceptions on damaged data, caught and counted
+  int64_t damaged_units = 0;   // KLV units refused (checksum, framing, or not fitting the frame's others)
   double features_share = 1.0; // share of feature chunks that arrived
 };
 

@@ -26,6 +26,7 @@ LiveUavSummary uav_summary(const std::string& id, const ReceiverStatus& r, const
   u.reconnects = r.counts.reconnects;
   u.missing_events = missing_events;
   u.errors = r.counts.errors;
+  u.damaged_units = r.counts.damaged_units;
   u.features_share = r.counts.features_share();
   return u;
 }
@@ -45,6 +46,7 @@ nlohmann::json counts_json(const LiveUavSummary& u) {
           {"reconnects", u.reconnects},
           {"missing_events", u.missing_events},
           {"errors", u.errors},
+          {"damaged_units", u.damaged_units},
           {"features_share", u.features_share}};
 }
 

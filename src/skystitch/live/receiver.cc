@@ -15,9 +15,9 @@ namespace {
 std::string udp_url(const std::string& url) {
   if (url.rfind("udp://", 0) != 0) return url;
   std::string u = url;
-  auto add = [&](const char* key, const char* value) {
-    if (u.find(std::string(key) + "=") != std::string::npos) return;
-    u += (u.find('?') == std::string::npos ? "?" : "&") + std::string(key) + "=" + value;
+  auto add = [&](const std::string& key, const std::string& value) {
+    if (u.find(key + "=") != std::string::npos) return;
+    u.append(u.find('?') == std::string::npos ? "?" : "&").append(key).append("=").append(value);
   };
   add("overrun_nonfatal", "1");   // a full receive buffer drops data, it does not end the stream
   add("buffer_size", "4194304");  // socket buffer, as far as the kernel allows
@@ -76,6 +76,13 @@ void Receiver::run() {
       std::lock_guard<std::mutex> lock(mutex_);
       if (counts_.errors++ == 0)
         spdlog::error("{}: reading the stream failed ({}); it is reopened (counted, logged once)", spec_.id, e.what());
+    }
+    // A file (no URL scheme) that ended is over: replaying it would only repeat old frames.
+    if (!(*reader)->timed_out() && spec_.url.find("://") == std::string::npos && !stop_.load()) {
+      spdlog::info("{}: {} ended", spec_.id, spec_.url);
+      std::lock_guard<std::mutex> lock(mutex_);
+      connected_ = false;
+      return;
     }
     std::lock_guard<std::mutex> lock(mutex_);
     if (connected_ && !stop_.load())
@@ -136,6 +143,7 @@ void Receiver::take_picture(cv::Mat image, bool damaged, const std::vector<std::
   if (!packet.ok()) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++counts_.refused;
+    counts_.damaged_units += report.damaged_units;
     if (counts_.refused == 1 || last_refusal_ != packet.status().message())
       spdlog::debug("{}: frame dropped: {}", spec_.id, packet.status().message());
     if (counts_.refused == 1)
@@ -166,6 +174,11 @@ void Receiver::take_picture(cv::Mat image, bool damaged, const std::vector<std::
       counts_.chunks_expected += report.chunks_expected;
       counts_.chunks_received += report.chunks_received;
     }
+    if (report.damaged_units > 0 && counts_.damaged_units == 0)
+      spdlog::warn("{}: KLV units refused by their checksums or framing, or not fitting their frame: dropped and "
+                   "counted, the rest of each frame kept (logged once)",
+                   spec_.id);
+    counts_.damaged_units += report.damaged_units;
     if (report.wall_us > 0) link_ms_ = (arrival_wall - static_cast<int64_t>(report.wall_us)) / 1000.0;
     recent_.push_back(a.arrival_us);
     while (!recent_.empty() && recent_.front() < a.arrival_us - 1'000'000) recent_.pop_front();

@@ -44,6 +44,7 @@ struct ReceiverCounts {
   int64_t queue_dropped = 0;   // the queue was full
   int64_t reconnects = 0;      // the stream stopped and was reopened
   int64_t errors = 0;          // exceptions on damaged data, caught (each costs the frame or the open stream)
+  int64_t damaged_units = 0;   // KLV units refused (checksum, framing, or not fitting the frame's others)
   int64_t chunks_expected = 0, chunks_received = 0;
   double features_share() const {
     return chunks_expected > 0 ? static_cast<double>(chunks_received) / chunks_expected : 0.0;

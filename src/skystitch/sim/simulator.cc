@@ -97,6 +97,201 @@ class OpenCvThreads {
 
 }  // namespace
 
+namespace {
+
+// One simulation: what every UAV's worker reads, and what they report.
+struct SimRun {
+  const SimulatorOptions& options;
+  const SimulateRunOptions& run;
+  const std::string& out_dir;
+  const Scenario& scenario;
+  const GroundTexture& ground;
+  const std::vector<MovingObject>& objects;
+  const std::vector<FailureBurst>& bursts;
+  VideoWriterOptions video;
+  ProgressBar& progress;
+  std::atomic<bool> cancelled{false};
+  std::vector<double> min_valid;  // the worst valid fraction of each UAV's frames
+};
+
+// A provoked failure burst over this frame of this UAV, if any.
+void apply_failures(const SimRun& r, int uav, int f, cv::Mat* bgr) {
+  for (const FailureBurst& b : r.bursts) {
+    if (b.uav != uav || f < b.first_frame || f >= b.first_frame + b.frames) continue;
+    if (r.options.failures.kind == FailureKind::kFlat) {
+      bgr->setTo(cv::mean(*bgr));
+    } else {
+      cv::GaussianBlur(*bgr, *bgr, cv::Size(0, 0), r.options.failures.blur_sigma_px);
+    }
+  }
+}
+
+// One UAV's video, telemetry and truth, frame by frame.
+Status simulate_uav(SimRun& r, int uav) {
+  const std::string id = r.scenario.uav_id(uav);
+  auto telemetry_csv = CsvWriter::open((fs::path(r.out_dir) / (id + ".csv")).string(), kTelemetryCsvHeader);
+  if (!telemetry_csv.ok()) return telemetry_csv.status();
+  auto truth_csv = CsvWriter::open((fs::path(r.out_dir) / "truth" / (id + ".csv")).string(), kTruthCsvHeader);
+  if (!truth_csv.ok()) return truth_csv.status();
+  std::unique_ptr<VideoWriter> writer;
+  if (r.run.write_video) {
+    auto w = VideoWriter::open((fs::path(r.out_dir) / (id + ".mp4")).string(), r.options.camera.width,
+                               r.options.camera.height, r.video);
+    if (!w.ok()) return w.status();
+    writer = std::move(*w);
+  }
+  RenderedFrame rendered;
+  for (int f = 0; f < r.options.frame_count(); ++f) {
+    if (r.cancelled || (r.run.cancel && r.run.cancel->load())) {
+      r.cancelled = true;
+      break;
+    }
+    const UavFrame sample = r.scenario.sample(uav, f);
+    TruthSample truth;
+    truth.frame = f;
+    truth.t_us = sample.t_us;
+    truth.position = sample.position;
+    truth.attitude = sample.attitude;
+    truth.ground_from_cam = sample.ground_from_cam;
+    truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
+    if (writer) {
+      render_frame(r.scenario, r.ground, r.objects, uav, sample, &rendered);
+      truth.valid_fraction = rendered.valid_fraction;
+      apply_failures(r, uav, f, &rendered.bgr);
+      if (Status s = writer->write(rendered.bgr); !s) return s;
+    }
+    r.min_valid[uav] = std::min(r.min_valid[uav], truth.valid_fraction);
+    write_telemetry_row(**telemetry_csv, sample.telemetry);
+    write_truth_row(**truth_csv, truth);
+    r.progress.advance();
+  }
+  if (writer) {
+    if (Status s = writer->close(); !s) return s;
+  }
+  if (Status s = (*telemetry_csv)->close(); !s) return s;
+  return (*truth_csv)->close();
+}
+
+// Moving objects at every capture time of every UAV.
+std::vector<ObjectTruth> object_truth(const Scenario& scenario, const std::vector<MovingObject>& objects, int frames) {
+  std::vector<ObjectTruth> rows;
+  if (objects.empty()) return rows;
+  std::set<int64_t> times;
+  for (int uav = 0; uav < scenario.uav_count(); ++uav)
+    for (int f = 0; f < frames; ++f) times.insert(scenario.nominal_t_us(f) + scenario.time_offset_us(uav));
+  for (int64_t t_us : times) {
+    for (size_t i = 0; i < objects.size(); ++i) {
+      const MovingObject::State s = objects[i].state_at(scenario.seconds_since_start(t_us));
+      rows.push_back({static_cast<int>(i), t_us, s.centre.x(), s.centre.y(), s.heading_deg, objects[i].length_m,
+                      objects[i].width_m});
+    }
+  }
+  return rows;
+}
+
+nlohmann::json truth_json(const SimRun& r) {
+  const SimulatorOptions& options = r.options;
+  const Eigen::Vector4d extent = r.ground.extent_enu();
+  nlohmann::json failures = nlohmann::json::array();
+  for (const FailureBurst& b : r.bursts)
+    failures.push_back({{"id", r.scenario.uav_id(b.uav)}, {"first_frame", b.first_frame}, {"frames", b.frames},
+                        {"kind", enum_name(kFailureKindNames, options.failures.kind)}});
+  nlohmann::json uavs = nlohmann::json::array();
+  for (int uav = 0; uav < r.scenario.uav_count(); ++uav) {
+    const std::string id = r.scenario.uav_id(uav);
+    const auto gain = r.scenario.gain_bgr(uav);
+    uavs.push_back({{"id", id}, {"truth", "truth/" + id + ".csv"},
+                    {"slot_enu_m", {r.scenario.slot(uav).x(), r.scenario.slot(uav).y()}},
+                    {"time_offset_us", r.scenario.time_offset_us(uav)},
+                    {"gain_bgr", {gain[0], gain[1], gain[2]}}});
+  }
+  return {
+      {"generator", kVersion},
+      {"options", options_json(options)},
+      {"ground",
+       {{"terrain", options.ground.uniform ? "uniform" : "texture"},
+        {"texture", fs::absolute(options.ground.texture_path).string()},
+        {"texture_width_px", r.ground.bgr().cols},
+        {"texture_height_px", r.ground.bgr().rows},
+        {"gsd_m", r.ground.gsd_m()},
+        {"extent_enu_m", {{"e_min", extent[0]}, {"n_min", extent[1]}, {"e_max", extent[2]}, {"n_max", extent[3]}}},
+        {"tex_from_ground", matrix_json(r.ground.tex_from_ground())},
+        {"fill_bgr", {kFillBgr[0], kFillBgr[1], kFillBgr[2]}}}},
+      {"camera", {{"camera_matrix", matrix_json(r.scenario.intrinsics().camera_matrix)},
+                  {"body_from_camera", matrix_json(r.scenario.body_from_camera())}}},
+      {"rendering",
+       {{"filter", "supersample x supersample samples per pixel averaged (pixel-area integration), each a "
+                   "trilinear mipmap lookup (Gaussian pyramid), bilinear lookups in 1/32 px steps"},
+        {"pixel_convention", "pixel centres on integer coordinates"},
+        {"noise", "additive, per pixel and channel, std noise_sigma grey levels, then rounding to 8 bits"},
+        {"gain", "per-channel multiplicative gain_bgr applied to the texture before noise"},
+        {"objects", "flat textured patches composited over the ground"}}},
+      {"uavs", uavs},
+      {"objects_csv", "truth/objects.csv"},
+      {"failures", failures},
+  };
+}
+
+// The truth files, then scene.json last (an interrupted run leaves no scene readers would take
+// for complete).
+Status write_scene_files(const SimRun& r) {
+  const fs::path dir(r.out_dir);
+  if (Status s = write_objects_csv((dir / "truth" / "objects.csv").string(),
+                                   object_truth(r.scenario, r.objects, r.options.frame_count()));
+      !s)
+    return s;
+  {
+    std::ofstream out(dir / "truth" / "scene_truth.json");
+    out << truth_json(r).dump(2) << "\n";
+    if (!out) return Status::error(r.out_dir + "/truth/scene_truth.json: write failed");
+  }
+  SceneInfo scene;
+  scene.reference = r.options.reference;
+  scene.fps = r.options.fps;
+  for (int uav = 0; uav < r.scenario.uav_count(); ++uav) {
+    const std::string id = r.scenario.uav_id(uav);
+    // Without video the scene is not stitchable: keep the video key honest but empty.
+    scene.uavs.push_back({id, r.run.write_video ? id + ".mp4" : kNotRendered, id + ".csv", "camera.yaml"});
+  }
+  scene.extra["generator"] = kVersion;
+  scene.extra["truth"] = "truth/scene_truth.json";
+  return write_scene(r.out_dir, scene);
+}
+
+void warn_if_beyond_texture(const Scenario& scenario, const GroundTexture& ground) {
+  const Eigen::Vector4d cover = scenario.nominal_coverage_enu();
+  const Eigen::Vector4d extent = ground.extent_enu();
+  if (cover[0] < extent[0] || cover[1] < extent[1] || cover[2] > extent[2] || cover[3] > extent[3]) {
+    spdlog::warn(
+        "the formation sees ground from E {:.1f}..{:.1f} m, N {:.1f}..{:.1f} m but the texture covers only "
+        "E {:.1f}..{:.1f} m, N {:.1f}..{:.1f} m: pixels beyond it get the fill colour (see valid_frac in the truth)",
+        cover[0], cover[2], cover[1], cover[3], extent[0], extent[2], extent[1], extent[3]);
+  }
+}
+
+// Every UAV on its worker (each renders whole frames; OpenCV's own threads only help when the UAVs
+// cannot keep all busy). The first error stops the others.
+Status simulate_uavs(SimRun& r) {
+  const int uavs = r.scenario.uav_count();
+  const size_t threads = r.run.threads > 0 ? static_cast<size_t>(r.run.threads)
+                                           : std::max<size_t>(1, std::thread::hardware_concurrency());
+  const size_t workers = std::min<size_t>(threads, static_cast<size_t>(uavs));
+  OpenCvThreads cv_threads(workers >= threads ? 1 : static_cast<int>(threads));
+  ThreadPool pool(workers);
+  std::mutex error_mutex;
+  Status first_error;
+  pool.parallel_for(static_cast<size_t>(uavs), [&](size_t index) {
+    if (Status s = simulate_uav(r, static_cast<int>(index)); !s) {
+      std::lock_guard<std::mutex> lock(error_mutex);
+      if (first_error.ok()) first_error = s;
+      r.cancelled = true;
+    }
+  });
+  return first_error;
+}
+
+}  // namespace
+
 Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std::string& out_dir,
                                       const SimulateRunOptions& run) {
   const Stopwatch watch;
@@ -106,193 +301,36 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   if (std::abs(video.fps - options.fps) > 1e-9) return Status::error("--fps must be a whole number for H.264 output");
   video.gop = std::max(1, video.fps);
   if (Status s = video.check().status("simulate: video encoder"); !s) return s;
-
   auto ground = GroundTexture::load(options.ground);
   if (!ground.ok()) return ground.status();
   if (Status s = prepare_output_dir(out_dir, run.overwrite); !s) return s;
   fs::create_directories(fs::path(out_dir) / "truth");
-
   const Scenario scenario(options);
   const std::vector<MovingObject> objects = make_moving_objects(scenario, *ground);
-  const Eigen::Vector4d cover = scenario.nominal_coverage_enu();
-  const Eigen::Vector4d extent = ground->extent_enu();
-  if (cover[0] < extent[0] || cover[1] < extent[1] || cover[2] > extent[2] || cover[3] > extent[3]) {
-    spdlog::warn(
-        "the formation sees ground from E {:.1f}..{:.1f} m, N {:.1f}..{:.1f} m but the texture covers only "
-        "E {:.1f}..{:.1f} m, N {:.1f}..{:.1f} m: pixels beyond it get the fill colour (see valid_frac in the truth)",
-        cover[0], cover[2], cover[1], cover[3], extent[0], extent[2], extent[1], extent[3]);
-  }
-
+  warn_if_beyond_texture(scenario, *ground);
   CameraCalibration calibration;
   calibration.intrinsics = scenario.intrinsics();
   calibration.body_from_camera = scenario.body_from_camera();
   if (Status s = write_calibration((fs::path(out_dir) / "camera.yaml").string(), calibration); !s) return s;
-
-  const int uavs = scenario.uav_count();
-  const int frames = options.frame_count();
-  const std::vector<FailureBurst> bursts = options.failure_bursts();
-  const size_t threads = run.threads > 0 ? static_cast<size_t>(run.threads)
-                                         : std::max<size_t>(1, std::thread::hardware_concurrency());
-  const size_t workers = std::min<size_t>(threads, static_cast<size_t>(uavs));
-  // Each worker renders whole frames; OpenCV's own threads only help when UAVs cannot keep all busy.
-  OpenCvThreads cv_threads(workers >= threads ? 1 : static_cast<int>(threads));
+  const int uavs = scenario.uav_count(), frames = options.frame_count();
   spdlog::info("simulating {} UAV{} x {} frames ({}x{} px, {:.0f} fps, {:.1f} s) into {}", uavs, uavs == 1 ? "" : "s",
                frames, options.camera.width, options.camera.height, options.fps, options.seconds, out_dir);
-
-  // The worst valid fraction of each UAV's frames.
-  std::vector<double> min_valid(static_cast<size_t>(uavs), 1.0);
   ProgressBar progress("simulate", static_cast<int64_t>(uavs) * frames, "frames", run.progress);
-  std::atomic<bool> cancelled{false};
-  ThreadPool pool(workers);
-  std::mutex error_mutex;
-  Status first_error;
-  pool.parallel_for(static_cast<size_t>(uavs), [&](size_t index) {
-    const int uav = static_cast<int>(index);
-    std::unique_ptr<VideoWriter> writer;
-    auto fail = [&](const Status& s) {
-      std::lock_guard<std::mutex> lock(error_mutex);
-      if (first_error.ok()) first_error = s;
-      cancelled = true;
-    };
-    const std::string id = scenario.uav_id(uav);
-    auto telemetry_csv = CsvWriter::open((fs::path(out_dir) / (id + ".csv")).string(), kTelemetryCsvHeader);
-    if (!telemetry_csv.ok()) return fail(telemetry_csv.status());
-    auto truth_csv = CsvWriter::open((fs::path(out_dir) / "truth" / (id + ".csv")).string(), kTruthCsvHeader);
-    if (!truth_csv.ok()) return fail(truth_csv.status());
-    if (run.write_video) {
-      auto w = VideoWriter::open((fs::path(out_dir) / (id + ".mp4")).string(), options.camera.width,
-                                 options.camera.height, video);
-      if (!w.ok()) return fail(w.status());
-      writer = std::move(*w);
-    }
-    RenderedFrame rendered;
-    for (int f = 0; f < frames; ++f) {
-      if (cancelled || (run.cancel && run.cancel->load())) {
-        cancelled = true;
-        break;
-      }
-      const UavFrame sample = scenario.sample(uav, f);
-      TruthSample truth;
-      truth.frame = f;
-      truth.t_us = sample.t_us;
-      truth.position = sample.position;
-      truth.attitude = sample.attitude;
-      truth.ground_from_cam = sample.ground_from_cam;
-      if (writer) {
-        render_frame(scenario, *ground, objects, uav, sample, &rendered);
-        truth.valid_fraction = rendered.valid_fraction;
-        for (const FailureBurst& b : bursts) {
-          if (b.uav != uav || f < b.first_frame || f >= b.first_frame + b.frames) continue;
-          if (options.failures.kind == FailureKind::kFlat) {
-            rendered.bgr.setTo(cv::mean(rendered.bgr));
-          } else {
-            cv::GaussianBlur(rendered.bgr, rendered.bgr, cv::Size(0, 0), options.failures.blur_sigma_px);
-          }
-        }
-        if (Status s = writer->write(rendered.bgr); !s) return fail(s);
-      } else {
-        truth.valid_fraction = std::numeric_limits<double>::quiet_NaN();  // not rendered
-      }
-      min_valid[index] = std::min(min_valid[index], truth.valid_fraction);
-      write_telemetry_row(**telemetry_csv, sample.telemetry);
-      write_truth_row(**truth_csv, truth);
-      progress.advance();
-    }
-    if (writer) {
-      if (Status s = writer->close(); !s) return fail(s);
-    }
-    if (Status s = (*telemetry_csv)->close(); !s) return fail(s);
-    if (Status s = (*truth_csv)->close(); !s) return fail(s);
-  });
+  const std::vector<FailureBurst> bursts = options.failure_bursts();
+  SimRun r{options, run, out_dir, scenario, *ground, objects, bursts, video, progress};
+  r.min_valid.assign(static_cast<size_t>(uavs), 1.0);
+  if (Status s = simulate_uavs(r); !s) return s;
   progress.finish();
-  if (!first_error.ok()) return first_error;
-
   SimulateReport report;
   report.uavs = uavs;
   report.frames_per_uav = frames;
-  report.cancelled = cancelled.load();
+  report.cancelled = r.cancelled.load();
+  for (double v : r.min_valid) report.min_valid_fraction = std::min(report.min_valid_fraction, v);
   if (report.cancelled) {
     spdlog::warn("simulation interrupted: {} holds an incomplete scene without scene.json", out_dir);
-    report.seconds = watch.elapsed_s();
-    return report;
+  } else if (Status s = write_scene_files(r); !s) {
+    return s;
   }
-
-  SceneInfo scene;
-  scene.reference = options.reference;
-  scene.fps = options.fps;
-  nlohmann::json failures_json = nlohmann::json::array();
-  for (const FailureBurst& b : bursts) {
-    failures_json.push_back({{"id", scenario.uav_id(b.uav)},
-                             {"first_frame", b.first_frame},
-                             {"frames", b.frames},
-                             {"kind", enum_name(kFailureKindNames, options.failures.kind)}});
-  }
-  nlohmann::json truth_uavs = nlohmann::json::array();
-  for (int uav = 0; uav < uavs; ++uav) {
-    const std::string id = scenario.uav_id(uav);
-    scene.uavs.push_back({id, run.write_video ? id + ".mp4" : "", id + ".csv", "camera.yaml"});
-    report.min_valid_fraction = std::min(report.min_valid_fraction, min_valid[static_cast<size_t>(uav)]);
-    const auto gain = scenario.gain_bgr(uav);
-    truth_uavs.push_back({{"id", id}, {"truth", "truth/" + id + ".csv"},
-                          {"slot_enu_m", {scenario.slot(uav).x(), scenario.slot(uav).y()}},
-                          {"time_offset_us", scenario.time_offset_us(uav)},
-                          {"gain_bgr", {gain[0], gain[1], gain[2]}}});
-  }
-  if (!run.write_video) {
-    // Without video the scene is not stitchable: keep the video key honest but empty.
-    for (SceneUav& u : scene.uavs) u.video = kNotRendered;
-  }
-
-  // Moving objects at every capture time of every UAV.
-  std::vector<ObjectTruth> object_rows;
-  if (!objects.empty()) {
-    std::set<int64_t> times;
-    for (int uav = 0; uav < uavs; ++uav) {
-      for (int f = 0; f < frames; ++f) times.insert(scenario.nominal_t_us(f) + scenario.time_offset_us(uav));
-    }
-    for (int64_t t_us : times) {
-      for (size_t i = 0; i < objects.size(); ++i) {
-        const MovingObject::State s = objects[i].state_at(scenario.seconds_since_start(t_us));
-        object_rows.push_back({static_cast<int>(i), t_us, s.centre.x(), s.centre.y(), s.heading_deg,
-                               objects[i].length_m, objects[i].width_m});
-      }
-    }
-  }
-  if (Status s = write_objects_csv((fs::path(out_dir) / "truth" / "objects.csv").string(), object_rows); !s) return s;
-
-  const nlohmann::json truth = {
-      {"generator", kVersion},
-      {"options", options_json(options)},
-      {"ground",
-       {{"terrain", options.ground.uniform ? "uniform" : "texture"},
-        {"texture", fs::absolute(options.ground.texture_path).string()},
-        {"texture_width_px", ground->bgr().cols},
-        {"texture_height_px", ground->bgr().rows},
-        {"gsd_m", ground->gsd_m()},
-        {"extent_enu_m", {{"e_min", extent[0]}, {"n_min", extent[1]}, {"e_max", extent[2]}, {"n_max", extent[3]}}},
-        {"tex_from_ground", matrix_json(ground->tex_from_ground())},
-        {"fill_bgr", {kFillBgr[0], kFillBgr[1], kFillBgr[2]}}}},
-      {"camera", {{"camera_matrix", matrix_json(scenario.intrinsics().camera_matrix)},
-                  {"body_from_camera", matrix_json(scenario.body_from_camera())}}},
-      {"rendering",
-       {{"filter", "supersample x supersample samples per pixel averaged (pixel-area integration), each a "
-                   "trilinear mipmap lookup (Gaussian pyramid), bilinear lookups in 1/32 px steps"},
-        {"pixel_convention", "pixel centres on integer coordinates"},
-        {"noise", "additive, per pixel and channel, std noise_sigma grey levels, then rounding to 8 bits"},
-        {"gain", "per-channel multiplicative gain_bgr applied to the texture before noise"},
-        {"objects", "flat textured patches composited over the ground"}}},
-      {"uavs", truth_uavs},
-      {"objects_csv", "truth/objects.csv"},
-      {"failures", failures_json},
-  };
-  {
-    std::ofstream out(fs::path(out_dir) / "truth" / "scene_truth.json");
-    out << truth.dump(2) << "\n";
-    if (!out) return Status::error(out_dir + "/truth/scene_truth.json: write failed");
-  }
-  scene.extra["generator"] = kVersion;
-  scene.extra["truth"] = "truth/scene_truth.json";
-  if (Status s = write_scene(out_dir, scene); !s) return s;
   report.seconds = watch.elapsed_s();
   return report;
 }

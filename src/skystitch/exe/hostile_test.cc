@@ -1,0 +1,162 @@
+// Hostile input through the binary: a UAV whose clock runs an hour ahead under a running ground
+// station, and a stream of crafted KLV chunks. Both once ended the station's output or the station
+// itself; now they are counted and the others' panorama goes on.
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "skystitch/exe/live_testing.h"
+#include "skystitch/feature/feature_set.h"
+#include "skystitch/io/recorded_scene.h"
+#include "skystitch/klv/st0601.h"
+#include "skystitch/klv/uav_set.h"
+#include "skystitch/net/uav_link.h"
+#include "skystitch/station/testing.h"
+#include "skystitch/station/uav_node.h"
+
+namespace skystitch {
+namespace {
+
+using namespace skystitch::testing;
+
+nlohmann::json read_json(const std::string& path) {
+  std::ifstream in(path);
+  return nlohmann::json::parse(in, nullptr, false);
+}
+
+// Three UAVs in step; uav02's capture clock is an hour ahead (its telemetry rows say so). Before,
+// its first set out made every other frame late and froze the output for good.
+TEST(Hostile, AUavWhoseClockRunsAnHourAheadNeitherAdvancesNorFreezesTheOthers) {
+  TempDir dir("hostile_clock");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 3 --seconds 4");
+  auto rows = read_telemetry_csv(scene + "/uav02.csv");
+  ASSERT_TRUE(rows.ok()) << rows.status().message();
+  for (TelemetrySample& t : *rows) t.t_us += 3600LL * 1000000LL;
+  const std::string forged = dir.file("uav02_forged.csv");
+  ASSERT_TRUE(write_telemetry_csv(forged, *rows).ok());
+  const int base = port_base(4);
+  const std::string out = dir.file("ground");
+  std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
+  for (int k = 0; k < 3; ++k)
+    ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
+  Process ground(ground_args, dir.file("ground.log"));
+  ASSERT_TRUE(listening({base, base + 1, base + 2})) << ground.log();
+  const std::string epoch = std::to_string(wall_clock_us() + 1'000'000);
+  std::vector<std::unique_ptr<Process>> nodes;
+  for (int k = 0; k < 2; ++k)
+    nodes.push_back(std::make_unique<Process>(
+        std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
+                                 "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", epoch, "--quiet"},
+        dir.file("uav0" + std::to_string(k) + ".log")));
+  nodes.push_back(std::make_unique<Process>(
+      std::vector<std::string>{"uav", "--video", scene + "/uav02.mp4", "--telemetry", forged, "--calibration",
+                               scene + "/camera.yaml", "--uav", "uav02", "--fps", "20", "--out",
+                               "udp://127.0.0.1:" + std::to_string(base + 2), "--epoch-us", epoch, "--quiet"},
+      dir.file("uav02.log")));
+  for (auto& n : nodes) EXPECT_EQ(n->wait(60), 0) << n->log();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ground.signal(SIGTERM);
+  ASSERT_EQ(ground.wait(30), 0) << ground.log();
+  const nlohmann::json live = read_json(out + "/live_summary.json");
+  ASSERT_FALSE(live.is_discarded()) << ground.log();
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  const int64_t frames_out = live["frames_out"].get<int64_t>();
+  const auto& u = live["uavs"];
+  std::printf("[ hostile ] clock an hour ahead: %lld frames out of 80 instants; uav00 used %lld, uav01 used %lld; "
+              "uav02 used %lld, refused as ahead %lld; timeline jumps %lld\n",
+              static_cast<long long>(frames_out), static_cast<long long>(u[0]["used"].get<int64_t>()),
+              static_cast<long long>(u[1]["used"].get<int64_t>()), static_cast<long long>(u[2]["used"].get<int64_t>()),
+              static_cast<long long>(u[2]["ahead"].get<int64_t>()),
+              static_cast<long long>(live["timeline_jumps"].get<int64_t>()));
+  EXPECT_GE(frames_out, 40) << ground.log();  // 80 instants in 4 s; a loaded machine skips some
+  EXPECT_EQ(u[2]["used"].get<int64_t>(), 0);
+  EXPECT_GE(u[2]["ahead"].get<int64_t>(), 70);
+  EXPECT_EQ(live["timeline_jumps"].get<int64_t>(), 0);
+  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), frames_out * 8 / 10) << k;
+  // Every set is on the honest clock: within the scene's 4 s.
+  ASSERT_FALSE(records.empty());
+  const int64_t first = records.front()["t_us"].get<int64_t>();
+  for (const auto& r : records) EXPECT_LT(r["t_us"].get<int64_t>() - first, 5'000'000);
+  EXPECT_NE(ground.log().find("ahead of the other UAVs' timeline"), std::string::npos) << ground.log();
+}
+
+// A stream whose frames carry, besides the node's own chunks, chunks of 16-byte descriptors and
+// units of garbage: such a stream aborted the station (cv::vconcat threw in the receiver thread).
+// Sent in real time over UDP, as a sender on the network would.
+TEST(Hostile, ACraftedStreamIsCountedAndTheStationKeepsRunning) {
+  TempDir dir("hostile_crafted");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 1 --seconds 2");
+  auto recorded = RecordedScene::open(scene);
+  ASSERT_TRUE(recorded.ok()) << recorded.status().message();
+  auto reader = UavRecordingReader::open(recorded->uavs()[0]);
+  ASSERT_TRUE(reader.ok());
+  // The frames and their units, made first.
+  UavNodeOptions no;
+  no.compute_flow = true;
+  UavNode node(no);
+  std::vector<cv::Mat> images;
+  std::vector<std::vector<std::vector<uint8_t>>> frame_units;
+  for (RecordedFrame f; (*reader)->next(&f);) {
+    const FramePacket p = node.process(f.frame, f.image, f.telemetry);
+    std::vector<std::vector<uint8_t>> units = link_units(p, klv::Uas0601{}, static_cast<uint64_t>(wall_clock_us()));
+    FeatureSet narrow;
+    narrow.image_width = f.image.cols;
+    narrow.image_height = f.image.rows;
+    narrow.keypoints.resize(3);
+    narrow.descriptors = cv::Mat(3, 16, CV_8U, cv::Scalar(7));
+    klv::UavSet chunk;
+    chunk.frame = p.frame;
+    chunk.t_us = static_cast<uint64_t>(p.t_us);
+    chunk.chunk_index = 900;
+    chunk.chunk_count = 901;
+    chunk.features = serialize_features(narrow);
+    units.push_back(klv::encode_uav_set(chunk));
+    units.push_back(std::vector<uint8_t>(40, 0xee));
+    images.push_back(f.image.clone());
+    frame_units.push_back(std::move(units));
+  }
+  ASSERT_EQ(images.size(), 40u);
+  const int port = port_base(5);
+  const std::string out = dir.file("ground");
+  Process ground({"ground", "--calibration", scene + "/camera.yaml", "--out", out, "--http-port", "-1", "--quiet",
+                  "--stream=uav00=udp://127.0.0.1:" + std::to_string(port)},
+                 dir.file("ground.log"));
+  ASSERT_TRUE(listening({port})) << ground.log();
+  {
+    VideoWriterOptions vo;
+    vo.klv_stream = true;
+    vo.zero_latency = true;
+    auto writer = VideoWriter::open("udp://127.0.0.1:" + std::to_string(port), images[0].cols, images[0].rows, vo);
+    ASSERT_TRUE(writer.ok()) << writer.status().message();
+    const int64_t start = wall_clock_us();
+    for (size_t k = 0; k < images.size(); ++k) {
+      std::this_thread::sleep_until(std::chrono::system_clock::time_point(
+          std::chrono::microseconds(start + static_cast<int64_t>(k) * 50'000)));
+      ASSERT_TRUE((*writer)->write(images[k], frame_units[k]).ok());
+    }
+    ASSERT_TRUE((*writer)->close().ok());
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  ground.signal(SIGTERM);
+  ASSERT_EQ(ground.wait(30), 0) << ground.log();  // not 134 (SIGABRT)
+  const nlohmann::json live = read_json(out + "/live_summary.json");
+  ASSERT_FALSE(live.is_discarded()) << ground.log();
+  const auto& u = live["uavs"][0];
+  std::printf("[ hostile ] crafted stream: %lld frames out, %lld frames in, %lld KLV units refused, %lld errors\n",
+              static_cast<long long>(live["frames_out"].get<int64_t>()),
+              static_cast<long long>(u["frames_in"].get<int64_t>()),
+              static_cast<long long>(u["damaged_units"].get<int64_t>()), static_cast<long long>(u["errors"].get<int64_t>()));
+  EXPECT_GE(live["frames_out"].get<int64_t>(), 20) << ground.log();  // of 40; a loaded machine skips some
+  EXPECT_GE(u["frames_in"].get<int64_t>(), 30);
+  EXPECT_GE(u["damaged_units"].get<int64_t>(), 2 * u["frames_in"].get<int64_t>());  // its crafted chunk and garbage
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  ASSERT_FALSE(records.empty());
+  EXPECT_GT(records.back()["sources"][0]["features"].get<int>(), 100);  // the node's own features came through
+  EXPECT_EQ(ground.log().find("terminate called"), std::string::npos) << ground.log();
+}
+
+}  // namespace
+}  // namespace skystitch

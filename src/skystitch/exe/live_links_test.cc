@@ -1,0 +1,137 @@
+// The live system over its links, as separate processes over UDP on loopback: a ground station
+// without a recorded scene, and two minutes of lossy links with the ground station's memory watched.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <signal.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <regex>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "skystitch/eval/stitch_eval.h"
+#include "skystitch/io/video.h"
+#include "skystitch/klv/klv.h"
+#include "skystitch/klv/st0601.h"
+#include "skystitch/station/testing.h"
+#include "skystitch/sensor/telemetry.h"
+#include "skystitch/exe/live_testing.h"
+#include "skystitch/util/testing.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+namespace {
+
+namespace fs = std::filesystem;
+using namespace skystitch::testing;
+
+// Without a recorded scene: one calibration for every UAV, and the world origin and the canvas from
+// the first frames. The canvas must hold both UAVs' positions, and the pairs must stitch. At half
+// speed: the canvas has a 30 m margin, and on a loaded machine the station would skip sets.
+TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
+  TempDir dir("live_noscene");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 2 --seconds 3");
+  const int base = port_base(3);
+  const std::string out = dir.file("ground");
+  Process ground({"ground", "--calibration", scene + "/camera.yaml", "--out", out, "--http-port", "-1", "--quiet",
+                  "--stream=a=udp://127.0.0.1:" + std::to_string(base), "--stream=b=udp://127.0.0.1:" + std::to_string(base + 1)},
+                 dir.file("ground.log"));
+  ASSERT_TRUE(listening({base, base + 1})) << "the ground station did not open its streams\n" << ground.log();
+  const int64_t epoch = wall_clock_us() + 1'000'000;
+  std::vector<std::unique_ptr<Process>> nodes;
+  for (int k = 0; k < 2; ++k)
+    nodes.push_back(std::make_unique<Process>(
+        std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
+                                 "udp://127.0.0.1:" + std::to_string(base + k), "--epoch-us", std::to_string(epoch),
+                                 "--speed", "0.5", "--quiet"},
+        dir.file("uav" + std::to_string(k) + ".log")));
+  for (auto& n : nodes) ASSERT_EQ(n->wait(30), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ground.signal(SIGTERM);
+  ASSERT_EQ(ground.wait(30), 0) << ground.log();
+  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
+  ASSERT_GE(records.size(), 30u) << ground.log();
+  int both = 0, accepted = 0;
+  for (const auto& r : records) {
+    both += r["sources"][0]["status"] == "stitched" && r["sources"][1]["status"] == "stitched";
+    for (const auto& p : r["pairs"]) accepted += p["accepted"].get<bool>();
+  }
+  EXPECT_GE(both, static_cast<int>(records.size()) * 8 / 10);
+  EXPECT_GE(accepted, static_cast<int>(records.size()) * 8 / 10);
+  // The canvas's corners hold both UAVs' first positions.
+  const auto& c = records.back()["georef"]["corners"];
+  double lat_min = 90, lat_max = -90, lon_min = 180, lon_max = -180;
+  for (const auto& q : c) {
+    lat_min = std::min(lat_min, q["lat_deg"].get<double>());
+    lat_max = std::max(lat_max, q["lat_deg"].get<double>());
+    lon_min = std::min(lon_min, q["lon_deg"].get<double>());
+    lon_max = std::max(lon_max, q["lon_deg"].get<double>());
+  }
+  for (int k = 0; k < 2; ++k) {
+    auto telemetry = read_telemetry_csv(scene + "/uav0" + std::to_string(k) + ".csv");
+    ASSERT_TRUE(telemetry.ok() && !telemetry->empty());
+    const double lat = telemetry->front().lat_deg, lon = telemetry->front().lon_deg;
+    EXPECT_GT(lat, lat_min);
+    EXPECT_LT(lat, lat_max);
+    EXPECT_GT(lon, lon_min);
+    EXPECT_LT(lon, lon_max);
+  }
+  std::printf("[ live ] without a scene: %zu frames, both stitched in %d, canvas %dx%d px\n", records.size(), both,
+              records.back()["georef"]["width_px"].get<int>(), records.back()["georef"]["height_px"].get<int>());
+}
+
+// Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station
+// keeps writing, counts what it drops, and its memory stays flat.
+TEST(Live, FivePercentLossForTwoMinutesKeepsTheGroundStationRunningInBoundedMemory) {
+  TempDir dir("live_lossy");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 2 --seconds 4");
+  const std::string out = dir.file("swarm");
+  Process swarm({"swarm", scene, "--out", out, "--loop", "--duration", "120", "--drop", "0.03", "--corrupt", "0.02",
+                 "--http-port", "-1", "--restream", "", "--no-eval", "--quiet", "--base-port", std::to_string(port_base(2))},
+                dir.file("swarm.log"));
+  ASSERT_EQ(swarm.wait(240), 0) << swarm.log();
+  const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
+  std::ifstream sf(out + "/live_summary.json");
+  const nlohmann::json live = nlohmann::json::parse(sf);
+  double early = 0, late = 0;
+  for (const auto& r : records) {
+    const double up = r["live"]["stages"]["uptime_s"].get<double>(), rss = r["live"]["stages"]["rss_mb"].get<double>();
+    if (up > 20 && up <= 60) early = std::max(early, rss);
+    if (up > 60) late = std::max(late, rss);
+  }
+  int64_t refused = 0, concealed = 0;
+  double share = 0;
+  for (const auto& u : live["uavs"]) {
+    refused += u["refused"].get<int64_t>() + u["before_key"].get<int64_t>();
+    concealed += u["concealed"].get<int64_t>();
+    share += u["features_share"].get<double>() / 2;
+  }
+  std::printf("[ live ] 120 s at 5 %% loss: %zu frames out (%.1f frames/s), %lld frames dropped for their metadata, %lld "
+              "pictures with concealed errors, %.1f %% of feature chunks arrived; memory peak 20-60 s %.1f MB, after 60 s "
+              "%.1f MB\n",
+              records.size(), live["fps_out"].get<double>(), static_cast<long long>(refused),
+              static_cast<long long>(concealed), 100 * share, early, late);
+  EXPECT_GT(records.size(), 1200u);  // half the 20 frames/s of two minutes, at least
+  EXPECT_GT(concealed, 0);            // the loss did reach the ground station
+  EXPECT_GT(share, 0.5);
+  EXPECT_LT(share, 0.99);
+  ASSERT_GT(early, 0);
+  EXPECT_LT(late, early + 25.0);  // no growth beyond noise once running
+}
+
+}  // namespace
+}  // namespace skystitch
