@@ -93,4 +93,6 @@ if(SKYSTITCH_ENABLE_TESTS)
            COMMAND ${CMAKE_COMMAND} -DBUILD_DIR=${PROJECT_BINARY_DIR} -DSOURCE_DIR=${PROJECT_SOURCE_DIR}
                    -DWORK_DIR=${PROJECT_BINARY_DIR}/install_test -P ${PROJECT_SOURCE_DIR}/cmake/TestInstall.cmake)
   set_tests_properties(install_consumer PROPERTIES TIMEOUT 300)
+  # The layout rules of docs/ARCHITECTURE.md: function and file sizes, includes only from above.
+  add_test(NAME layout COMMAND ${PROJECT_SOURCE_DIR}/scripts/check_layout.sh ${PROJECT_SOURCE_DIR})
 endif()

@@ -5,6 +5,6 @@ target_link_libraries(sim_bench PRIVATE skystitch_sim skystitch_compile_options 
 target_compile_definitions(sim_bench PRIVATE SKYSTITCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 add_executable(stitch_bench stitch_bench.cc)
-target_link_libraries(stitch_bench PRIVATE skystitch_pipeline skystitch_compose skystitch_estimate skystitch_match skystitch_feature
+target_link_libraries(stitch_bench PRIVATE skystitch_station skystitch_compose skystitch_estimate skystitch_match skystitch_feature
                       skystitch_compile_options benchmark::benchmark opencv_imgcodecs opencv_imgproc)
 target_compile_definitions(stitch_bench PRIVATE SKYSTITCH_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -17,7 +17,7 @@
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/opencv_bridge.h"
 #include "skystitch/match/matcher.h"
-#include "skystitch/pipeline/uav_node.h"
+#include "skystitch/station/uav_node.h"
 
 namespace skystitch {
 namespace {

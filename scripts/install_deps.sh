@@ -9,9 +9,9 @@ PACKAGES=(
   libopencv-dev libopencv-contrib-dev
   libeigen3-dev
   libavformat-dev libavcodec-dev libswscale-dev libavutil-dev ffmpeg
-  libcli11-dev libspdlog-dev nlohmann-json3-dev
+  libcli11-dev libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  chromium
+  universal-ctags jq chromium
 )
 
 missing=()

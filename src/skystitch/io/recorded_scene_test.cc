@@ -82,7 +82,9 @@ TEST_F(RecordedSceneFiles, ReadsByCaptureTimeHoldingNanRowsAndSkippingGaps) {
     EXPECT_EQ(level_of(f.image), k) << "the frame decoded is the row's";
     EXPECT_EQ(f.telemetry_held, k == 3);
     EXPECT_TRUE(f.telemetry.is_finite()) << k;  // row 3 took row 2's values
-    if (k == 3) EXPECT_DOUBLE_EQ(f.telemetry.lat_deg, 1.3 + 2e-6);
+    if (k == 3) {
+      EXPECT_DOUBLE_EQ(f.telemetry.lat_deg, 1.3 + 2e-6);
+    }
     seen.push_back(k);
     // The same row again at a nearby instant is not a new frame.
     EXPECT_EQ((*reader)->frame_at(kT0 + k * kPeriod + 5000, kPeriod / 2, 1'000'000, &f), UavRecordingReader::At::kRepeat);

@@ -77,6 +77,12 @@ struct VideoReaderOptions {
   double open_timeout_s = 0.0;                // the same for opening and probing the stream (0: timeout_s)
   const std::atomic<bool>* cancel = nullptr;  // set: pending opens and reads return at once
   size_t max_klv_units = 4096;                // KLV units waiting for their frame (the oldest go first)
+  OptionProblems check() const {
+    return OptionProblems()
+        .at_least("timeout_s", timeout_s, 0.0)
+        .at_least("open_timeout_s", open_timeout_s, 0.0)
+        .at_least("max_klv_units", max_klv_units, size_t{1});
+  }
 };
 
 class VideoReader {

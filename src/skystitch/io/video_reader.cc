@@ -152,6 +152,7 @@ Status VideoReader::Impl::open_decoder() {
 
 Result<std::unique_ptr<VideoReader>> VideoReader::open(const std::string& path, const VideoReaderOptions& options) {
   ffmpeg::quiet_logging();
+  if (Status s = options.check().status(path + ": video reader"); !s) return s;
   auto impl = std::make_unique<Impl>();
   impl->path = path;
   impl->options = options;

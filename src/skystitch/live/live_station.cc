@@ -172,7 +172,7 @@ class LiveRun {
   std::vector<std::optional<FramePacket>> last_used_;
   LiveGroundSummary summary_;
   Stopwatch watch_;
-  int64_t set_index_ = 0, last_progress_us_ = 0;
+  int64_t set_index_ = 0, last_progress_us_ = 0, output_errors_ = 0;
 };
 
 Status LiveRun::start() {
@@ -323,8 +323,14 @@ Status LiveRun::run() {
     std::optional<ReadySet> ready = sync_->poll(&events);
     log_events(events);
     if (!ready) continue;
-    if (Status s = output(std::move(*ready)); !s) return s;
+    try {
+      if (Status s = output(std::move(*ready)); !s) return s;
+    } catch (const std::exception& e) {  // data no check caught: this set is lost, not the station
+      if (output_errors_++ == 0)
+        spdlog::error("a frame set could not be written ({}); such sets are dropped and counted (logged once)", e.what());
+    }
   }
+  if (output_errors_ > 0) spdlog::warn("{} frame sets could not be written", output_errors_);
   return Status();
 }
 

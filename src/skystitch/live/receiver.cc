@@ -30,7 +30,9 @@ Receiver::Receiver(GroundStream spec, ReceiverOptions options, const Clock& cloc
     : spec_(std::move(spec)),
       options_(options),
       clock_(clock),
-      queue_(static_cast<size_t>(std::max(1, options.queue_frames)), DropPolicy::kDropOldest, std::move(wake)) {}
+      queue_(static_cast<size_t>(std::max(1, options.queue_frames)), DropPolicy::kDropOldest, std::move(wake)) {
+  options_.check().throw_if_invalid("Receiver " + spec_.id);
+}
 
 Receiver::~Receiver() { stop(); }
 

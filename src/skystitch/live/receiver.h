@@ -7,6 +7,7 @@
 #pragma once
 
 #include <atomic>
+#include <cmath>
 #include <cstdint>
 #include <deque>
 #include <functional>
@@ -18,6 +19,7 @@
 #include "skystitch/live/frame_set_sync.h"
 #include "skystitch/util/bounded_queue.h"
 #include "skystitch/util/clock.h"
+#include "skystitch/util/options.h"
 
 namespace skystitch {
 
@@ -32,6 +34,12 @@ struct ReceiverOptions {
   double stream_timeout_s = 1.0;  // a stream with no data this long is closed and reopened
   int queue_frames = 32;          // frames waiting for the pipeline
   double ground_alt_m = 0.0;      // the ground's height, for ST 0601's true altitude
+  OptionProblems check() const {
+    return OptionProblems()
+        .above("stream_timeout_s", stream_timeout_s, 0.0)
+        .at_least("queue_frames", queue_frames, 1)
+        .require(std::isfinite(ground_alt_m), "ground_alt_m", ground_alt_m, "must be finite");
+  }
 };
 
 // What a receiver has counted (frames refused by the synchroniser are counted there).

@@ -296,6 +296,7 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
                                       const SimulateRunOptions& run) {
   const Stopwatch watch;
   if (Status s = options.check().status("simulate"); !s) return s;
+  if (Status s = run.check().status("simulate"); !s) return s;
   VideoWriterOptions video = run.video;
   video.fps = static_cast<int>(std::lround(options.fps));
   if (std::abs(video.fps - options.fps) > 1e-9) return Status::error("--fps must be a whole number for H.264 output");
@@ -317,8 +318,8 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
                frames, options.camera.width, options.camera.height, options.fps, options.seconds, out_dir);
   ProgressBar progress("simulate", static_cast<int64_t>(uavs) * frames, "frames", run.progress);
   const std::vector<FailureBurst> bursts = options.failure_bursts();
-  SimRun r{options, run, out_dir, scenario, *ground, objects, bursts, video, progress};
-  r.min_valid.assign(static_cast<size_t>(uavs), 1.0);
+  SimRun r{options, run, out_dir, scenario, *ground, objects, bursts, video, progress, {},
+           std::vector<double>(static_cast<size_t>(uavs), 1.0)};
   if (Status s = simulate_uavs(r); !s) return s;
   progress.finish();
   SimulateReport report;

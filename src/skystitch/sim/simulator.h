@@ -17,6 +17,12 @@ struct SimulateRunOptions {
   bool overwrite = false;        // replace an existing scene in the output directory
   bool progress = true;          // progress bar on stderr
   const std::atomic<bool>* cancel = nullptr;  // set (e.g. by SIGINT) to stop early and clean up
+  OptionProblems check() const {
+    // The video's fps and gop come from the scenario; the rest must hold.
+    VideoWriterOptions v = video;
+    v.fps = 20, v.gop = 20;
+    return OptionProblems().nested("video", v.check()).in_range("threads", threads, 0, 1024);
+  }
 };
 
 struct SimulateReport {
