@@ -18,7 +18,7 @@
 #include "skystitch/exe/cancel_on_signal.h"
 #include "skystitch/exe/cli_options.h"
 #include "skystitch/live/stream_config.h"
-#include "skystitch/io/scene.h"
+#include "skystitch/io/recorded_scene.h"
 #include "skystitch/util/timer.h"
 
 namespace skystitch {
@@ -310,11 +310,13 @@ void print_live_summary(const std::string& out_dir) {
 }  // namespace
 
 int run_swarm_command(SwarmCommandArgs& a) {
-  auto scene = read_scene(a.scene_dir);
-  if (!scene.ok()) {
-    std::fprintf(stderr, "skystitch swarm: error: %s\n", scene.status().message().c_str());
+  // Opened and checked here, so that a broken file is one clear error instead of one per process.
+  auto recorded = RecordedScene::open(a.scene_dir);
+  if (!recorded.ok()) {
+    std::fprintf(stderr, "skystitch swarm: error: %s\n", recorded.status().message().c_str());
     return 1;
   }
+  const SceneInfo* scene = &recorded->info();
   if (a.base_port + static_cast<int>(scene->uavs.size()) > 65535) {
     std::fprintf(stderr, "skystitch swarm: error: --base-port leaves no room for %zu UAVs\n", scene->uavs.size());
     return 2;

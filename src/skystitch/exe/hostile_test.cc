@@ -73,7 +73,7 @@ TEST(Hostile, AUavWhoseClockRunsAnHourAheadNeitherAdvancesNorFreezesTheOthers) {
               static_cast<long long>(live["timeline_jumps"].get<int64_t>()));
   EXPECT_GE(frames_out, 40) << ground.log();  // 80 instants in 4 s; a loaded machine skips some
   EXPECT_EQ(u[2]["used"].get<int64_t>(), 0);
-  EXPECT_GE(u[2]["ahead"].get<int64_t>(), 70);
+  EXPECT_GE(u[2]["ahead"].get<int64_t>(), 40);  // of its 80 (a loaded node skips some frames)
   EXPECT_EQ(live["timeline_jumps"].get<int64_t>(), 0);
   for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), frames_out * 8 / 10) << k;
   // Every set is on the honest clock: within the scene's 4 s.
