@@ -5,3 +5,5 @@ skystitch_add_module(NAME station
               skystitch_io skystitch_klv skystitch_sensor skystitch_geometry skystitch_geo skystitch_util
               opencv_core nlohmann_json::nlohmann_json
   PRIVATE_LIBS opencv_imgproc spdlog::spdlog)
+
+skystitch_add_test(NAME station_test SOURCES station_test.cc LIBS skystitch_station skystitch_sim)

@@ -153,6 +153,8 @@ FrameAlignment GroundStation::priors_only(const FrameSet& set) const {
 }
 
 cv::Mat GroundStation::compose(const FrameSet& set, FrameAlignment* a, const ExposureModel* exposure) const {
+  if (set.packets.size() != sources_.size() || a->sources.size() != sources_.size())
+    throw std::invalid_argument("GroundStation::compose: frame set or alignment size");
   if (exposure != nullptr && exposure->size() != sources_.size())
     throw std::invalid_argument("GroundStation::compose: the exposure model must hold one entry per source");
   std::vector<ComposeSource> inputs;

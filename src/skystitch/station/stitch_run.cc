@@ -55,6 +55,9 @@ cv::Mat FrameSetStitcher::stitch(const FrameSet& set, FrameAlignment* alignment)
     *alignment = station_.priors_only(set);
     filter_.reset();  // nothing of this frame set can carry over
   }
+  if (alignment->steps.unreadable_features > 0 && unreadable_logged_++ == 0)
+    spdlog::warn("t={} us: {} source(s) sent features that do not decode: matched with none (logged once)", set.t_us,
+                 alignment->steps.unreadable_features);
   try {
     return station_.compose(set, alignment);
   } catch (const std::exception& e) {

@@ -38,7 +38,7 @@ class FrameSetStitcher {
  private:
   const GroundStation& station_;
   TemporalFilter filter_;
-  int64_t estimate_failures_ = 0, compose_failures_ = 0;
+  int64_t estimate_failures_ = 0, compose_failures_ = 0, unreadable_logged_ = 0;
 };
 
 }  // namespace skystitch
