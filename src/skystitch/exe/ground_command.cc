@@ -68,6 +68,10 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
   sub->add_option("--missing-after", o.missing_after_s, "A UAV with no frame this long is marked missing (s)")
       ->check(CLI::Range(0.01, 3600.0))
       ->capture_default_str();
+  sub->add_option("--startup-wait", o.startup_wait_s,
+                  "At the start, nothing goes out until more than half the UAVs are heard, or this long (s)")
+      ->check(CLI::Range(0.0, 3600.0))
+      ->capture_default_str();
   sub->add_option("--stream-timeout", o.stream_timeout_s, "A stream with no data this long is reopened (s)")
       ->check(CLI::Range(0.05, 3600.0))
       ->capture_default_str();

@@ -1,6 +1,7 @@
 // Hostile input through the binary: a UAV whose clock runs an hour ahead under a running ground
 // station, and a stream of crafted KLV chunks. Both once ended the station's output or the station
 // itself; now they are counted and the others' panorama goes on.
+#include <algorithm>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -44,7 +45,7 @@ TEST(Hostile, AUavWhoseClockRunsAnHourAheadNeitherAdvancesNorFreezesTheOthers) {
     ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
   Process ground(ground_args, dir.file("ground.log"));
   ASSERT_TRUE(listening({base, base + 1, base + 2})) << ground.log();
-  const std::string epoch = std::to_string(wall_clock_us() + 1'000'000);
+  const std::string epoch = std::to_string(wall_clock_us() + kNodeStartMarginUs);
   std::vector<std::unique_ptr<Process>> nodes;
   for (int k = 0; k < 2; ++k)
     nodes.push_back(std::make_unique<Process>(
@@ -71,11 +72,17 @@ TEST(Hostile, AUavWhoseClockRunsAnHourAheadNeitherAdvancesNorFreezesTheOthers) {
               static_cast<long long>(u[1]["used"].get<int64_t>()), static_cast<long long>(u[2]["used"].get<int64_t>()),
               static_cast<long long>(u[2]["ahead"].get<int64_t>()),
               static_cast<long long>(live["timeline_jumps"].get<int64_t>()));
-  EXPECT_GE(frames_out, 40) << ground.log();  // 80 instants in 4 s; a loaded machine skips some
+  // 80 instants in 4 s; a loaded machine skips some (a node late for the epoch, sets passed over).
+  // What is measured is what the station did with the frames that came: the honest UAVs' frames
+  // went out, the forged one's did not.
+  const int64_t honest_in = std::max(u[0]["frames_in"].get<int64_t>(), u[1]["frames_in"].get<int64_t>());
+  ASSERT_GE(honest_in, 40) << "the honest nodes sent too little to judge\n" << ground.log();
+  EXPECT_GE(frames_out, honest_in * 8 / 10) << ground.log();
   EXPECT_EQ(u[2]["used"].get<int64_t>(), 0);
-  EXPECT_GE(u[2]["ahead"].get<int64_t>(), 40);  // of its 80 (a loaded node skips some frames)
+  EXPECT_GE(u[2]["ahead"].get<int64_t>(), u[2]["frames_in"].get<int64_t>() * 9 / 10);
+  EXPECT_GE(u[2]["frames_in"].get<int64_t>(), 40);
   EXPECT_EQ(live["timeline_jumps"].get<int64_t>(), 0);
-  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), frames_out * 8 / 10) << k;
+  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), u[k]["frames_in"].get<int64_t>() * 8 / 10) << k;
   // Every set is on the honest clock: within the scene's 4 s.
   ASSERT_FALSE(records.empty());
   const int64_t first = records.front()["t_us"].get<int64_t>();
@@ -149,11 +156,16 @@ TEST(Hostile, ACraftedStreamIsCountedAndTheStationKeepsRunning) {
               static_cast<long long>(live["frames_out"].get<int64_t>()),
               static_cast<long long>(u["frames_in"].get<int64_t>()),
               static_cast<long long>(u["damaged_units"].get<int64_t>()), static_cast<long long>(u["errors"].get<int64_t>()));
-  EXPECT_GE(live["frames_out"].get<int64_t>(), 20) << ground.log();  // of 40; a loaded machine skips some
   EXPECT_GE(u["frames_in"].get<int64_t>(), 30);
   EXPECT_GE(u["damaged_units"].get<int64_t>(), 2 * u["frames_in"].get<int64_t>());  // its crafted chunk and garbage
+  // Every frame that came went out or was passed over for a newer one (a loaded station skips), and
+  // the output followed the stream to its end (39 periods: 1.95 s).
+  EXPECT_GE(live["frames_out"].get<int64_t>() + live["sets_skipped"].get<int64_t>(), u["frames_in"].get<int64_t>() - 2)
+      << ground.log();
+  EXPECT_GE(live["frames_out"].get<int64_t>(), 10) << ground.log();
   const auto records = read_jsonl(out + "/frames.jsonl");
   ASSERT_FALSE(records.empty());
+  EXPECT_GE(records.back()["t_us"].get<int64_t>() - records.front()["t_us"].get<int64_t>(), 1'500'000);
   EXPECT_GT(records.back()["sources"][0]["features"].get<int>(), 100);  // the node's own features came through
   EXPECT_EQ(ground.log().find("terminate called"), std::string::npos) << ground.log();
 }

@@ -51,7 +51,7 @@ TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
                   "--stream=a=udp://127.0.0.1:" + std::to_string(base), "--stream=b=udp://127.0.0.1:" + std::to_string(base + 1)},
                  dir.file("ground.log"));
   ASSERT_TRUE(listening({base, base + 1})) << "the ground station did not open its streams\n" << ground.log();
-  const int64_t epoch = wall_clock_us() + 1'000'000;
+  const int64_t epoch = wall_clock_us() + kNodeStartMarginUs;
   std::vector<std::unique_ptr<Process>> nodes;
   for (int k = 0; k < 2; ++k)
     nodes.push_back(std::make_unique<Process>(

@@ -83,7 +83,8 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
     }
   });
   Process swarm({"swarm", scene, "--out", out, "--crf", "0", "--speed", "0.1", "--http-port", "0", "--base-port",
-                 std::to_string(base), "--restream", restream, "--no-eval"},
+                 std::to_string(base), "--restream", restream, "--no-eval", "--start-delay",
+                 std::to_string(kNodeStartMarginUs / 1e6)},
                 dir.file("swarm.log"));
   // The browser view, once the panorama is flowing.
   std::string dom;
@@ -164,7 +165,7 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
 TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
   TempDir dir("live_kill");
-  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 3 --seconds 9");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 3 --seconds 10");
   const int base = port_base(1);
   const std::string out = dir.file("ground");
   std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
@@ -172,17 +173,20 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
     ground_args.push_back("--stream=uav0" + std::to_string(k) + "=udp://127.0.0.1:" + std::to_string(base + k));
   // The ground station listens first. uav00 sends through a gate that opens 0.5 s into the
   // swarm's time, in the middle of its first GOP (key frames at 0 and 1 s): the join does not
-  // depend on how long the station takes to start on a loaded machine.
-  UdpGate gate(base + 5, base);
+  // depend on how long the station takes to start on a loaded machine. uav01 sends through a gate
+  // that stays open: it tells when the restarted node's first datagram came.
+  UdpGate gate(base + 5, base), gate1(base + 6, base + 1);
   ASSERT_TRUE(gate.bound()) << "UDP port " << base + 5 << " is taken";
+  ASSERT_TRUE(gate1.bound()) << "UDP port " << base + 6 << " is taken";
+  gate1.open();
   Process ground(ground_args, dir.file("ground.log"));
   ASSERT_TRUE(listening({base, base + 1, base + 2})) << "the ground station did not open its streams\n"
                                                             << ground.log();
-  const int64_t epoch = wall_clock_us() + 1'000'000;
+  const int64_t epoch = wall_clock_us() + kNodeStartMarginUs;
   auto node = [&](int k, const std::string& log) {
     return std::make_unique<Process>(
         std::vector<std::string>{"uav", scene, "--uav", "uav0" + std::to_string(k), "--out",
-                                 "udp://127.0.0.1:" + std::to_string(k == 0 ? base + 5 : base + k), "--epoch-us",
+                                 "udp://127.0.0.1:" + std::to_string(k == 0 ? base + 5 : k == 1 ? base + 6 : base + k), "--epoch-us",
                                  std::to_string(epoch), "--quiet"},
         dir.file(log));
   };
@@ -200,8 +204,9 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   nodes[1]->wait(5);
   sleep_until(5.0);
   const int64_t restarted_us = wall_clock_us();
+  gate1.mark();
   nodes[1] = node(1, "uav01_again.log");
-  sleep_until(8.0);
+  sleep_until(9.5);
   ground.signal(SIGTERM);
   ASSERT_EQ(ground.wait(30), 0) << ground.log();
   for (auto& n : nodes) n->wait(10);
@@ -230,11 +235,13 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
     }
     if (wall > restarted_us && placed && readmitted_wall < 0) readmitted_wall = wall;
   }
+  const int64_t returned_us = gate1.first_forwarded_us();  // the restarted node's first datagram
   std::printf("[ live ] killed at +%.2f s: missing from capture time +%.2f s after its last frame (%.2f s after "
-              "the kill, wall clock); %d frames written during the outage, %d with it missing; shown again %.2f s after "
-              "the restart\n",
+              "the kill, wall clock); %d frames written during the outage, %d with it missing; restarted, it sent "
+              "again after %.2f s and was shown again %.2f s after that\n",
               (killed_us - epoch) / 1e6, (first_missing_t - last_before_kill_t) / 1e6,
-              (first_missing_wall - killed_us) / 1e6, outage, outage_missing, (readmitted_wall - restarted_us) / 1e6);
+              (first_missing_wall - killed_us) / 1e6, outage, outage_missing, (returned_us - restarted_us) / 1e6,
+              (readmitted_wall - returned_us) / 1e6);
   ASSERT_GE(last_before_kill_t, 0);
   ASSERT_GE(first_missing_t, 0) << "the killed node was never marked missing";
   EXPECT_LE(first_missing_t - last_before_kill_t, 1'000'000);
@@ -242,8 +249,10 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   EXPECT_GE(outage, 10);  // the panorama went on (2.3 s: 46 frames at 20 frames/s, fewer on a loaded machine)
   EXPECT_EQ(outage_missing, outage);
   EXPECT_GE(outage_others_placed, outage * 9 / 10);
+  ASSERT_GT(returned_us, 0) << "the restarted node sent nothing";
   ASSERT_GT(readmitted_wall, 0) << "the restarted node was not re-admitted";
-  EXPECT_LT(readmitted_wall - restarted_us, 3'000'000);
+  // From its first datagram: the stream opened again (probed from its key frame) and its frame shown.
+  EXPECT_LT(readmitted_wall - returned_us, 2'000'000);
   // Finalised on SIGTERM: playable, every frame there.
   EXPECT_EQ(playable_frames(out + "/panorama.mp4"), static_cast<int64_t>(records.size()));
   // Joined mid-GOP: what came before the first key frame was dropped and counted, not shown.

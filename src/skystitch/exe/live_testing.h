@@ -96,6 +96,11 @@ inline size_t lines_written(const std::string& path) {
   return static_cast<size_t>(std::count(std::istreambuf_iterator<char>(in), {}, '\n'));
 }
 
+// The swarm's shared epoch (--epoch-us) is this far ahead of the moment the nodes are started: a
+// node process opening its scene and encoder on a loaded machine took over 2 s; one late for the
+// epoch skips the frames whose time has passed.
+constexpr int64_t kNodeStartMarginUs = 5'000'000;
+
 inline int port_base(int slot) { return 20000 + static_cast<int>(::getpid() % 1500) * 20 + slot * 10; }
 
 // Whether some socket is bound to local UDP port `port` (/proc/net/udp and udp6).
@@ -147,6 +152,9 @@ class UdpGate {
   }
   bool bound() const { return bound_; }
   void open() { open_ = true; }
+  // From now on, first_forwarded_us() is the wall time of the next datagram forwarded.
+  void mark() { first_forwarded_us_ = 0; }
+  int64_t first_forwarded_us() const { return first_forwarded_us_; }
   int64_t dropped() const { return dropped_; }
   int64_t forwarded() const { return forwarded_; }
 
@@ -161,15 +169,17 @@ class UdpGate {
         continue;
       }
       if (sendto(fd_, buffer.data(), static_cast<size_t>(n), 0, reinterpret_cast<const sockaddr*>(&to_),
-                 sizeof(to_)) == n)
+                 sizeof(to_)) == n) {
         ++forwarded_;
+        if (first_forwarded_us_ == 0) first_forwarded_us_ = wall_clock_us();
+      }
     }
   }
   int fd_ = -1;
   bool bound_ = false;
   sockaddr_in to_{};
   std::atomic<bool> stop_{false}, open_{false};
-  std::atomic<int64_t> dropped_{0}, forwarded_{0};
+  std::atomic<int64_t> dropped_{0}, forwarded_{0}, first_forwarded_us_{0};
   std::thread thread_;
 };
 

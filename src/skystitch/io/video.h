@@ -75,6 +75,8 @@ struct VideoReaderOptions {
   // a sender that stops is noticed instead of hanging the reader.
   double timeout_s = 0.0;
   double open_timeout_s = 0.0;                // the same for opening and probing the stream (0: timeout_s)
+  bool open_waits = false;                    // opening waits for the stream's data until cancelled (a
+                                              //   receiver listening for its sender): no open timeout
   const std::atomic<bool>* cancel = nullptr;  // set: pending opens and reads return at once
   size_t max_klv_units = 4096;                // KLV units waiting for their frame (the oldest go first)
   OptionProblems check() const {

@@ -97,7 +97,7 @@ Status VideoReader::Impl::open_input() {
   format = avformat_alloc_context();
   if (!format) return Status::error(path + ": out of memory");
   format->interrupt_callback = {&Impl::interrupt, this};
-  arm(options.open_timeout_s > 0 ? options.open_timeout_s : options.timeout_s);
+  arm(options.open_waits ? 0.0 : options.open_timeout_s > 0 ? options.open_timeout_s : options.timeout_s);
   // A live network stream: probe briefly (a key frame and the stream table), not FFmpeg's default
   // 5 s, which would delay the first frame by as much and queue that much video.
   AVDictionary* format_options = nullptr;

@@ -13,7 +13,8 @@ OptionProblems SyncOptions::check() const {
       .in_range("max_wait_ms", max_wait_ms, 0.0, 60000.0)
       .above("missing_after_s", missing_after_s, 0.0)
       .above("max_lead_s", max_lead_s, 0.0)
-      .at_least("resync_after_s", resync_after_s, 0.0);
+      .at_least("resync_after_s", resync_after_s, 0.0)
+      .in_range("startup_wait_s", startup_wait_s, 0.0, 3600.0);
 }
 
 FrameSetSynchronizer::FrameSetSynchronizer(size_t sources, SyncOptions options, const Clock& clock)
@@ -25,6 +26,7 @@ FrameSetSynchronizer::FrameSetSynchronizer(size_t sources, SyncOptions options, 
   wait_us_ = static_cast<int64_t>(options_.max_wait_ms * 1000);
   missing_us_ = static_cast<int64_t>(options_.missing_after_s * 1e6);
   resync_us_ = static_cast<int64_t>(options_.resync_after_s * 1e6);
+  startup_us_ = static_cast<int64_t>(options_.startup_wait_s * 1e6);
   lead_ticks_ = std::max<int64_t>(1, std::llround(options_.max_lead_s * options_.fps));
 }
 
@@ -58,6 +60,7 @@ SyncVerdict FrameSetSynchronizer::add(size_t s, Arrival a) {
   const int64_t now = a.arrival_us;
   src.heard = true;
   src.last_heard_us = now;
+  if (!first_heard_us_) first_heard_us_ = now;
   if (!phase_us_) phase_us_ = ((a.packet.t_us % period_us_) + period_us_) % period_us_;
   const std::optional<int64_t> tick = tick_of(a.packet.t_us);
   if (!tick) {
@@ -172,6 +175,12 @@ bool FrameSetSynchronizer::complete(int64_t tick, const Bucket& b, bool starting
   return true;
 }
 
+// More than half the UAVs heard, or the start has waited long enough for them.
+bool FrameSetSynchronizer::quorum(int64_t now) const {
+  const auto heard = std::count_if(sources_.begin(), sources_.end(), [](const Source& s) { return s.heard; });
+  return static_cast<size_t>(heard) * 2 > sources_.size() || (first_heard_us_ && now - *first_heard_us_ >= startup_us_);
+}
+
 std::optional<ReadySet> FrameSetSynchronizer::poll(SyncEvents* events) {
   const int64_t now = clock_.now_us();
   SyncEvents local;
@@ -186,6 +195,7 @@ std::optional<ReadySet> FrameSetSynchronizer::poll(SyncEvents* events) {
     buckets_.erase(buckets_.begin());
     ++sets_skipped_;
   }
+  if (!last_tick_ && !quorum(now)) return std::nullopt;  // the timeline starts on a majority
   const bool starting = first_arrival_us_ && now - *first_arrival_us_ < missing_us_;
   std::optional<int64_t> ready;
   for (const auto& [tick, b] : buckets_)

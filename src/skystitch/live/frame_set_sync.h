@@ -17,7 +17,9 @@
 // refused and it is not waited for. When most sending UAVs go far behind the timeline together
 // for `resync_after_s` (a swarm whose clocks jumped back, a replay restarted), the timeline is
 // re-anchored on them (counted and reported). Two UAVs that disagree are a tie, which the timeline
-// already established keeps.
+// already established keeps. The timeline starts on a majority: until more than half the UAVs have
+// been heard (or `startup_wait_s` after the first frame), no set goes out, so a UAV that starts
+// first, alone, cannot set it.
 #pragma once
 
 #include <cstdint>
@@ -39,6 +41,7 @@ struct SyncOptions {
   double max_lead_s = 2.0;        // frames further ahead of the timeline are refused; also how much
                                   //   capture time of sets may wait
   double resync_after_s = 0.5;    // most UAVs far behind the timeline this long: it is re-anchored on them
+  double startup_wait_s = 5.0;    // at the start, how long sets wait for more than half the UAVs to be heard
   OptionProblems check() const;
 };
 
@@ -124,14 +127,15 @@ class FrameSetSynchronizer {
   void drop_sets_ahead(int64_t now);
   void reanchor_if_most_behind(int64_t now, SyncEvents* events);
   bool complete(int64_t tick, const Bucket& b, bool starting) const;
+  bool quorum(int64_t now) const;
 
   SyncOptions options_;
   const Clock& clock_;
-  int64_t period_us_, tolerance_us_, wait_us_, missing_us_, resync_us_, lead_ticks_;
+  int64_t period_us_, tolerance_us_, wait_us_, missing_us_, resync_us_, startup_us_, lead_ticks_;
   std::vector<Source> sources_;
   std::optional<int64_t> phase_us_;   // capture time of instant 0: the grid's phase, in [0, period)
   std::optional<int64_t> last_tick_;  // the newest set that went out
-  std::optional<int64_t> first_arrival_us_;
+  std::optional<int64_t> first_arrival_us_, first_heard_us_;
   std::map<int64_t, Bucket> buckets_;
   int64_t sets_skipped_ = 0, timeline_jumps_ = 0;
   int64_t pending_jump_us_ = 0;

@@ -243,18 +243,66 @@ TEST_F(Sync, TwoUavsThatDisagreeKeepTheEstablishedTimeline) {
   EXPECT_EQ(sync_->timeline_jumps(), 0);
 }
 
-// A sender that starts first with a clock an hour ahead owns the timeline only until the others
-// arrive: most UAVs far behind it for resync_after_s re-anchor it on them.
-TEST_F(Sync, AForgedFirstSenderIsOutvotedByTheOthers) {
+// A sender that starts first with a clock an hour ahead, alone: no set goes out until most UAVs are
+// heard, so it never sets the timeline, however long the others take to start (within the startup
+// wait).
+TEST_F(Sync, AForgedSenderAloneAtTheStartDoesNotSetTheTimeline) {
   make(3);
-  for (int64_t k = 0; k < 5; ++k) {
+  for (int64_t k = 0; k < 60; ++k) {  // 3 s alone
+    EXPECT_NE(send(2, k, kHour), SyncVerdict::kAhead) << "nothing says it is wrong yet";
+    clock_.advance_ms(50);
+    EXPECT_FALSE(poll()) << k;
+  }
+  send(0, 60);  // one more UAV: a majority heard
+  int out = 0;
+  for (int64_t k = 60; k < 100; ++k) {
+    if (k > 60) send(0, k);
+    send(1, k);
+    send(2, k, kHour);
+    if (auto r = poll()) {
+      EXPECT_LT(r->t_us, kT0 + kHour / 2) << k;
+      EXPECT_FALSE(r->frames[2]) << k;
+      ++out;
+    }
+    clock_.advance_ms(50);
+  }
+  EXPECT_EQ(sync_->timeline_jumps(), 0);
+  EXPECT_GE(out, 39);
+  // Its sets still waiting were dropped as ahead (the older ones had been passed over already).
+  EXPECT_EQ(sync_->counts(2).ahead, 40 + 42);
+  EXPECT_EQ(sync_->counts(2).admitted + sync_->counts(2).ahead, 100);
+}
+
+// Only one UAV of three sends: the start waits startup_wait_s for more, then goes on with it.
+TEST_F(Sync, ALoneUavGoesOutAfterTheStartupWait) {
+  SyncOptions o;
+  o.startup_wait_s = 2.0;
+  make(3, o);
+  int64_t first_out_ms = -1;
+  for (int64_t k = 0; k < 60 && first_out_ms < 0; ++k) {
+    send(0, k);
+    if (poll()) first_out_ms = k * 50;
+    clock_.advance_ms(50);
+  }
+  EXPECT_EQ(first_out_ms, 2000);
+}
+
+// When the others take longer than the startup wait, the lone forged sender owns the timeline
+// until they arrive: most UAVs far behind it for resync_after_s re-anchor it on them.
+TEST_F(Sync, AForgedFirstSenderIsOutvotedByTheOthers) {
+  SyncOptions o;
+  o.startup_wait_s = 1.0;
+  make(3, o);
+  for (int64_t k = 0; k < 30; ++k) {
     send(2, k, kHour);
     clock_.advance_ms(50);
     poll();
   }
+  ASSERT_TRUE(sync_->timeline_us());
+  EXPECT_GT(*sync_->timeline_us(), kT0 + kHour / 2) << "it went out alone after the startup wait";
   int64_t jump = 0;
   int out = 0;
-  for (int64_t k = 5; k < 40; ++k) {
+  for (int64_t k = 30; k < 70; ++k) {
     send(0, k);
     send(1, k);
     send(2, k, kHour);
@@ -266,8 +314,8 @@ TEST_F(Sync, AForgedFirstSenderIsOutvotedByTheOthers) {
   }
   EXPECT_EQ(sync_->timeline_jumps(), 1);
   EXPECT_NEAR(static_cast<double>(jump), -static_cast<double>(kHour), 1e6);
-  EXPECT_GE(out, 20);  // the honest sets after the half second it takes
-  EXPECT_GT(sync_->counts(2).ahead, 20);
+  EXPECT_GE(out, 25);  // the honest sets after the half second it takes
+  EXPECT_GT(sync_->counts(2).ahead, 25);
 }
 
 // The same sender first by a few milliseconds: its set never goes out, so the timeline is never

@@ -39,6 +39,7 @@ OptionProblems LiveGroundOptions::check() const {
       .at_least("sync_tolerance_ms", sync_tolerance_ms, 0.0)
       .at_least("max_wait_ms", max_wait_ms, 0.0)
       .above("missing_after_s", missing_after_s, 0.0)
+      .in_range("startup_wait_s", startup_wait_s, 0.0, 3600.0)
       .at_least("queue_frames", queue_frames, 1)
       .above("stream_timeout_s", stream_timeout_s, 0.0)
       .require(!out_dir.empty(), "out_dir", out_dir, "must name a directory")
@@ -197,11 +198,13 @@ Status LiveRun::start() {
   so.tolerance_ms = o_.sync_tolerance_ms;
   so.max_wait_ms = o_.max_wait_ms;
   so.missing_after_s = o_.missing_after_s;
+  so.startup_wait_s = o_.startup_wait_s;
   sync_ = std::make_unique<FrameSetSynchronizer>(n_, so, clock_);
   stats_ = std::make_unique<LiveStats>(o_.streams);
   const Canvas& c = *setup_.canvas;
   spdlog::info("ground station: {} UAVs onto a {}x{} canvas at {:.2f} cm/px, {:.0f} frames/s; recording {}", n_,
                c.width, c.height, c.gsd_m * 100, setup_.fps, (fs::path(o_.out_dir) / "panorama.mp4").string());
+  watch_.restart();  // --duration and the summary's seconds count from here, as the output does
   return Status();
 }
 

@@ -40,6 +40,7 @@ struct LiveGroundOptions {
   double sync_tolerance_ms = 0.0; // a frame belongs to a set this close to its capture time (0: half a period)
   double max_wait_ms = 250.0;     // a set waits at most this long after its first frame for the others
   double missing_after_s = 1.0;   // a UAV with no frame this long is missing
+  double startup_wait_s = 5.0;    // at the start, sets wait this long for more than half the UAVs
   int queue_frames = 32;          // per UAV: received frames waiting for the pipeline
   double stream_timeout_s = 1.0;  // a stream with no data this long is closed and reopened
   std::string out_dir;

@@ -56,22 +56,26 @@ ReceiverStatus Receiver::status() const {
   return s;
 }
 
+// Opening waits for the sender's data (until stopped), so that the socket stays bound from the
+// start: a stream's first key frame arriving while an open that timed out was being retried would be
+// lost, and with it the whole first GOP. An open that fails (a URL that refuses, a file not there
+// yet) is retried every 100 ms, logged once.
 void Receiver::run() {
-  bool logged_wait = false;
+  bool logged_failure = false;
   while (!stop_.load()) {
     VideoReaderOptions ro;
     ro.timeout_s = options_.stream_timeout_s;
-    ro.open_timeout_s = std::max(5.0, options_.stream_timeout_s);
+    ro.open_waits = true;
     ro.cancel = &stop_;
     auto reader = VideoReader::open(udp_url(spec_.url), ro);
     if (!reader.ok()) {
       if (stop_.load()) break;
-      if (!logged_wait) spdlog::info("{}: waiting for {} ({})", spec_.id, spec_.url, reader.status().message());
-      logged_wait = true;
+      if (!logged_failure) spdlog::info("{}: waiting for {} ({})", spec_.id, spec_.url, reader.status().message());
+      logged_failure = true;
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
       continue;
     }
-    logged_wait = false;
+    logged_failure = false;
     try {
       read_stream(**reader);
     } catch (const std::exception& e) {

@@ -152,7 +152,9 @@ TEST_F(SensorFiles, DamagedCalibrationFilesAreErrorsNamingTheFile) {
     }
     const std::string path = write("junk.yaml", junk);
     const Result<CameraCalibration> r = read_calibration(path);
-    if (!r.ok()) EXPECT_NE(r.status().message().find("junk.yaml"), std::string::npos) << r.status().message();
+    if (!r.ok()) {
+      EXPECT_NE(r.status().message().find("junk.yaml"), std::string::npos) << r.status().message();
+    }
   }
   // The root must be a map of fields.
   const Result<CameraCalibration> list = read_calibration(write("list.yaml", "%YAML:1.0\n---\n- 1\n- 2\n"));

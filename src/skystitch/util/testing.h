@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -11,7 +12,8 @@
 
 namespace skystitch::testing {
 
-// A fresh directory under the system temp dir, removed with everything in it on destruction.
+// A fresh directory under the system temp dir, removed with everything in it on destruction
+// (kept, and its path printed, when SKYSTITCH_KEEP_TEST_DIRS is set: to read a failed run's logs).
 class TempDir {
  public:
   explicit TempDir(const std::string& tag = "test") {
@@ -22,6 +24,10 @@ class TempDir {
     std::filesystem::create_directories(path_);
   }
   ~TempDir() {
+    if (const char* keep = std::getenv("SKYSTITCH_KEEP_TEST_DIRS"); keep != nullptr && *keep != 0) {
+      std::fprintf(stderr, "kept %s\n", path_.string().c_str());
+      return;
+    }
     std::error_code ec;
     std::filesystem::remove_all(path_, ec);
   }
