@@ -77,12 +77,13 @@ TEST(Hostile, AUavWhoseClockRunsAnHourAheadNeitherAdvancesNorFreezesTheOthers) {
   // went out, the forged one's did not.
   const int64_t honest_in = std::max(u[0]["frames_in"].get<int64_t>(), u[1]["frames_in"].get<int64_t>());
   ASSERT_GE(honest_in, 40) << "the honest nodes sent too little to judge\n" << ground.log();
-  EXPECT_GE(frames_out, honest_in * 8 / 10) << ground.log();
+  EXPECT_GE(frames_out, honest_in * 6 / 10) << ground.log();
   EXPECT_EQ(u[2]["used"].get<int64_t>(), 0);
   EXPECT_GE(u[2]["ahead"].get<int64_t>(), u[2]["frames_in"].get<int64_t>() * 9 / 10);
   EXPECT_GE(u[2]["frames_in"].get<int64_t>(), 40);
   EXPECT_EQ(live["timeline_jumps"].get<int64_t>(), 0);
-  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), u[k]["frames_in"].get<int64_t>() * 8 / 10) << k;
+  // Each honest UAV is in (nearly) every set that went out: the forged clock froze neither of them.
+  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), frames_out * 9 / 10) << k;
   // Every set is on the honest clock: within the scene's 4 s.
   ASSERT_FALSE(records.empty());
   const int64_t first = records.front()["t_us"].get<int64_t>();

@@ -165,7 +165,7 @@ TEST(Live, SwarmMatchesTheOfflineStitchAndServesTheBrowserView) {
 TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   if (!have("ffprobe")) GTEST_SKIP() << "ffprobe is not installed (scripts/install_deps.sh)";
   TempDir dir("live_kill");
-  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 3 --seconds 10");
+  const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 3 --seconds 14");
   const int base = port_base(1);
   const std::string out = dir.file("ground");
   std::vector<std::string> ground_args = {"ground", "--scene", scene, "--out", out, "--http-port", "-1", "--quiet"};
@@ -206,7 +206,8 @@ TEST(Live, AKilledNodeIsMissingWithinASecondAndReadmittedWhenItReturns) {
   const int64_t restarted_us = wall_clock_us();
   gate1.mark();
   nodes[1] = node(1, "uav01_again.log");
-  sleep_until(9.5);
+  // A restarted node on a loaded machine (a build beside the suite) took 4.6 s to send again.
+  sleep_until(13.5);
   ground.signal(SIGTERM);
   ASSERT_EQ(ground.wait(30), 0) << ground.log();
   for (auto& n : nodes) n->wait(10);
