@@ -19,7 +19,7 @@ Status read_uav_files(RecordedUav* u) {
   if (u->telemetry.empty()) return Status::error(u->telemetry_path + ": no telemetry rows");
   for (size_t k = 1; k < u->telemetry.size(); ++k) {
     if (u->telemetry[k].t_us <= u->telemetry[k - 1].t_us)
-      return Status::error(u->telemetry_path + ": row " + std::to_string(k + 2) +
+      return Status::error(u->telemetry_path + ": frame " + std::to_string(u->telemetry[k].frame) +
                            ": t_us does not increase (capture times must be strictly increasing)");
   }
   return Status();

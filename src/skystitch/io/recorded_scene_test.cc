@@ -144,9 +144,9 @@ TEST_F(RecordedSceneFiles, BadScenesAreErrorsNamingTheFile) {
   EXPECT_NE(reader.status().message().find("uav00.mp4: frames are 64x48 but the calibration says 80x48"),
             std::string::npos)
       << reader.status().message();
-  std::ofstream(file("uav00.csv")) << kTelemetryCsvHeader << "\n0," << kT0 << ",1,2,20,0,0,0\n1," << kT0
+  std::ofstream(file("uav00.csv")) << kTelemetryCsvHeaderV1 << "\n0," << kT0 << ",1,2,20,0,0,0\n1," << kT0
                                     << ",1,2,20,0,0,0\n";
-  expect_error("row 3: t_us does not increase");
+  expect_error("frame 1: t_us does not increase");
 }
 
 }  // namespace

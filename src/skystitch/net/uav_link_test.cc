@@ -30,7 +30,12 @@ FramePacket packet(int64_t frame) {
   FramePacket p;
   p.frame = frame;
   p.t_us = 1767225600000000LL + frame * 50000;
-  p.telemetry = {frame, p.t_us, 1.2966, 103.7764, 20.0, {1.0, -2.0, 45.0}};
+  p.telemetry.frame = frame;
+  p.telemetry.t_us = p.t_us;
+  p.telemetry.lat_deg = 1.2966;
+  p.telemetry.lon_deg = 103.7764;
+  p.telemetry.alt_agl_m = 20.0;
+  p.telemetry.attitude = {1.0, -2.0, 45.0};
   p.features = serialize_features(features(50, 32, 7));
   p.flow = {true, frame - 1, Eigen::Matrix3d::Identity(), 120};
   p.flow.now_from_prev(0, 2) = 1.5;

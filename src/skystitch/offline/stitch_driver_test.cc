@@ -13,6 +13,7 @@
 #include "skystitch/offline/stitch_driver.h"
 #include "skystitch/offline/testing.h"
 #include "skystitch/sim/simulator.h"
+#include "skystitch/util/csv.h"
 #include "skystitch/sim/testing.h"
 #include "skystitch/sim/truth.h"
 
@@ -161,7 +162,7 @@ TEST_F(SmallScene, UnreadableVideoIsAnErrorNamingTheFile) {
 
 TEST_F(SmallScene, ShortTelemetrySkipsTheFramesWithoutCaptureTime) {
   auto lines = telemetry_lines();
-  lines.resize(1 + 6);  // header + 6 of 10 rows
+  lines.resize(2 + 6);  // the two header lines (version, columns) + 6 of 10 rows
   write_telemetry(lines);
   // Default: uav01's last frame is shown for its 4 missing instants, and uav00, left without a pair,
   // follows its flow.
@@ -211,9 +212,12 @@ TEST_F(SmallScene, CorruptVideoDataSkipsTheDamagedFramesOnly) {
 TEST_F(SmallScene, NanAttitudeHoldsTheLastGoodRow) {
   auto lines = telemetry_lines();
   for (int row : {4, 5}) {
-    std::string& l = lines[row + 1];
-    const size_t roll = l.find(',', l.find(',', l.find(',', l.find(',', l.find(',') + 1) + 1) + 1) + 1);
-    l = l.substr(0, roll + 1) + "nan,nan,nan";
+    std::string& l = lines[row + 2];  // after the version and column lines
+    std::vector<std::string> f = split_csv_line(l);
+    ASSERT_EQ(f[0], std::to_string(row));
+    f[5] = f[6] = f[7] = "nan";  // roll, pitch, yaw
+    l = f[0];
+    for (size_t i = 1; i < f.size(); ++i) l += "," + f[i];
   }
   write_telemetry(lines);
   auto r = stitch_scene(scene_, out_, quiet_run());

@@ -175,10 +175,9 @@ TEST_F(WindScene, MissingFramesAreExtrapolatedOrDropped) {
     std::ifstream in(copy + "/uav01.csv");
     std::stringstream kept;
     std::string line;
-    int row = -1;
     while (std::getline(in, line)) {
-      if (row < 10 || row > 12) kept << line << '\n';
-      ++row;
+      const std::string frame = line.substr(0, line.find(','));
+      if (frame != "10" && frame != "11" && frame != "12") kept << line << '\n';
     }
     in.close();
     std::ofstream(copy + "/uav01.csv", std::ios::trunc) << kept.str();

@@ -52,7 +52,7 @@ TEST_F(SensorFiles, TelemetryRoundTripKeepsSubMillimetrePrecision) {
 }
 
 TEST_F(SensorFiles, TelemetryErrorsNameFileLineAndField) {
-  const std::string h = std::string(kTelemetryCsvHeader) + "\n";
+  const std::string h = std::string(kTelemetryCsvHeaderV1) + "\n";
   auto missing = read_telemetry_csv((dir_ / "nope.csv").string());
   ASSERT_FALSE(missing.ok());
   EXPECT_NE(missing.status().message().find("nope.csv"), std::string::npos);
@@ -76,11 +76,71 @@ TEST_F(SensorFiles, TelemetryErrorsNameFileLineAndField) {
 }
 
 TEST_F(SensorFiles, NanTelemetryIsReadButMarkedUnusable) {
-  auto r = read_telemetry_csv(
-      write("n.csv", std::string(kTelemetryCsvHeader) + "\n0,100,nan,2.0,20,0,0,0\n1,150,1.0,2.0,20,0,0,0\n"));
+  auto r = read_telemetry_csv(write(
+      "n.csv", std::string(kTelemetryCsvHeaderV1) + "\n0,100,nan,2.0,20,0,0,0\n1,150,1.0,2.0,20,0,0,0\n"));
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_FALSE((*r)[0].is_finite());
   EXPECT_TRUE((*r)[1].is_finite());
+}
+
+TEST_F(SensorFiles, TelemetryV2KeepsGimbalRangeAccuracyAndValidity) {
+  std::vector<TelemetrySample> in(3);
+  for (int i = 0; i < 3; ++i) {
+    in[i].frame = i;
+    in[i].t_us = 1767225600000000LL + i * 40000;
+    in[i].lat_deg = 50.8;
+    in[i].lon_deg = -0.13;
+    in[i].alt_agl_m = 40.0;
+    in[i].attitude = {1.0, -2.0, 180.0};
+  }
+  in[0].gimbal = {GimbalMode::kAbsolute, 0.0, -90.0, 181.5};
+  in[1].gimbal = {GimbalMode::kRelative, 0.5, -45.0, 2.0};
+  in[1].range_m = 41.25;
+  in[1].h_acc_m = 1.5;
+  in[2].lat_deg = std::nan("");  // no fix: the row says so in its validity
+  const std::string path = (dir_ / "v2.csv").string();
+  ASSERT_TRUE(write_telemetry_csv(path, in).ok());
+  std::ifstream file(path);
+  std::string first;
+  std::getline(file, first);
+  EXPECT_EQ(first, "# skystitch telemetry v2");
+  auto out = read_telemetry_csv(path);
+  ASSERT_TRUE(out.ok()) << out.status().message();
+  ASSERT_EQ(out->size(), 3u);
+  EXPECT_EQ((*out)[0].gimbal.mode, GimbalMode::kAbsolute);
+  EXPECT_NEAR((*out)[0].gimbal.pitch_deg, -90.0, 1e-9);
+  EXPECT_NEAR((*out)[0].gimbal.yaw_deg, 181.5, 1e-9);
+  EXPECT_TRUE(std::isnan((*out)[0].range_m));
+  EXPECT_EQ((*out)[1].gimbal.mode, GimbalMode::kRelative);
+  EXPECT_NEAR((*out)[1].gimbal.pitch_deg, -45.0, 1e-9);
+  EXPECT_NEAR((*out)[1].range_m, 41.25, 1e-9);
+  EXPECT_NEAR((*out)[1].h_acc_m, 1.5, 1e-9);
+  EXPECT_EQ((*out)[2].gimbal.mode, GimbalMode::kNone);
+  EXPECT_FALSE((*out)[2].is_finite());
+  EXPECT_TRUE((*out)[1].is_finite());
+}
+
+TEST_F(SensorFiles, TelemetryV2ValidityOverridesValuesAndBadColumnsAreNamed) {
+  const std::string h = std::string(kTelemetryCsvHeader) + "\n";
+  auto r = read_telemetry_csv(write("v.csv", h + "0,100,1,2,20,0,0,0,none,0,0,0,nan,nan,pa\n"));
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_TRUE(std::isnan((*r)[0].alt_agl_m));  // 'h' missing: the altitude is not vouched for
+  EXPECT_DOUBLE_EQ((*r)[0].lat_deg, 1.0);
+  auto mode = read_telemetry_csv(write("m.csv", h + "0,100,1,2,20,0,0,0,sideways,0,0,0,nan,nan,pha\n"));
+  ASSERT_FALSE(mode.ok());
+  EXPECT_NE(mode.status().message().find("m.csv:3: field 'gimbal'"), std::string::npos)
+      << mode.status().message();
+  auto valid = read_telemetry_csv(write("x.csv", h + "0,100,1,2,20,0,0,0,none,0,0,0,nan,nan,yes\n"));
+  ASSERT_FALSE(valid.ok());
+  EXPECT_NE(valid.status().message().find("'valid'"), std::string::npos);
+  auto short_row = read_telemetry_csv(write("s2.csv", h + "0,100,1,2,20,0,0,0\n"));
+  ASSERT_FALSE(short_row.ok());
+  EXPECT_NE(short_row.status().message().find("expected 15"), std::string::npos);
+  auto nan_gimbal =
+      read_telemetry_csv(write("g.csv", h + "0,100,1,2,20,0,0,0,relative,0,nan,0,nan,nan,pha\n"));
+  ASSERT_FALSE(nan_gimbal.ok());
+  auto no_columns = read_telemetry_csv(write("c.csv", "# skystitch telemetry v2\n"));
+  ASSERT_FALSE(no_columns.ok());
 }
 
 TEST_F(SensorFiles, CalibrationRoundTripAndValidation) {
@@ -139,7 +199,8 @@ TEST_F(SensorFiles, DamagedCalibrationFilesAreErrorsNamingTheFile) {
       EXPECT_EQ(r->intrinsics.width, 1280) << n;
     } else {
       ++errors;
-      EXPECT_NE(r.status().message().find("cut.yaml"), std::string::npos) << n << ": " << r.status().message();
+      EXPECT_NE(r.status().message().find("cut.yaml"), std::string::npos)
+          << n << ": " << r.status().message();
     }
   }
   EXPECT_GT(errors, static_cast<int>(whole.size()) / 2);

@@ -1,8 +1,11 @@
-// Flight telemetry as a UAV reports it, one sample per video frame, and its CSV form
-// (docs/FORMATS.md: frame,t_us,lat_deg,lon_deg,alt_agl_m,roll_deg,pitch_deg,yaw_deg).
+// Flight telemetry as a UAV reports it, one sample per video frame, and its CSV form (docs/FORMATS.md).
+// Version 2 (a "# skystitch telemetry v2" line, then the columns) adds the gimbal, the rangefinder,
+// the stated horizontal accuracy and per-row validity; version 1 files (the first eight columns
+// only) still read.
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -12,6 +15,20 @@
 
 namespace skystitch {
 
+// How a gimbal's angles are given: relative to the airframe, or absolute (pitch from the horizon,
+// yaw from north, as DJI and MAVLink's yaw_absolute give them). None: the camera is fixed to the
+// airframe as the calibration's body_from_camera says.
+enum class GimbalMode { kNone, kRelative, kAbsolute };
+
+// ZYX Euler angles of the camera's pointing frame (x along the optical axis at zero angles, y right,
+// z down: the image top up): pitch -90 looks straight down.
+struct GimbalAngles {
+  GimbalMode mode = GimbalMode::kNone;
+  double roll_deg = 0.0;
+  double pitch_deg = 0.0;
+  double yaw_deg = 0.0;
+};
+
 struct TelemetrySample {
   int64_t frame = 0;       // video frame index, from 0
   int64_t t_us = 0;        // capture time, microseconds since the UNIX epoch (UTC)
@@ -19,18 +36,25 @@ struct TelemetrySample {
   double lon_deg = 0.0;    // WGS84 longitude as the GPS reports it
   double alt_agl_m = 0.0;  // altitude above ground, metres
   Attitude attitude;       // as the flight controller reports it (rotation.h)
+  GimbalAngles gimbal;     // kNone for a camera fixed to the airframe
+  double range_m =
+      std::numeric_limits<double>::quiet_NaN();  // rangefinder distance along its axis; NaN: none
+  double h_acc_m =
+      std::numeric_limits<double>::quiet_NaN();  // stated horizontal accuracy (1 sigma); NaN: unknown
 
   // False when any value is NaN or infinite: the sample carries no usable telemetry and consumers
   // must fall back (the CSV may hold "nan" for a sensor that had no fix).
   bool is_finite() const;
 };
 
-// The exact header line of a telemetry CSV.
+// The header a telemetry CSV is written with (version 2: two lines), and version 1's one line.
 extern const char* const kTelemetryCsvHeader;
+extern const char* const kTelemetryCsvHeaderV1;
 
-// Reads a telemetry CSV. Fails, naming the file, line and field, on a missing file, a wrong header, a
-// short row, text that is not a number, or frames that do not increase. Non-finite values ("nan") are
-// accepted and show up in TelemetrySample::is_finite().
+// Reads a telemetry CSV of either version. Fails, naming the file, line and field, on a missing file, a
+// wrong header, a short row, text that is not a number, or frames that do not increase. Non-finite
+// values ("nan") are accepted and show up in TelemetrySample::is_finite(); so do values that a version
+// 2 row's `valid` column does not vouch for (they read as NaN).
 Result<std::vector<TelemetrySample>> read_telemetry_csv(const std::string& path);
 Status write_telemetry_csv(const std::string& path, const std::vector<TelemetrySample>& samples);
 
