@@ -1,5 +1,5 @@
 skystitch_add_module(NAME geo
-  SOURCES wgs84.cc
+  SOURCES wgs84.cc utm.cc
   PUBLIC_LIBS skystitch_util Eigen3::Eigen)
 
-skystitch_add_test(NAME geo_test SOURCES wgs84_test.cc LIBS skystitch_geo)
+skystitch_add_test(NAME geo_test SOURCES wgs84_test.cc utm_test.cc LIBS skystitch_geo)

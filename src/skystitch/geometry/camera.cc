@@ -41,6 +41,19 @@ CameraIntrinsics intrinsics_from_diagonal_fov(int width, int height, double diag
   return c;
 }
 
+CameraIntrinsics intrinsics_from_fov(int width, int height, double hfov_deg, double vfov_deg) {
+  CameraIntrinsics c;
+  c.width = width;
+  c.height = height;
+  const double fx = 0.5 * width / std::tan(0.5 * hfov_deg * std::numbers::pi / 180.0);
+  const double fy = 0.5 * height / std::tan(0.5 * vfov_deg * std::numbers::pi / 180.0);
+  c.camera_matrix << fx, 0, 0.5 * (width - 1),  // pixel centres at integers, as everywhere
+      0, fy, 0.5 * (height - 1),                //
+      0, 0, 1;
+  c.distortion.assign(5, 0.0);
+  return c;
+}
+
 Eigen::Vector2d project(const Eigen::Matrix3d& k, const CameraPose& pose, const Eigen::Vector3d& point_enu) {
   const Eigen::Vector3d in_cam = pose.enu_from_cam.transpose() * (point_enu - pose.position);
   return (k * in_cam).hnormalized();

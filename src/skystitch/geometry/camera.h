@@ -22,6 +22,11 @@ struct CameraIntrinsics {
 // `diagonal_fov_deg`: f = (diagonal / 2) / tan(fov / 2), principal point at the image centre.
 CameraIntrinsics intrinsics_from_diagonal_fov(int width, int height, double diagonal_fov_deg);
 
+// An ideal centred camera whose image width spans `hfov_deg` and height `vfov_deg` (the fields of
+// view MISB metadata gives, from the outer edge of the first pixel to that of the last):
+// fx = (width / 2) / tan(hfov / 2), fy likewise, the principal point at the image centre.
+CameraIntrinsics intrinsics_from_fov(int width, int height, double hfov_deg, double vfov_deg);
+
 // Where a camera is and how it is turned, in world (ENU) coordinates.
 struct CameraPose {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();          // camera centre, ENU metres

@@ -45,6 +45,15 @@ Eigen::Matrix3d default_body_from_camera() {
   return m;
 }
 
+Eigen::Matrix3d pointing_from_camera() {
+  // Columns are the camera axes in pointing coordinates.
+  Eigen::Matrix3d m;
+  m << 0, 0, 1,  //
+      1, 0, 0,   //
+      0, 1, 0;
+  return m;
+}
+
 Eigen::Matrix3d enu_from_camera(const Attitude& attitude, const Eigen::Matrix3d& body_from_camera) {
   return enu_from_ned() * ned_from_body(attitude) * body_from_camera;
 }

@@ -24,6 +24,13 @@ Eigen::Matrix3d enu_from_ned();
 // image's x axis is the right wing and its y axis points to the tail.
 Eigen::Matrix3d default_body_from_camera();
 
+// The camera of a pointing frame: a frame with x along the line of sight, y right and z down (a
+// gimbal's, or a sensor's line of sight), turned in NED by ZYX Euler angles like the body
+// (Attitude: yaw = azimuth from north, pitch = elevation, -90 straight down, roll about the line of
+// sight). Camera z = pointing x, camera x = pointing y, camera y = pointing z: the image top up at
+// zero roll.
+Eigen::Matrix3d pointing_from_camera();
+
 // enu_from_cam = enu_from_ned * ned_from_body(attitude) * body_from_camera.
 Eigen::Matrix3d enu_from_camera(const Attitude& attitude, const Eigen::Matrix3d& body_from_camera);
 

@@ -7,6 +7,7 @@
 #include "skystitch/io/data_stream.h"
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
+#include "skystitch/klv/eg0104.h"
 #include "skystitch/klv/st0601.h"
 #include "skystitch/klv/uav_set.h"
 #include "skystitch/util/testing.h"
@@ -115,11 +116,92 @@ TEST(Klv, DecodesTheSharedSt0601SampleWithTheStandardsExampleValues) {
       EXPECT_NEAR(v->sensor_altitude_m.value_or(NAN), 14190.72, 0.2);
       EXPECT_NEAR(v->sensor_hfov_deg.value_or(NAN), 144.5713, 1e-3);
       EXPECT_NEAR(v->sensor_vfov_deg.value_or(NAN), 152.6436, 1e-3);
+      EXPECT_NEAR(v->sensor_relative_azimuth_deg.value_or(NAN), 160.7192, 1e-3);
+      EXPECT_NEAR(v->sensor_relative_elevation_deg.value_or(NAN), -168.7923, 1e-3);
+      EXPECT_NEAR(v->sensor_relative_roll_deg.value_or(NAN), 176.8654, 1e-3);
+      EXPECT_NEAR(v->slant_range_m.value_or(NAN), 68590.98, 0.01);
+      EXPECT_NEAR(v->frame_center_latitude_deg.value_or(NAN), -10.5423886, 1e-6);
+      EXPECT_NEAR(v->frame_center_longitude_deg.value_or(NAN), 29.1578901, 1e-6);
+      EXPECT_NEAR(v->frame_center_elevation_m.value_or(NAN), 3216.04, 0.2);
+      ASSERT_TRUE(v->corner_offsets_deg.has_value());
+      EXPECT_NEAR((*v->corner_offsets_deg)[0], 0.0136602, 1e-5);  // 0x1750 of +-0.075 over int16
+      EXPECT_NEAR(v->platform_pitch_full_deg.value_or(NAN), -0.4315, 1e-3);  // the same as tag 6
+      EXPECT_NEAR(v->platform_roll_full_deg.value_or(NAN), 3.4058, 1e-3);    // the same as tag 7
       EXPECT_FALSE(v->other_tags.empty());  // the sample carries many more items, kept by tag
     }
     EXPECT_TRUE(error.empty()) << error;
   }
   EXPECT_EQ(decoded, static_cast<int>(info->packets.size()));
+}
+
+TEST(Klv, St0601PointingAndFrameItemsRoundTrip) {
+  Uas0601 in;
+  in.sensor_relative_azimuth_deg = 271.25;
+  in.sensor_relative_elevation_deg = -63.5;
+  in.sensor_relative_roll_deg = 1.5;
+  in.slant_range_m = 1234.5;
+  in.frame_center_latitude_deg = 50.81;
+  in.frame_center_longitude_deg = -0.137;
+  in.frame_center_elevation_m = 12.0;
+  in.corner_offsets_deg = std::array<double, 8>{0.001, -0.002, 0.003, -0.004, -0.001, 0.002, -0.003, 0.07};
+  in.platform_pitch_full_deg = -35.0;
+  in.platform_roll_full_deg = 60.0;  // beyond tag 7's +-50
+  auto out = decode_0601(encode_0601(in));
+  ASSERT_TRUE(out.ok()) << out.status().message();
+  EXPECT_NEAR(*out->sensor_relative_azimuth_deg, 271.25, 1e-6);
+  EXPECT_NEAR(*out->sensor_relative_elevation_deg, -63.5, 1e-6);
+  EXPECT_NEAR(*out->sensor_relative_roll_deg, 1.5, 1e-6);
+  EXPECT_NEAR(*out->slant_range_m, 1234.5, 2e-3);
+  EXPECT_NEAR(*out->frame_center_latitude_deg, 50.81, 1e-7);
+  EXPECT_NEAR(*out->frame_center_longitude_deg, -0.137, 1e-7);
+  EXPECT_NEAR(*out->frame_center_elevation_m, 12.0, 0.2);
+  for (size_t k = 0; k < 8; ++k) EXPECT_NEAR((*out->corner_offsets_deg)[k], (*in.corner_offsets_deg)[k], 3e-6) << k;
+  EXPECT_NEAR(*out->platform_pitch_full_deg, -35.0, 1e-6);
+  EXPECT_NEAR(*out->platform_roll_full_deg, 60.0, 1e-6);
+  EXPECT_TRUE(out->other_tags.empty());
+}
+
+TEST(Klv, Eg0104RoundTripsAndCountsBadItems) {
+  Eg0104 in;
+  in.time_us = 1221515219356000ULL;
+  in.sensor_latitude_deg = 38.252336;
+  in.sensor_longitude_deg = -77.366859;
+  in.sensor_altitude_m = 1054.4;
+  in.angle_to_north_deg = 124.57;
+  in.obliquity_deg = -37.55;
+  in.hfov_deg = 0.8;
+  in.corners_deg = std::array<double, 8>{1, 2, 3, 4, 5, 6, 7, 8};
+  std::vector<uint8_t> bytes = encode_eg0104(in);
+  auto out = decode_eg0104(bytes);
+  ASSERT_TRUE(out.ok()) << out.status().message();
+  EXPECT_EQ(*out->time_us, *in.time_us);
+  EXPECT_DOUBLE_EQ(*out->sensor_latitude_deg, 38.252336);
+  EXPECT_DOUBLE_EQ(*out->angle_to_north_deg, 124.57);
+  EXPECT_DOUBLE_EQ(*out->obliquity_deg, -37.55);
+  EXPECT_EQ(*out->corners_deg, *in.corners_deg);
+  EXPECT_FALSE(out->vfov_deg.has_value());
+  EXPECT_EQ(out->bad_items, 0);
+  // A registry version byte other than the one written still names the item.
+  std::vector<uint8_t> other = bytes;
+  size_t first_item = 16, set_length = 0;
+  ASSERT_TRUE(read_ber_length(bytes, &first_item, &set_length));
+  other[first_item + 7] ^= 0x0F;  // the first item's key, byte 8
+  EXPECT_TRUE(decode_eg0104(other).ok());
+  // Truncation is an error; a value of the wrong size is counted, not read.
+  for (size_t n : {size_t{10}, size_t{17}, bytes.size() - 3}) {
+    EXPECT_FALSE(decode_eg0104(std::span<const uint8_t>(bytes.data(), n)).ok()) << n;
+  }
+  Eg0104 one;
+  one.hfov_deg = 1.0;
+  std::vector<uint8_t> short_value = encode_eg0104(one);
+  ASSERT_EQ(short_value[16], 16 + 1 + 8);  // the set's length: one item of 8 bytes
+  short_value[16] = 16 + 1 + 2;
+  short_value[16 + 1 + 16] = 2;  // the item's length: 2 bytes
+  short_value.resize(short_value.size() - 6);
+  auto counted = decode_eg0104(short_value);
+  ASSERT_TRUE(counted.ok()) << counted.status().message();
+  EXPECT_EQ(counted->bad_items, 1);
+  EXPECT_FALSE(counted->hfov_deg.has_value());
 }
 
 TEST(Klv, UavSetRoundTripsAndRefusesDamage) {

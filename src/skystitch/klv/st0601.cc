@@ -24,6 +24,37 @@ constexpr Mapping kLatitude{4, true, -90.0, 90.0};
 constexpr Mapping kLongitude{4, true, -180.0, 180.0};
 constexpr Mapping kAltitude{2, false, -900.0, 19000.0};
 constexpr Mapping kFov{2, false, 0.0, 180.0};
+constexpr Mapping kRelativeAngle{4, false, 0.0, 360.0};
+constexpr Mapping kRelativeElevation{4, true, -180.0, 180.0};
+constexpr Mapping kSlantRange{4, false, 0.0, 5e6};
+constexpr Mapping kCornerOffset{2, true, -0.075, 0.075};
+constexpr Mapping kFullAngle{4, true, -90.0, 90.0};
+
+// The plain mapped items: tag, mapping, field.
+struct MappedItem {
+  uint64_t tag;
+  const Mapping* mapping;
+  std::optional<double> Uas0601::*field;
+};
+const MappedItem kMapped[] = {
+    {tag0601::kPlatformHeading, &kHeading, &Uas0601::platform_heading_deg},
+    {tag0601::kPlatformPitch, &kPitch, &Uas0601::platform_pitch_deg},
+    {tag0601::kPlatformRoll, &kRoll, &Uas0601::platform_roll_deg},
+    {tag0601::kSensorLatitude, &kLatitude, &Uas0601::sensor_latitude_deg},
+    {tag0601::kSensorLongitude, &kLongitude, &Uas0601::sensor_longitude_deg},
+    {tag0601::kSensorTrueAltitude, &kAltitude, &Uas0601::sensor_altitude_m},
+    {tag0601::kSensorHfov, &kFov, &Uas0601::sensor_hfov_deg},
+    {tag0601::kSensorVfov, &kFov, &Uas0601::sensor_vfov_deg},
+    {tag0601::kSensorRelativeAzimuth, &kRelativeAngle, &Uas0601::sensor_relative_azimuth_deg},
+    {tag0601::kSensorRelativeElevation, &kRelativeElevation, &Uas0601::sensor_relative_elevation_deg},
+    {tag0601::kSensorRelativeRoll, &kRelativeAngle, &Uas0601::sensor_relative_roll_deg},
+    {tag0601::kSlantRange, &kSlantRange, &Uas0601::slant_range_m},
+    {tag0601::kFrameCenterLatitude, &kLatitude, &Uas0601::frame_center_latitude_deg},
+    {tag0601::kFrameCenterLongitude, &kLongitude, &Uas0601::frame_center_longitude_deg},
+    {tag0601::kFrameCenterElevation, &kAltitude, &Uas0601::frame_center_elevation_m},
+    {tag0601::kPlatformPitchFull, &kFullAngle, &Uas0601::platform_pitch_full_deg},
+    {tag0601::kPlatformRollFull, &kFullAngle, &Uas0601::platform_roll_full_deg},
+};
 
 // Signed items use -(2^(n-1)-1)..(2^(n-1)-1), so that the most negative integer is free to mean
 // "out of range"; unsigned items use 0..2^n-1.
@@ -58,6 +89,33 @@ std::optional<double> read_mapped(const Mapping& m, std::span<const uint8_t> v) 
   return m.lo + static_cast<double>(read_uint(v)) * (m.hi - m.lo) / s;
 }
 
+// Corners (full or as offsets): value k of an array of eight, NaN where an item is missing.
+void set_corner(std::optional<std::array<double, 8>>* corners, int k, std::optional<double> d) {
+  if (!*corners) {
+    *corners = std::array<double, 8>{};
+    (*corners)->fill(std::nan(""));
+  }
+  (**corners)[static_cast<size_t>(k)] = d.value_or(std::nan(""));
+}
+
+// The items the switch of decode_0601 leaves: mapped values, corners, and the ones kept by tag.
+void decode_other(uint64_t tag, std::span<const uint8_t> v, Uas0601* out) {
+  for (const MappedItem& m : kMapped) {
+    if (m.tag != tag) continue;
+    out->*m.field = read_mapped(*m.mapping, v);
+    return;
+  }
+  if (tag >= tag0601::kCornerLatitude1 && tag < tag0601::kCornerLatitude1 + 8) {
+    const int k = static_cast<int>(tag - tag0601::kCornerLatitude1);
+    set_corner(&out->corners_deg, k, read_mapped(k % 2 == 0 ? kLatitude : kLongitude, v));
+  } else if (tag >= tag0601::kOffsetCornerLatitude1 && tag < tag0601::kOffsetCornerLatitude1 + 8) {
+    set_corner(&out->corner_offsets_deg, static_cast<int>(tag - tag0601::kOffsetCornerLatitude1),
+               read_mapped(kCornerOffset, v));
+  } else {
+    out->other_tags.push_back(tag);
+  }
+}
+
 }  // namespace
 
 uint16_t checksum_0601(std::span<const uint8_t> bytes) {
@@ -79,14 +137,8 @@ std::vector<uint8_t> encode_0601(const Uas0601& v) {
     append_ber_length(id.size(), &items);
     items.insert(items.end(), id.begin(), id.end());
   }
-  if (v.platform_heading_deg) append_mapped(tag0601::kPlatformHeading, kHeading, *v.platform_heading_deg, &items);
-  if (v.platform_pitch_deg) append_mapped(tag0601::kPlatformPitch, kPitch, *v.platform_pitch_deg, &items);
-  if (v.platform_roll_deg) append_mapped(tag0601::kPlatformRoll, kRoll, *v.platform_roll_deg, &items);
-  if (v.sensor_latitude_deg) append_mapped(tag0601::kSensorLatitude, kLatitude, *v.sensor_latitude_deg, &items);
-  if (v.sensor_longitude_deg) append_mapped(tag0601::kSensorLongitude, kLongitude, *v.sensor_longitude_deg, &items);
-  if (v.sensor_altitude_m) append_mapped(tag0601::kSensorTrueAltitude, kAltitude, *v.sensor_altitude_m, &items);
-  if (v.sensor_hfov_deg) append_mapped(tag0601::kSensorHfov, kFov, *v.sensor_hfov_deg, &items);
-  if (v.sensor_vfov_deg) append_mapped(tag0601::kSensorVfov, kFov, *v.sensor_vfov_deg, &items);
+  for (const MappedItem& m : kMapped)
+    if (const std::optional<double>& d = v.*m.field) append_mapped(m.tag, *m.mapping, *d, &items);
   if (v.version) {
     append_ber_oid(tag0601::kVersion, &items);
     append_ber_length(1, &items);
@@ -95,6 +147,10 @@ std::vector<uint8_t> encode_0601(const Uas0601& v) {
   if (v.corners_deg) {
     for (int k = 0; k < 8; ++k)
       append_mapped(tag0601::kCornerLatitude1 + k, k % 2 == 0 ? kLatitude : kLongitude, (*v.corners_deg)[k], &items);
+  }
+  if (v.corner_offsets_deg) {
+    for (int k = 0; k < 8; ++k)
+      append_mapped(tag0601::kOffsetCornerLatitude1 + k, kCornerOffset, (*v.corner_offsets_deg)[k], &items);
   }
   std::vector<uint8_t> out(kUasLocalSetKey.begin(), kUasLocalSetKey.end());
   append_ber_length(items.size() + 4, &out);  // + the checksum item
@@ -129,26 +185,11 @@ Result<Uas0601> decode_0601(std::span<const uint8_t> packet) {
         if (it.length == 8) out.precision_time_us = read_uint(v);
         break;
       case tag0601::kMissionId: out.mission_id = std::string(v.begin(), v.end()); break;
-      case tag0601::kPlatformHeading: out.platform_heading_deg = read_mapped(kHeading, v); break;
-      case tag0601::kPlatformPitch: out.platform_pitch_deg = read_mapped(kPitch, v); break;
-      case tag0601::kPlatformRoll: out.platform_roll_deg = read_mapped(kRoll, v); break;
-      case tag0601::kSensorLatitude: out.sensor_latitude_deg = read_mapped(kLatitude, v); break;
-      case tag0601::kSensorLongitude: out.sensor_longitude_deg = read_mapped(kLongitude, v); break;
-      case tag0601::kSensorTrueAltitude: out.sensor_altitude_m = read_mapped(kAltitude, v); break;
-      case tag0601::kSensorHfov: out.sensor_hfov_deg = read_mapped(kFov, v); break;
-      case tag0601::kSensorVfov: out.sensor_vfov_deg = read_mapped(kFov, v); break;
       case tag0601::kVersion:
         if (it.length == 1) out.version = v[0];
         break;
       default:
-        if (it.tag >= tag0601::kCornerLatitude1 && it.tag < tag0601::kCornerLatitude1 + 8) {
-          const int k = static_cast<int>(it.tag - tag0601::kCornerLatitude1);
-          const auto d = read_mapped(k % 2 == 0 ? kLatitude : kLongitude, v);
-          if (!out.corners_deg) out.corners_deg = std::array<double, 8>{};
-          (*out.corners_deg)[k] = d.value_or(std::nan(""));
-        } else {
-          out.other_tags.push_back(it.tag);
-        }
+        decode_other(it.tag, v, &out);
     }
   }
   if (!checksum_seen) return Status::error("ST 0601: no checksum item");
