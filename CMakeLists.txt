@@ -32,6 +32,7 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libswscale libavutil)
 pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+pkg_check_modules(EXIV2 REQUIRED IMPORTED_TARGET exiv2)
 
 # Compile options shared by every skystitch target (not global: attached to targets).
 add_library(skystitch_compile_options INTERFACE)
