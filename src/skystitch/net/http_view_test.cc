@@ -56,8 +56,13 @@ TEST(HttpView, ServesThePageTheLatestFrameAndTheStatus) {
 // Waits (up to 20 s: a loaded machine is slow, never wrong) until `done` holds.
 template <class F>
 bool eventually(F done) {
-  for (int k = 0; k < 2000 && !done(); ++k) std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  return done();
+  // `done` is asked once per try: a predicate with side effects (a request that takes a stream
+  // slot) asked again after it held could fail the second time.
+  for (int k = 0; k < 2000; ++k) {
+    if (done()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return false;
 }
 
 int count_parts(const std::string& s) {
