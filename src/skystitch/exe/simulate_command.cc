@@ -114,6 +114,20 @@ void add_sensor_error_options(CLI::App* sub, SensorErrorOptions& e) {
   errors->add_option("--yaw-noise", e.yaw_noise_deg, "Std of the reported yaw error, correlation 10 s (deg)")
       ->check(Range(0.0, 90.0))
       ->capture_default_str();
+  errors->add_option("--gps-white", e.gps_white_m, "Std of a white (per-frame) GPS error per axis, on top (m)")
+      ->check(Range(0.0, 100.0))
+      ->capture_default_str();
+  errors->add_option("--altitude-white", e.altitude_white_m,
+                     "Std of a white (per-frame) altitude error, on top: a barometer's jitter (m)")
+      ->check(Range(0.0, 50.0))
+      ->capture_default_str();
+  errors->add_option("--attitude-white", e.attitude_white_deg,
+                     "Std of a white (per-frame) roll and pitch error, on top (deg)")
+      ->check(Range(0.0, 20.0))
+      ->capture_default_str();
+  errors->add_option("--yaw-white", e.yaw_white_deg, "Std of a white (per-frame) yaw error, on top (deg)")
+      ->check(Range(0.0, 90.0))
+      ->capture_default_str();
   errors->add_option("--time-offset", e.time_offset_ms,
                      "Capture-time offset of each UAV, uniform in +-this, fixed per UAV (ms)")
       ->check(Range(0.0, 10000.0))

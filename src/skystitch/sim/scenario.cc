@@ -1,6 +1,7 @@
 #include "skystitch/sim/scenario.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <numbers>
@@ -25,8 +26,18 @@ constexpr double kYawNoiseTauS = 10.0;
 // Stream numbers for mix_seed: one per random quantity, stable across versions.
 enum Stream : uint64_t {
   kRoll = 1, kPitch, kYaw, kEast, kNorth, kUp, kLateral,
-  kGpsEast, kGpsNorth, kAltError, kRollError, kPitchError, kYawError, kCameraDraws
+  kGpsEast, kGpsNorth, kAltError, kRollError, kPitchError, kYawError, kCameraDraws, kWhite
 };
+
+// The white errors of one frame: east, north, altitude, roll, pitch, yaw, each N(0, 1), from the
+// UAV's seed and the frame alone (any frame can be drawn on its own, in any order).
+std::array<double, 6> white_draws(uint64_t white_seed, int64_t frame) {
+  std::mt19937_64 rng(mix_seed(white_seed, static_cast<uint64_t>(frame), 0, 0));
+  std::normal_distribution<double> normal(0.0, 1.0);
+  std::array<double, 6> d;
+  for (double& v : d) v = normal(rng);
+  return d;
+}
 
 // Unit vectors on the ground of "forward" and "right" for a heading (clockwise from north).
 Eigen::Vector2d forward_of(double heading_deg) {
@@ -76,7 +87,11 @@ OptionProblems SensorErrorOptions::check() const {
       .in_range("altitude_noise_m", altitude_noise_m, 0.0, 50.0)
       .in_range("attitude_noise_deg", attitude_noise_deg, 0.0, 20.0)
       .in_range("yaw_noise_deg", yaw_noise_deg, 0.0, 90.0)
-      .in_range("time_offset_ms", time_offset_ms, 0.0, 10000.0);
+      .in_range("time_offset_ms", time_offset_ms, 0.0, 10000.0)
+      .in_range("gps_white_m", gps_white_m, 0.0, 100.0)
+      .in_range("altitude_white_m", altitude_white_m, 0.0, 50.0)
+      .in_range("attitude_white_deg", attitude_white_deg, 0.0, 20.0)
+      .in_range("yaw_white_deg", yaw_white_deg, 0.0, 90.0);
 }
 
 OptionProblems PhotometricOptions::check() const {
@@ -172,6 +187,7 @@ Scenario::Scenario(const SimulatorOptions& options)
     u.roll_error = SmoothNoise(e.attitude_noise_deg, kAttitudeNoiseTauS, mix_seed(seed, id, kRollError));
     u.pitch_error = SmoothNoise(e.attitude_noise_deg, kAttitudeNoiseTauS, mix_seed(seed, id, kPitchError));
     u.yaw_error = SmoothNoise(e.yaw_noise_deg, kYawNoiseTauS, mix_seed(seed, id, kYawError));
+    u.white_seed = mix_seed(seed, id, kWhite);
 
     std::mt19937_64 rng(mix_seed(seed, id, kCameraDraws));
     std::uniform_real_distribution<double> unit(-1.0, 1.0);
@@ -253,13 +269,19 @@ UavFrame Scenario::sample(int uav, int64_t frame) const {
   TelemetrySample& s = out.telemetry;
   s.frame = frame;
   s.t_us = out.t_us;
-  const Eigen::Vector3d gps_enu(out.position.x() + u.gps_east(t), out.position.y() + u.gps_north(t), out.position.z());
+  const SensorErrorOptions& e = options_.errors;
+  std::array<double, 6> w{};
+  if (e.gps_white_m > 0.0 || e.altitude_white_m > 0.0 || e.attitude_white_deg > 0.0 || e.yaw_white_deg > 0.0)
+    w = white_draws(u.white_seed, frame);
+  const Eigen::Vector3d gps_enu(out.position.x() + u.gps_east(t) + e.gps_white_m * w[0],
+                                out.position.y() + u.gps_north(t) + e.gps_white_m * w[1], out.position.z());
   const Geodetic g = enu_.geodetic_from_enu(gps_enu);
   s.lat_deg = g.lat_deg;
   s.lon_deg = g.lon_deg;
-  s.alt_agl_m = out.position.z() + u.alt_error(t);
-  s.attitude = {out.attitude.roll_deg + u.roll_error(t), out.attitude.pitch_deg + u.pitch_error(t),
-                wrap_degrees(out.attitude.yaw_deg + u.yaw_error(t))};
+  s.alt_agl_m = out.position.z() + u.alt_error(t) + e.altitude_white_m * w[2];
+  s.attitude = {out.attitude.roll_deg + u.roll_error(t) + e.attitude_white_deg * w[3],
+                out.attitude.pitch_deg + u.pitch_error(t) + e.attitude_white_deg * w[4],
+                wrap_degrees(out.attitude.yaw_deg + u.yaw_error(t) + e.yaw_white_deg * w[5])};
   return out;
 }
 

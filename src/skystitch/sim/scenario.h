@@ -61,6 +61,12 @@ struct SensorErrorOptions {
   double attitude_noise_deg = 0.3;// std of the reported roll and pitch error (tau 3 s)
   double yaw_noise_deg = 1.0;     // std of the reported yaw (compass) error (tau 10 s)
   double time_offset_ms = 0.0;    // capture times of UAVs are offset by up to +- this, uniformly per UAV
+  // White errors: drawn independently for every frame, on top of the correlated ones above (a
+  // barometer's or a cheap GPS's jitter). 0: none.
+  double gps_white_m = 0.0;       // std per axis
+  double altitude_white_m = 0.0;  // std of the reported altitude
+  double attitude_white_deg = 0.0;  // std of the reported roll and pitch
+  double yaw_white_deg = 0.0;     // std of the reported yaw
   OptionProblems check() const;
 };
 
@@ -168,6 +174,7 @@ class Scenario {
     std::array<double, 3> gain_bgr{1, 1, 1};
     SmoothNoise roll, pitch, yaw, east, north, up, lateral;     // true motion
     SmoothNoise gps_east, gps_north, alt_error, roll_error, pitch_error, yaw_error;  // sensor errors
+    uint64_t white_seed = 0;  // the per-frame white errors derive from this and the frame index
   };
 
   SimulatorOptions options_;

@@ -182,6 +182,58 @@ TEST(Simulator, TruthPosesReproduceTheTruthHomographies) {
   }
 }
 
+// White errors alone: each channel has its configured spread, and consecutive frames are independent
+// (their difference spreads sqrt(2) times as much, where a correlated error barely moves in 0.2 s).
+TEST(Simulator, WhiteTelemetryErrorsAreIndependentPerFrame) {
+  TempDir dir("sim_white");
+  SimulatorOptions o;
+  o.ground.texture_path = bundled_texture_path();
+  o.formation.rows = 2;
+  o.formation.cols = 4;
+  o.seconds = 120.0;
+  o.fps = 5.0;
+  o.errors = SensorErrorOptions{};
+  o.errors.gps_error_m = o.errors.altitude_noise_m = o.errors.attitude_noise_deg = o.errors.yaw_noise_deg = 0.0;
+  o.errors.gps_white_m = 1.5;
+  o.errors.altitude_white_m = 0.3;
+  o.errors.attitude_white_deg = 0.5;
+  o.errors.yaw_white_deg = 0.7;
+  SimulateRunOptions run = quiet_run();
+  run.write_video = false;
+  ASSERT_TRUE(simulate_scene(o, dir.path().string(), run).ok());
+  auto scene = read_scene(dir.path().string());
+  ASSERT_TRUE(scene.ok());
+  const LocalEnu enu(scene->reference);
+  double sq[4] = {}, dsq[4] = {};
+  int n = 0, dn = 0;
+  double last[4] = {};
+  for (const SceneUav& uav : scene->uavs) {
+    auto tel = read_telemetry_csv(SceneInfo::resolve(dir.path().string(), uav.telemetry));
+    auto truth = read_truth_csv(dir.file("truth/" + uav.id + ".csv"));
+    ASSERT_TRUE(tel.ok() && truth.ok());
+    for (size_t i = 0; i < tel->size(); ++i) {
+      const TelemetrySample& s = (*tel)[i];
+      const TruthSample& t = (*truth)[i];
+      const Eigen::Vector3d reported = enu.enu_from_geodetic({s.lat_deg, s.lon_deg, scene->reference.alt_m});
+      const double e[4] = {reported.x() - t.position.x(), s.alt_agl_m - t.position.z(),
+                           s.attitude.roll_deg - t.attitude.roll_deg,
+                           wrap_degrees(s.attitude.yaw_deg - t.attitude.yaw_deg)};
+      for (int c = 0; c < 4; ++c) {
+        sq[c] += e[c] * e[c];
+        if (i > 0) dsq[c] += (e[c] - last[c]) * (e[c] - last[c]);
+        last[c] = e[c];
+      }
+      ++n;
+      dn += i > 0;
+    }
+  }
+  const double sigma[4] = {1.5, 0.3, 0.5, 0.7};
+  for (int c = 0; c < 4; ++c) {
+    EXPECT_NEAR(std::sqrt(sq[c] / n), sigma[c], 0.08 * sigma[c]) << c;
+    EXPECT_NEAR(std::sqrt(dsq[c] / dn), std::sqrt(2.0) * sigma[c], 0.1 * sigma[c]) << c;
+  }
+}
+
 TEST(Simulator, TelemetryErrorsHaveTheConfiguredStatistics) {
   // 64 UAVs for 10 minutes at 5 Hz, telemetry only; distinct values so that a swapped option shows.
   TempDir dir("sim_stats");
