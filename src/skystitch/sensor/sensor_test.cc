@@ -143,6 +143,23 @@ TEST_F(SensorFiles, TelemetryV2ValidityOverridesValuesAndBadColumnsAreNamed) {
   ASSERT_FALSE(no_columns.ok());
 }
 
+// A nadir camera three ways: the default mounting on a level airframe, a relative gimbal pitched
+// down on it, an absolute gimbal pitched down; and the relative gimbal follows the airframe's yaw.
+TEST(CameraOrientation, GimbalModesAgreeOnANadirCamera) {
+  TelemetrySample t;
+  t.attitude = {0.0, 0.0, 30.0};
+  const Eigen::Matrix3d fixed = camera_orientation(t, default_body_from_camera());
+  t.gimbal = {GimbalMode::kRelative, 0.0, -90.0, 0.0};
+  EXPECT_LT((camera_orientation(t, Eigen::Matrix3d::Identity()) - fixed).norm(), 1e-12);
+  t.gimbal = {GimbalMode::kAbsolute, 0.0, -90.0, 30.0};
+  t.attitude = {5.0, -3.0, 100.0};  // a stabilised gimbal ignores the airframe
+  EXPECT_LT((camera_orientation(t, Eigen::Matrix3d::Identity()) - fixed).norm(), 1e-12);
+  // Oblique: pitched 45 degrees down, looking north: the optical axis is (0, cos 45, -sin 45) in ENU.
+  t.gimbal = {GimbalMode::kAbsolute, 0.0, -45.0, 0.0};
+  const Eigen::Vector3d axis = camera_orientation(t, Eigen::Matrix3d::Identity()).col(2);
+  EXPECT_LT((axis - Eigen::Vector3d(0.0, std::sqrt(0.5), -std::sqrt(0.5))).norm(), 1e-12);
+}
+
 TEST_F(SensorFiles, CalibrationRoundTripAndValidation) {
   CameraCalibration c;
   c.intrinsics = intrinsics_from_diagonal_fov(1280, 1024, 62.3);

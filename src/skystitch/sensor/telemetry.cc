@@ -89,6 +89,16 @@ Status read_row(const std::vector<std::string>& f, const std::string& where, boo
 
 }  // namespace
 
+Eigen::Matrix3d camera_orientation(const TelemetrySample& t, const Eigen::Matrix3d& body_from_camera) {
+  const Attitude g{t.gimbal.roll_deg, t.gimbal.pitch_deg, t.gimbal.yaw_deg};
+  switch (t.gimbal.mode) {
+    case GimbalMode::kRelative: return enu_from_ned() * ned_from_body(t.attitude) * ned_from_body(g) * pointing_from_camera();
+    case GimbalMode::kAbsolute: return enu_from_ned() * ned_from_body(g) * pointing_from_camera();
+    case GimbalMode::kNone: break;
+  }
+  return enu_from_camera(t.attitude, body_from_camera);
+}
+
 bool TelemetrySample::is_finite() const {
   return std::isfinite(lat_deg) && std::isfinite(lon_deg) && std::isfinite(alt_agl_m) &&
          std::isfinite(attitude.roll_deg) && std::isfinite(attitude.pitch_deg) &&

@@ -47,6 +47,11 @@ struct TelemetrySample {
   bool is_finite() const;
 };
 
+// The camera's orientation (enu_from_cam) a sample gives: the airframe attitude and the fixed mounting
+// `body_from_camera` without a gimbal; the attitude composed with the gimbal's relative angles; or the
+// gimbal's absolute angles alone (geometry/rotation.h, pointing_from_camera()).
+Eigen::Matrix3d camera_orientation(const TelemetrySample& sample, const Eigen::Matrix3d& body_from_camera);
+
 // The header a telemetry CSV is written with (version 2: two lines), and version 1's one line.
 extern const char* const kTelemetryCsvHeader;
 extern const char* const kTelemetryCsvHeaderV1;
