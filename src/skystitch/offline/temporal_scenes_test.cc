@@ -165,6 +165,31 @@ TEST_F(WindScene, DriftCompensationShrinksTheSearchRadius) {
   EXPECT_LE(a.eval.composited.median, 1.1 * b.eval.composited.median);
 }
 
+// White (per-frame) telemetry noise, as a barometer's and a cheap GPS's: the telemetry prior jumps
+// by pixels every frame, so the search radius shrinks only because each source searches where its
+// flow moved its last alignment. Same bounds as on smooth errors; the accuracy holds.
+TEST(TemporalScenes, WhiteTelemetryNoiseStillShrinksTheSearchRadius) {
+  testing::TempDir dir("temporal_white");
+  SimulatorOptions o = grid_scene(2, 3, 0.8, 1.5);
+  o.errors.altitude_white_m = 0.3;
+  o.errors.attitude_white_deg = 0.5;
+  o.errors.gps_white_m = 1.5;
+  const std::string scene = (dir.path() / "scene").string();
+  simulate(o, scene);
+  StitchRunOptions with = mode(TemporalMode::kFused, false);
+  const StitchRun a = stitch_and_eval(scene, (dir.path() / "on").string(), with);
+  ASSERT_EQ(a.frames.size(), 30u);
+  std::vector<double> radii;
+  for (size_t k = 5; k < a.frames.size(); ++k)
+    for (const auto& p : a.frames[k]["pairs"]) radii.push_back(p["search_radius_px"].get<double>());
+  const double late_median = median(radii);
+  print("white noise", a.eval);
+  std::printf("[ white ] median search radius after frame 5: %.1f px\n", late_median);
+  EXPECT_LT(late_median, 30.0);
+  EXPECT_LT(a.eval.composited.median, 0.2);  // measured 0.070 px, as on smooth errors
+  EXPECT_GE(a.eval.sources_stitched, static_cast<int>(0.9 * 30 * 6));
+}
+
 // A source whose frames 10-12 never arrive: its last frame is shown (extrapolated), or it is left
 // out, as --late says.
 TEST_F(WindScene, MissingFramesAreExtrapolatedOrDropped) {

@@ -58,6 +58,7 @@ struct EstimateSteps {
   int priors = 0;               // sources with a usable telemetry prior
   int predictions = 0;          // sources whose last alignment the flow advanced
   int corrected_priors = 0;     // search priors corrected by drift compensation
+  int flow_priors = 0;          // search priors from the last alignment advanced by the flow
   int candidate_pairs = 0;
   int64_t comparisons = 0;      // descriptor distances, all pairs
   int coarse_passes = 0;

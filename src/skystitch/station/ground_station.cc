@@ -39,7 +39,7 @@ bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration, c
   if (!t.is_finite() || !(t.alt_agl_m > 0.1)) return false;
   const Eigen::Vector3d e = enu.enu_from_geodetic({t.lat_deg, t.lon_deg, enu.reference().alt_m + t.alt_agl_m});
   pose->position = Eigen::Vector3d(e.x(), e.y(), t.alt_agl_m);
-  pose->enu_from_cam = enu_from_camera(t.attitude, calibration.body_from_camera);
+  pose->enu_from_cam = camera_orientation(t, calibration.body_from_camera);
   return pose->position.allFinite() && pose->enu_from_cam.allFinite();
 }
 
@@ -122,7 +122,14 @@ void GroundStation::compute_priors(Work& w) const {
     if (w.filter == nullptr) continue;
     w.prediction[s] = w.filter->predict(s, p->flow);
     w.out.steps.predictions += w.prediction[s].has_value();
-    if (r.prior_valid) {
+    // A source aligned in the last frame set searches where its flow moved that alignment: free of
+    // this frame's telemetry noise, so the pair radii shrink whatever that noise (a barometer's 0.3 m
+    // jitter moves a telemetry prior by pixels every frame).
+    if (w.prediction[s] && w.filter->options().drift_compensation && p->flow.inliers >= options_.checks.min_inliers) {
+      w.search[s] = *w.prediction[s];
+      w.search_valid[s] = 1;
+      ++w.out.steps.flow_priors;
+    } else if (r.prior_valid) {
       if (const auto corrected = w.filter->corrected_prior(s, r.prior_pano_from_cam)) {
         w.search[s] = *corrected;  // drift compensation
         ++w.out.steps.corrected_priors;

@@ -1,7 +1,8 @@
 // The ground-station engine: one frame set in, every source's placement and the panorama out.
 // estimate() reads as its steps (SkyStitch sections 3.1-3.4):
 //   unpack_features   decode each packet's features (and grey images for the sub-pixel stage)
-//   compute_priors    telemetry priors pano_from_cam, flow predictions, drift-corrected search priors
+//   compute_priors    telemetry priors pano_from_cam, flow predictions, search priors (flow-advanced
+//                     alignments, else drift-corrected telemetry)
 //   select_pairs      candidate pairs from the predicted footprints, each source's strongest
 //   match_pairs       search-region (or brute-force) matching around each pair's prior
 //   estimate_pairs    batched RANSAC, then the support checks (matches, inliers)
