@@ -8,6 +8,7 @@
 
 #include "skystitch/exe/bench_command.h"
 #include "skystitch/exe/ground_command.h"
+#include "skystitch/exe/import_command.h"
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
 #include "skystitch/exe/uav_command.h"
@@ -43,6 +44,8 @@ int main(int argc, char** argv) {
   CLI::App* ground_cmd = skystitch::add_ground_command(app, ground);
   skystitch::SwarmCommandArgs swarm;
   CLI::App* swarm_cmd = skystitch::add_swarm_command(app, swarm);
+  skystitch::ImportCommandArgs import_args;
+  CLI::App* import_cmd = skystitch::add_import_command(app, import_args);
   skystitch::BenchCommandArgs bench;
   CLI::App* bench_cmd = skystitch::add_bench_command(app, bench);
 
@@ -62,5 +65,6 @@ int main(int argc, char** argv) {
   if (ground_cmd->parsed()) return skystitch::run_ground_command(ground);
   if (swarm_cmd->parsed()) return skystitch::run_swarm_command(swarm);
   if (bench_cmd->parsed()) return skystitch::run_bench_command(bench);
+  if (import_cmd->parsed()) return skystitch::run_import_command(import_args);
   return 0;
 }
