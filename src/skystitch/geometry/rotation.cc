@@ -58,6 +58,13 @@ Eigen::Matrix3d enu_from_camera(const Attitude& attitude, const Eigen::Matrix3d&
   return enu_from_ned() * ned_from_body(attitude) * body_from_camera;
 }
 
+double wrap_degrees_360(double angle_deg) {
+  const double a = std::fmod(angle_deg, 360.0);
+  return a < 0.0 ? a + 360.0 : a;
+}
+
+double interpolate_degrees(double a_deg, double b_deg, double f) { return a_deg + f * wrap_degrees(b_deg - a_deg); }
+
 double wrap_degrees(double angle_deg) {
   double a = std::fmod(angle_deg, 360.0);
   if (a <= -180.0) a += 360.0;

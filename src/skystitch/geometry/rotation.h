@@ -36,5 +36,9 @@ Eigen::Matrix3d enu_from_camera(const Attitude& attitude, const Eigen::Matrix3d&
 
 // Wraps an angle in degrees into (-180, 180].
 double wrap_degrees(double angle_deg);
+// Wraps an angle in degrees into [0, 360) (headings).
+double wrap_degrees_360(double angle_deg);
+// The angle a fraction `f` of the way from `a` to `b`, the short way round (not wrapped).
+double interpolate_degrees(double a_deg, double b_deg, double f);
 
 }  // namespace skystitch

@@ -80,3 +80,18 @@ TEST(Rotation, WrapDegrees) {
 
 }  // namespace
 }  // namespace skystitch
+
+namespace skystitch {
+namespace {
+
+TEST(Rotation, HeadingsWrapAndInterpolateTheShortWay) {
+  EXPECT_DOUBLE_EQ(wrap_degrees_360(-30.0), 330.0);
+  EXPECT_DOUBLE_EQ(wrap_degrees_360(725.0), 5.0);
+  EXPECT_DOUBLE_EQ(wrap_degrees_360(0.0), 0.0);
+  EXPECT_DOUBLE_EQ(wrap_degrees_360(interpolate_degrees(350.0, 10.0, 0.25)), 355.0);
+  EXPECT_DOUBLE_EQ(interpolate_degrees(10.0, 350.0, 0.5), 0.0);
+  EXPECT_DOUBLE_EQ(interpolate_degrees(-170.0, 170.0, 0.5), -180.0);
+}
+
+}  // namespace
+}  // namespace skystitch

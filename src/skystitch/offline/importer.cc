@@ -16,6 +16,7 @@
 #include "skystitch/sensor/mavlink.h"
 #include "skystitch/sensor/misb.h"
 #include "skystitch/util/progress.h"
+#include "skystitch/util/statistics.h"
 #include "skystitch/util/units.h"
 
 namespace skystitch {
@@ -32,12 +33,6 @@ TelemetrySample invalid_row() {
   s.lat_deg = s.lon_deg = s.alt_agl_m = kNaN;
   s.attitude = {kNaN, kNaN, kNaN};
   return s;
-}
-
-double median_of(std::vector<double> v) {
-  if (v.empty()) return kNaN;
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-  return v[v.size() / 2];
 }
 
 // The KLV units of one frame as a view: the last ST 0601 or EG 0104 packet that decodes.
@@ -144,7 +139,7 @@ Result<CameraCalibration> klv_rows(const std::string& path, VideoFrames& v, cons
     warn(summary, path + ": " + std::to_string(v.state.bad_units) + " KLV units refused (checksum or structure)");
   std::optional<CameraIntrinsics> from_fov;
   if (!v.state.hfov.empty()) {
-    const double h = median_of(v.state.hfov), vv = median_of(v.state.vfov);
+    const double h = median(v.state.hfov), vv = median(v.state.vfov);
     const auto [lo, hi] = std::minmax_element(v.state.hfov.begin(), v.state.hfov.end());
     if (*hi > 1.05 * *lo)
       warn(summary, path + ": the camera zoomed (horizontal field of view " + std::to_string(*lo) + " to " +

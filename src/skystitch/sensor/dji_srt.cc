@@ -10,6 +10,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "skystitch/geometry/rotation.h"
 #include "skystitch/util/csv.h"
 
 namespace skystitch {
@@ -286,19 +287,11 @@ std::optional<double> lerp(const std::optional<double>& a, const std::optional<d
   return *a + f * (*b - *a);
 }
 
-double lerp_yaw(double a, double b, double f) {
-  double d = std::fmod(b - a, 360.0);
-  if (d > 180.0) d -= 360.0;
-  if (d < -180.0) d += 360.0;
-  double y = std::fmod(a + f * d, 360.0);
-  return y < 0.0 ? y + 360.0 : y;
-}
-
 std::optional<SrtAngles> lerp(const std::optional<SrtAngles>& a, const std::optional<SrtAngles>& b,
                               double f) {
   if (!a || !b) return std::nullopt;
   return SrtAngles{a->pitch_deg + f * (b->pitch_deg - a->pitch_deg),
-                   a->roll_deg + f * (b->roll_deg - a->roll_deg), lerp_yaw(a->yaw_deg, b->yaw_deg, f)};
+                   a->roll_deg + f * (b->roll_deg - a->roll_deg), wrap_degrees_360(interpolate_degrees(a->yaw_deg, b->yaw_deg, f))};
 }
 
 }  // namespace

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -37,14 +38,23 @@ const SharedSrt kShared[] = {
 
 std::string shared_srt(const char* file) { return testing::shared_data_dir() + "/dji_srt/" + file; }
 
+// One shared file read; a failure to read it is reported here.
+std::optional<SrtTrack> read_shared(const SharedSrt& e) {
+  auto track = read_dji_srt(shared_srt(e.file));
+  if (!track.ok()) {
+    ADD_FAILURE() << track.status().message();
+    return std::nullopt;
+  }
+  return std::move(*track);
+}
+
 TEST(DjiSrt, ReadsAllEightSharedFormats) {
   for (const SharedSrt& e : kShared) {
     SCOPED_TRACE(e.file);
-    const std::string path = shared_srt(e.file);
-    if (!std::filesystem::exists(path))
-      GTEST_SKIP() << path << " is absent (../shared/data not beside the checkout)";
-    auto track = read_dji_srt(path);
-    ASSERT_TRUE(track.ok()) << track.status().message();
+    if (!std::filesystem::exists(shared_srt(e.file)))
+      GTEST_SKIP() << shared_srt(e.file) << " is absent (../shared/data not beside the checkout)";
+    const std::optional<SrtTrack> track = read_shared(e);
+    ASSERT_TRUE(track.has_value());
     EXPECT_EQ(track->records.size(), e.records);
     EXPECT_EQ(track->format, e.format);
     EXPECT_EQ(track->has_video_times, e.video_times);
@@ -68,11 +78,10 @@ TEST(DjiSrt, ReadsAllEightSharedFormats) {
 TEST(DjiSrt, PositionsArePlausibleFlights) {
   for (const SharedSrt& e : kShared) {
     SCOPED_TRACE(e.file);
-    const std::string path = shared_srt(e.file);
-    if (!std::filesystem::exists(path))
-      GTEST_SKIP() << path << " is absent (../shared/data not beside the checkout)";
-    auto track = read_dji_srt(path);
-    ASSERT_TRUE(track.ok()) << track.status().message();
+    if (!std::filesystem::exists(shared_srt(e.file)))
+      GTEST_SKIP() << shared_srt(e.file) << " is absent (../shared/data not beside the checkout)";
+    const std::optional<SrtTrack> track = read_shared(e);
+    ASSERT_TRUE(track.has_value());
     const LocalEnu origin({*track->records.front().lat_deg, *track->records.front().lon_deg, 0.0});
     double max_distance = 0.0, max_speed = 0.0;
     Eigen::Vector3d previous = Eigen::Vector3d::Zero();

@@ -5,6 +5,7 @@
 #include <cstring>
 #include <iterator>
 
+#include "skystitch/geometry/rotation.h"
 #include "skystitch/sensor/mavlink.h"
 #include "skystitch/util/units.h"
 
@@ -42,11 +43,6 @@ bool valid_quaternion(const std::array<double, 4>& q) {
   const double n = std::sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]);
   return std::isfinite(n) && std::abs(n - 1.0) < 1e-2;
 }
-double yaw_0_360(double deg) {
-  const double y = std::fmod(deg, 360.0);
-  return y < 0.0 ? y + 360.0 : y;
-}
-
 // Each returns false when the values are out of range (counted as bad values, never stored).
 bool add_position(const Fields& f, int64_t t, uint8_t s, Log* log) {
   GlobalPosition m{t, s, f.get<uint32_t>(0), f.deg_e7(4), f.deg_e7(8), f.mm(12), f.mm(16), std::nullopt};
@@ -76,7 +72,7 @@ bool add_attitude(const Fields& f, int64_t t, uint8_t s, Log* log) {
   const double r = f.f32(4), p = f.f32(8), y = f.f32(12);
   if (!finite_all({r, p, y}) || std::abs(r) > 7.0 || std::abs(p) > 7.0 || std::abs(y) > 7.0) return false;
   log->attitudes.push_back(
-      {t, s, f.get<uint32_t>(0), r * kRadToDeg, p * kRadToDeg, yaw_0_360(y * kRadToDeg)});
+      {t, s, f.get<uint32_t>(0), r * kRadToDeg, p * kRadToDeg, wrap_degrees_360(y * kRadToDeg)});
   return true;
 }
 

@@ -16,13 +16,6 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr uint8_t kSensorOrientationDown = 25;  // MAV_SENSOR_ROTATION_PITCH_270
 constexpr uint16_t kGimbalYawInEarthFrame = 64, kGimbalYawLock = 16;
 
-double short_way(double a, double b, double f) {
-  double d = std::fmod(b - a, 360.0);
-  if (d > 180.0) d -= 360.0;
-  if (d < -180.0) d += 360.0;
-  return a + f * d;
-}
-
 // A time series of one message: the sender's times and the values taken from each message.
 template <int N>
 struct Series {
@@ -43,7 +36,7 @@ struct Series {
                      : time >= t[b]                 ? 1.0
                                     : static_cast<double>(time - t[a]) / static_cast<double>(t[b] - t[a]);
     for (int k = 0; k < N; ++k)
-      (*out)[k] = angle[k] ? short_way(v[a][k], v[b][k], f) : v[a][k] + f * (v[b][k] - v[a][k]);
+      (*out)[k] = angle[k] ? interpolate_degrees(v[a][k], v[b][k], f) : v[a][k] + f * (v[b][k] - v[a][k]);
     return true;
   }
   void add(int64_t time, const std::array<double, N>& value) {
@@ -58,11 +51,6 @@ std::array<double, 3> euler_of(const std::array<double, 4>& q) {
   const Eigen::Quaterniond quat(q[0], q[1], q[2], q[3]);
   const Attitude a = attitude_from_rotation(quat.normalized().toRotationMatrix());
   return {a.roll_deg, a.pitch_deg, a.yaw_deg};
-}
-
-double yaw_0_360(double deg) {
-  const double y = std::fmod(deg, 360.0);
-  return y < 0.0 ? y + 360.0 : y;
 }
 
 }  // namespace
@@ -128,12 +116,12 @@ std::vector<TelemetrySample> telemetry_at(const Log& log, const std::vector<int6
     s.lat_deg = p[0];
     s.lon_deg = p[1];
     s.alt_agl_m = p[2];
-    s.attitude = {a[0], a[1], yaw_0_360(a[2])};
+    s.attitude = {a[0], a[1], wrap_degrees_360(a[2])};
     s.range_m = r[0];
     s.h_acc_m = h[0];
     std::array<double, 4> g{};
     if (gimbal.at(t_us[i], max_gap_us, &g) && (g[3] > 0.5 || std::isfinite(a[2]))) {
-      s.gimbal = {GimbalMode::kAbsolute, g[0], g[1], yaw_0_360(g[3] > 0.5 ? g[2] : g[2] + a[2])};
+      s.gimbal = {GimbalMode::kAbsolute, g[0], g[1], wrap_degrees_360(g[3] > 0.5 ? g[2] : g[2] + a[2])};
     }
     out.push_back(s);
   }

@@ -117,9 +117,8 @@ TelemetrySample telemetry_from_view(const MisbView& view, int64_t frame, int64_t
   s.alt_agl_m = view.sensor && ground ? view.sensor->alt_m - *ground : kNaN;
   s.attitude = view.platform ? *view.platform : Attitude{kNaN, kNaN, kNaN};
   if (view.pointing) {
-    double yaw = std::fmod(view.pointing->yaw_deg, 360.0);
-    if (yaw < 0.0) yaw += 360.0;
-    s.gimbal = {GimbalMode::kAbsolute, view.pointing->roll_deg, view.pointing->pitch_deg, yaw};
+    s.gimbal = {GimbalMode::kAbsolute, view.pointing->roll_deg, view.pointing->pitch_deg,
+                wrap_degrees_360(view.pointing->yaw_deg)};
   }
   return s;
 }

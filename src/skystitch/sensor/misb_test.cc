@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "skystitch/io/data_stream.h"
+#include "skystitch/util/statistics.h"
 #include "skystitch/util/testing.h"
 
 namespace skystitch {
@@ -53,11 +54,6 @@ FootprintErrors footprint_errors(const std::string& path, NorthReference north) 
     }
   }
   return out;
-}
-
-double median(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
-  return v[v.size() / 2];
 }
 
 void expect_footprints_agree(const std::string& file, int min_frames) {
