@@ -55,6 +55,14 @@ void add_camera_and_ground_options(CLI::App* sub, SimulatorOptions& o) {
                   "Samples per pixel along each axis; the sensor integrates its pixel area (count)")
       ->check(Range(1, 8))
       ->capture_default_str();
+  cam->add_option("--k1", o.camera.k1,
+                  "Radial lens distortion k1 (OpenCV model, < 0 barrel); written to the calibration, corrected on the "
+                  "nodes (coefficient)")
+      ->check(Range(-1.0, 1.0))
+      ->capture_default_str();
+  cam->add_option("--k2", o.camera.k2, "Radial lens distortion k2 (coefficient)")
+      ->check(Range(-1.0, 1.0))
+      ->capture_default_str();
 
   auto* ground = sub->add_option_group("Ground");
   ground->add_option("--texture", o.ground.texture_path, "Ground texture image, centred on the origin, north up (path)")

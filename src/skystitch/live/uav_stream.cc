@@ -73,6 +73,7 @@ class NodeRun {
   std::unique_ptr<UavRecordingReader> reader_;
   VideoWriterOptions vo_;
   std::unique_ptr<VideoWriter> writer_;  // opened at the first frame: a live input's size is known then
+  UavNodeOptions node_options_;
   UavNode node_;
   UavStreamSummary summary_;
   double hfov_deg_ = 0, vfov_deg_ = 0;
@@ -87,6 +88,9 @@ Status NodeRun::open() {
   auto uav = RecordedUav::from_files(src_.id, src_.video, src_.telemetry, src_.calibration);
   if (!uav.ok()) return uav.status();
   uav_ = std::move(*uav);
+  node_options_ = node_options(o_);
+  node_options_.lens = uav_.calibration.intrinsics;  // the node corrects a distorting lens before sending
+  node_ = UavNode(node_options_);
   VideoReaderOptions input;
   input.timeout_s = 10.0;  // a network camera that stops sending ends the node's run
   input.cancel = o_.cancel;
@@ -126,7 +130,7 @@ bool NodeRun::next(RecordedFrame* f) {
       spdlog::error("uav {}: {}", src_.id, s.message());
       return false;
     }
-    node_ = UavNode(node_options(o_));  // no flow across the jump back to the first frame
+    node_ = UavNode(node_options_);  // no flow across the jump back to the first frame
     ++round_;
   }
   return true;
@@ -179,7 +183,7 @@ klv::Uas0601 NodeRun::st0601(const TelemetrySample& t) const {
 }
 
 Status NodeRun::send(const RecordedFrame& f, const TelemetrySample& t, uint64_t wall_us) {
-  const FramePacket p = node_.process(t.frame, f.image, t);
+  const FramePacket p = node_.process(t.frame, f.image, t);  // p.image: the frame through the lens correction
   const std::vector<std::vector<uint8_t>> units = link_units(p, st0601(t), wall_us, o_.features_per_chunk);
   if (!writer_) {
     const CameraIntrinsics& in = uav_.calibration.intrinsics;
@@ -191,7 +195,7 @@ Status NodeRun::send(const RecordedFrame& f, const TelemetrySample& t, uint64_t 
     if (!w.ok()) return w.status();
     writer_ = std::move(*w);
   }
-  if (Status s = writer_->write(f.image, units); !s) return s;
+  if (Status s = writer_->write(p.image, units); !s) return s;
   onboard_ms_.push_back((wall_clock_us() - static_cast<int64_t>(wall_us)) / 1000.0);
   last_sent_us_ = t.t_us;
   ++summary_.sent;

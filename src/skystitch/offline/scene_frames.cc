@@ -26,8 +26,7 @@ Result<std::unique_ptr<SceneFrames>> SceneFrames::open(const RecordedScene& scen
   for (const RecordedUav& u : scene.uavs()) {
     auto reader = UavRecordingReader::open(u);
     if (!reader.ok()) return reader.status();
-    if (u.calibration.intrinsics.has_distortion())
-      spdlog::warn("{}: lens distortion is not corrected yet; alignment assumes a pinhole", u.id);
+    node.lens = u.calibration.intrinsics;  // a distorting lens is corrected on the node
     f->uavs_.push_back(Uav{std::move(*reader), UavNode(node), FramePacket{}});
   }
   // One instant per nominal period, from the median first capture time to the median last.

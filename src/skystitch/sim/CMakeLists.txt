@@ -1,6 +1,6 @@
 skystitch_add_module(NAME sim
   SOURCES noise_process.cc scenario.cc renderer.cc truth.cc simulator.cc
-  PUBLIC_LIBS skystitch_io skystitch_sensor skystitch_geometry skystitch_geo skystitch_util
+  PUBLIC_LIBS skystitch_io skystitch_compose skystitch_sensor skystitch_geometry skystitch_geo skystitch_util
               opencv_core nlohmann_json::nlohmann_json
   PRIVATE_LIBS opencv_imgproc opencv_imgcodecs)
 

@@ -290,13 +290,56 @@ std::vector<MovingObject> make_moving_objects(const Scenario& scenario, const Gr
   return objects;
 }
 
+namespace {
+
+// The moving objects over a render of the image-plane region `full` (premultiplied CV_8UC4).
+void add_objects(const Scenario& scenario, const std::vector<MovingObject>& objects, const UavFrame& frame,
+               const cv::Rect& full, int supersample, cv::Mat* premult) {
+  const Eigen::Matrix3d cam_from_ground = frame.ground_from_cam.inverse();
+  const double t = scenario.seconds_since_start(frame.t_us);
+  for (const MovingObject& o : objects) {
+    const Eigen::Matrix3d tex_from_img = o.tex_from_ground(t) * frame.ground_from_cam;
+    const Eigen::Matrix3d img_from_tex = cam_from_ground * o.tex_from_ground(t).inverse();
+    const cv::Size t0 = o.texture.levels[0].size() - cv::Size(2 * o.texture.border, 2 * o.texture.border);
+    double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
+    for (const Eigen::Vector2d& corner : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(t0.width - 0.5, -0.5),
+                                         Eigen::Vector2d(-0.5, t0.height - 0.5),
+                                         Eigen::Vector2d(t0.width - 0.5, t0.height - 0.5)}) {
+      const Eigen::Vector2d p = apply_homography(img_from_tex, corner).cwiseMax(-1e6).cwiseMin(1e6);
+      x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+    }
+    const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(x0)) - 1, static_cast<int>(std::floor(y0)) - 1),
+                                  cv::Point(static_cast<int>(std::ceil(x1)) + 2, static_cast<int>(std::ceil(y1)) + 2)) &
+                         full;
+    if (box.empty()) continue;
+    cv::Mat& patch = workspace().patch;
+    sample_texture(o.texture, tex_from_img, box, &patch, supersample);
+    cv::Mat dst = (*premult)(box - full.tl());
+    for (int r = 0; r < box.height; ++r) {
+      const cv::Vec4b* s = patch.ptr<cv::Vec4b>(r);
+      cv::Vec4b* d = dst.ptr<cv::Vec4b>(r);
+      for (int c = 0; c < box.width; ++c) {
+        const int a = s[c][3];
+        if (a == 0) continue;
+        for (int ch = 0; ch < 4; ++ch) d[c][ch] = cv::saturate_cast<uchar>(s[c][ch] + d[c][ch] * (255 - a) / 255.0);
+      }
+    }
+  }
+}
+
+}  // namespace
+
 void render_frame(const Scenario& scenario, const GroundTexture& ground, const std::vector<MovingObject>& objects,
                   int uav, const UavFrame& frame, RenderedFrame* rendered) {
   const CameraIntrinsics& k = scenario.intrinsics();
-  const cv::Rect full(0, 0, k.width, k.height);
+  // A distorting lens: the pinhole image over the (wider) region its pixels see, distorted afterwards.
+  const LensDistortion& lens = scenario.lens();
+  const cv::Rect full = lens.active() ? lens.pinhole_roi() : cv::Rect(0, 0, k.width, k.height);
   cv::Mat& premult = workspace().premult;
   const int supersample = scenario.options().camera.supersample;
   sample_texture(ground.mip(), ground.tex_from_ground() * frame.ground_from_cam, full, &premult, supersample);
+  if (!objects.empty()) add_objects(scenario, objects, frame, full, supersample, &premult);
+  if (lens.active()) premult = lens.distort(premult);
 
   RenderedFrame& out = *rendered;
   int64_t valid = 0;
@@ -305,39 +348,6 @@ void render_frame(const Scenario& scenario, const GroundTexture& ground, const s
     for (int c = 0; c < premult.cols; ++c) valid += p[c][3] == 255;
   }
   out.valid_fraction = static_cast<double>(valid) / static_cast<double>(premult.total());
-
-  if (!objects.empty()) {
-    const Eigen::Matrix3d cam_from_ground = frame.ground_from_cam.inverse();
-    const double t = scenario.seconds_since_start(frame.t_us);
-    for (const MovingObject& o : objects) {
-      const Eigen::Matrix3d tex_from_img = o.tex_from_ground(t) * frame.ground_from_cam;
-      const Eigen::Matrix3d img_from_tex = cam_from_ground * o.tex_from_ground(t).inverse();
-      const cv::Size t0 = o.texture.levels[0].size() - cv::Size(2 * o.texture.border, 2 * o.texture.border);
-      double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
-      for (const Eigen::Vector2d& corner : {Eigen::Vector2d(-0.5, -0.5), Eigen::Vector2d(t0.width - 0.5, -0.5),
-                                           Eigen::Vector2d(-0.5, t0.height - 0.5),
-                                           Eigen::Vector2d(t0.width - 0.5, t0.height - 0.5)}) {
-        const Eigen::Vector2d p = apply_homography(img_from_tex, corner).cwiseMax(-1e6).cwiseMin(1e6);
-        x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y()), x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
-      }
-      const cv::Rect box = cv::Rect(cv::Point(static_cast<int>(std::floor(x0)) - 1, static_cast<int>(std::floor(y0)) - 1),
-                                    cv::Point(static_cast<int>(std::ceil(x1)) + 2, static_cast<int>(std::ceil(y1)) + 2)) &
-                           full;
-      if (box.empty()) continue;
-      cv::Mat& patch = workspace().patch;
-      sample_texture(o.texture, tex_from_img, box, &patch, supersample);
-      cv::Mat dst = premult(box);
-      for (int r = 0; r < box.height; ++r) {
-        const cv::Vec4b* s = patch.ptr<cv::Vec4b>(r);
-        cv::Vec4b* d = dst.ptr<cv::Vec4b>(r);
-        for (int c = 0; c < box.width; ++c) {
-          const int a = s[c][3];
-          if (a == 0) continue;
-          for (int ch = 0; ch < 4; ++ch) d[c][ch] = cv::saturate_cast<uchar>(s[c][ch] + d[c][ch] * (255 - a) / 255.0);
-        }
-      }
-    }
-  }
 
   // Camera response: per-channel gain on what was seen, sensor noise, fill where nothing was seen.
   const std::array<double, 3> gain = scenario.gain_bgr(uav);

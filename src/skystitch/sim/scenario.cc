@@ -65,7 +65,9 @@ OptionProblems CameraSimOptions::check() const {
       .require(width >= 16 && width <= 8192 && width % 2 == 0, "width", width, "must be even and in [16, 8192]")
       .require(height >= 16 && height <= 8192 && height % 2 == 0, "height", height, "must be even and in [16, 8192]")
       .in_range("diagonal_fov_deg", diagonal_fov_deg, 5.0, 150.0)
-      .in_range("supersample", supersample, 1, 8);
+      .in_range("supersample", supersample, 1, 8)
+      .in_range("k1", k1, -1.0, 1.0)
+      .in_range("k2", k2, -1.0, 1.0);
 }
 
 // `altitude_m`: the formation's, which bounds the altitude wander.
@@ -154,6 +156,8 @@ Scenario::Scenario(const SimulatorOptions& options)
                                                options.camera.diagonal_fov_deg)),
       body_from_camera_(default_body_from_camera()),
       enu_(options.reference) {
+  if (options.camera.k1 != 0.0 || options.camera.k2 != 0.0) intrinsics_.distortion = {options.camera.k1, options.camera.k2, 0, 0, 0};
+  lens_ = std::make_shared<const LensDistortion>(intrinsics_);
   const FormationOptions& f = options.formation;
   const MotionOptions& m = options.motion;
   const SensorErrorOptions& e = options.errors;

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <array>
+#include <memory>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -13,6 +14,7 @@
 #include <Eigen/Core>
 
 #include "skystitch/geo/wgs84.h"
+#include "skystitch/compose/lens.h"
 #include "skystitch/geometry/camera.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/sim/noise_process.h"
@@ -39,6 +41,8 @@ struct CameraSimOptions {
   int height = 1024;              // image height, pixels (even)
   double diagonal_fov_deg = 62.3; // field of view across the image diagonal
   int supersample = 2;            // samples per pixel along each axis: the sensor integrates its pixel area
+  double k1 = 0.0;                // radial lens distortion (OpenCV model; < 0: barrel), written to the calibration
+  double k2 = 0.0;                //   so that the nodes undistort; the truth is the pinhole camera's
   OptionProblems check() const;
 };
 
@@ -145,6 +149,8 @@ class Scenario {
 
   const SimulatorOptions& options() const { return options_; }
   const CameraIntrinsics& intrinsics() const { return intrinsics_; }
+  // The lens's distortion as the renderer applies it (inactive without k1, k2).
+  const LensDistortion& lens() const { return *lens_; }
   const Eigen::Matrix3d& body_from_camera() const { return body_from_camera_; }
   const LocalEnu& enu() const { return enu_; }
   int uav_count() const { return static_cast<int>(uavs_.size()); }
@@ -179,6 +185,7 @@ class Scenario {
 
   SimulatorOptions options_;
   CameraIntrinsics intrinsics_;
+  std::shared_ptr<const LensDistortion> lens_;
   Eigen::Matrix3d body_from_camera_;
   LocalEnu enu_;
   std::vector<UavModel> uavs_;

@@ -58,7 +58,7 @@ nlohmann::json options_json(const SimulatorOptions& o) {
                      {"altitude_m", f.altitude_m}, {"heading_deg", f.heading_deg}, {"speed_mps", f.speed_mps},
                      {"path_heading_deg", f.path_heading_deg}}},
       {"camera", {{"width", o.camera.width}, {"height", o.camera.height}, {"diagonal_fov_deg", o.camera.diagonal_fov_deg},
-                  {"supersample", o.camera.supersample}}},
+                  {"supersample", o.camera.supersample}, {"k1", o.camera.k1}, {"k2", o.camera.k2}}},
       {"motion", {{"wind_deg", m.wind_deg}, {"wind_tau_s", m.wind_tau_s}, {"yaw_wander_deg", m.yaw_wander_deg},
                   {"position_wander_m", m.position_wander_m}, {"altitude_wander_m", m.altitude_wander_m},
                   {"lateral_drift_m", m.lateral_drift_m}}},

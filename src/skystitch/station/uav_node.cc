@@ -7,22 +7,25 @@
 
 namespace skystitch {
 
-UavNode::UavNode(UavNodeOptions options) : options_(std::move(options)) {
+UavNode::UavNode(UavNodeOptions options)
+    : options_(std::move(options)), lens_(std::make_shared<const LensCorrection>(options_.lens)) {
   options_.check().throw_if_invalid("UavNode");
 }
 
-FramePacket UavNode::process(int64_t frame, const cv::Mat& bgr, const TelemetrySample& telemetry) {
+FramePacket UavNode::process(int64_t frame, const cv::Mat& frame_bgr, const TelemetrySample& telemetry) {
   FramePacket p;
   p.frame = frame;
   p.t_us = telemetry.t_us;
   p.telemetry = telemetry;
+  const cv::Mat bgr = lens_->undistort(frame_bgr);
   p.image = bgr;
   cv::Mat gray;
   cv::cvtColor(bgr, gray, cv::COLOR_BGR2GRAY);
   const OrbOptions& orb = options_.orb;
   if (orb.corners_per_candidate > 0) {
     if (fast_threshold_ <= 0) fast_threshold_ = orb.fast_threshold;
-    fast_threshold_ = tune_fast_threshold(gray, fast_threshold_, orb.fast_threshold,
+    double scale = 1.0;
+    fast_threshold_ = tune_fast_threshold(detection_image(gray, orb, &scale), fast_threshold_, orb.fast_threshold,
                                           orb.corners_per_candidate * orb.oversample * orb.max_features);
   }
   const FeatureSet features = extract_orb(gray, orb, fast_threshold_);

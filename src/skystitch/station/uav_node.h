@@ -4,12 +4,15 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
 
+#include "skystitch/compose/lens.h"
 #include "skystitch/feature/orb.h"
+#include "skystitch/geometry/camera.h"
 #include "skystitch/station/frame_packet.h"
 #include "skystitch/track/frame_flow.h"
 
@@ -19,6 +22,9 @@ struct UavNodeOptions {
   OrbOptions orb;
   bool compute_flow = false;  // also the homography from the previous frame (the temporal stage's input)
   FlowOptions flow;
+  // The camera's calibration: a lens with distortion coefficients is corrected (one remap, computed
+  // once) before anything else, and the packet carries the pinhole image. Default: no correction.
+  CameraIntrinsics lens;
   OptionProblems check() const { return OptionProblems().nested("orb", orb.check()).nested("flow", flow.check()); }
 };
 
@@ -31,6 +37,7 @@ class UavNode {
 
  private:
   UavNodeOptions options_;
+  std::shared_ptr<const LensCorrection> lens_;  // shared by copies of the node
   cv::Mat previous_gray_;
   std::vector<cv::Mat> previous_pyramid_;      // its flow pyramid, built once
   int64_t previous_frame_ = -1;
