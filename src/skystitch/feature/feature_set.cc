@@ -100,6 +100,7 @@ std::vector<uint8_t> serialize_features(const FeatureSet& f) {
   w.u32(static_cast<uint32_t>(f.size()));
   w.u16(static_cast<uint16_t>(f.image_width));
   w.u16(static_cast<uint16_t>(f.image_height));
+  w.u16(quantize(f.detect_scale, 256.0f));
   for (const Keypoint& k : f.keypoints) {
     w.f32(k.x);
     w.f32(k.y);
@@ -121,7 +122,7 @@ Result<FeatureSet> deserialize_features(const uint8_t* data, size_t size) {
   Reader r(data, size);
   r.skip(4);
   const uint16_t version = r.u16();
-  if (version != kFeatureWireVersion)
+  if (version < 1 || version > kFeatureWireVersion)
     return Status::error("feature packet: version " + std::to_string(version) + " is not supported (this build reads " +
                          std::to_string(kFeatureWireVersion) + ")");
   const size_t desc = r.u16();
@@ -129,6 +130,11 @@ Result<FeatureSet> deserialize_features(const uint8_t* data, size_t size) {
   FeatureSet f;
   f.image_width = r.u16();
   f.image_height = r.u16();
+  if (version >= 2) {
+    if (r.remaining() < 2 + 4) return Status::error("feature packet: truncated header");
+    f.detect_scale = r.u16() / 256.0f;
+    if (!(f.detect_scale >= 1.0f / 256)) return Status::error("feature packet: zero detection scale");
+  }
   const size_t body = count * (kKeypointBytes + desc);
   if (count > (size / (kKeypointBytes + 1)) || r.remaining() != body + 4)
     return Status::error("feature packet: length " + std::to_string(size) + " does not match its " +

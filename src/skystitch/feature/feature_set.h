@@ -26,6 +26,10 @@ struct FeatureSet {
   int image_height = 0;
   std::vector<Keypoint> keypoints;
   cv::Mat descriptors;  // keypoints.size() rows of CV_8U bytes (32 per row for ORB)
+  // Full-image pixels per pixel of the image the features were detected on (1: full resolution;
+  // 3: a 4000 px photo detected at 1333 px). Keypoints are in full-image pixels either way; their
+  // position is only as good as the detection image, and RANSAC's inlier threshold scales with it.
+  float detect_scale = 1.0f;
 
   size_t size() const { return keypoints.size(); }
   int descriptor_bytes() const { return descriptors.empty() ? 0 : descriptors.cols; }
@@ -33,13 +37,14 @@ struct FeatureSet {
   bool check() const;
 };
 
-// Wire form, version 1 (little-endian):
+// Wire form, version 2 (little-endian):
 //   "SKFT" | u16 version | u16 descriptor_bytes | u32 count | u16 width | u16 height
+//   | u16 detect_scale*256 (version 2 only; version 1 reads as 1)
 //   count x { f32 x | f32 y | u16 size*16 | u16 angle*100 | f32 response | u8 octave }   (17 bytes)
 //   count x descriptor_bytes
 //   u32 FNV-1a checksum of every byte before it
-// A newer version is refused, never misread.
-inline constexpr uint16_t kFeatureWireVersion = 1;
+// Version 1 still reads; a newer version is refused, never misread.
+inline constexpr uint16_t kFeatureWireVersion = 2;
 std::vector<uint8_t> serialize_features(const FeatureSet& features);
 Result<FeatureSet> deserialize_features(const uint8_t* data, size_t size);
 inline Result<FeatureSet> deserialize_features(const std::vector<uint8_t>& bytes) {

@@ -1,5 +1,8 @@
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -68,7 +71,7 @@ TEST(FeatureWire, RoundTripsWithinTheQuantisation) {
   const FeatureSet f = extract_orb(textured(320, 240, 2), OrbOptions{});
   ASSERT_GT(f.size(), 100u);
   const std::vector<uint8_t> bytes = serialize_features(f);
-  EXPECT_EQ(bytes.size(), 16 + f.size() * (17 + 32) + 4);
+  EXPECT_EQ(bytes.size(), 18 + f.size() * (17 + 32) + 4);
   auto g = deserialize_features(bytes);
   ASSERT_TRUE(g.ok()) << g.status().message();
   ASSERT_EQ(g->size(), f.size());
@@ -100,6 +103,48 @@ TEST(FeatureWire, RefusesDamagedPackets) {
   EXPECT_FALSE(deserialize_features(other).ok());
   EXPECT_FALSE(deserialize_features(nullptr, 0).ok());
   EXPECT_FALSE(deserialize_features(std::vector<uint8_t>(10, 0)).ok());
+}
+
+// A frame over detect_max_side is detected shrunk by a whole factor (4000 px: 4x, 1000 px) and its
+// keypoints come back in full-image pixels: the same corners as detecting on the small image
+// directly, scaled by 4 about the pixel-centre convention (full = (small + 0.5) * 4 - 0.5).
+TEST(Orb, LargeFramesAreDetectedShrunkAndKeypointsScaledBack) {
+  const cv::Mat small = textured(1000, 600, 7);
+  cv::Mat big;
+  cv::resize(small, big, cv::Size(4000, 2400), 0, 0, cv::INTER_NEAREST);  // each pixel a 4 x 4 block
+  OrbOptions o;
+  o.max_features = 400;
+  const FeatureSet f = extract_orb(big, o);
+  EXPECT_FLOAT_EQ(f.detect_scale, 4.0f);
+  EXPECT_EQ(f.image_width, 4000);
+  o.detect_max_side = 0;
+  const FeatureSet g = extract_orb(small, o);
+  EXPECT_FLOAT_EQ(g.detect_scale, 1.0f);
+  ASSERT_GT(f.size(), 300u);
+  int close = 0;
+  for (const Keypoint& k : f.keypoints) {
+    const float sx = (k.x + 0.5f) / 4 - 0.5f, sy = (k.y + 0.5f) / 4 - 0.5f;
+    float best = 1e9f;
+    for (const Keypoint& q : g.keypoints) best = std::min(best, std::hypot(q.x - sx, q.y - sy));
+    close += best < 0.25f;
+  }
+  EXPECT_GT(close, static_cast<int>(0.9 * f.size()));
+  // The scale travels on the wire.
+  auto back = deserialize_features(serialize_features(f));
+  ASSERT_TRUE(back.ok());
+  EXPECT_FLOAT_EQ(back->detect_scale, 4.0f);
+  // Version 1 (no scale field) still reads, as scale 1.
+  std::vector<uint8_t> v1 = serialize_features(g);
+  v1.erase(v1.begin() + 16, v1.begin() + 18);
+  v1[4] = 1;
+  v1.resize(v1.size() - 4);
+  uint32_t h = 2166136261u;
+  for (uint8_t b : v1) h = (h ^ b) * 16777619u;
+  for (int i = 0; i < 4; ++i) v1.push_back(static_cast<uint8_t>(h >> (8 * i)));
+  auto old = deserialize_features(v1);
+  ASSERT_TRUE(old.ok()) << old.status().message();
+  EXPECT_EQ(old->size(), g.size());
+  EXPECT_FLOAT_EQ(old->detect_scale, 1.0f);
 }
 
 TEST(FeatureWire, EmptySetRoundTrips) {

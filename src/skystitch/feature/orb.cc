@@ -1,6 +1,7 @@
 #include "skystitch/feature/orb.h"
 
 #include <algorithm>
+#include <cmath>
 #include <numeric>
 #include <stdexcept>
 
@@ -18,7 +19,22 @@ OptionProblems OrbOptions::check() const {
       .at_least("corners_per_candidate", corners_per_candidate, 0.0)
       .at_least("spread_cols", spread_cols, 1)
       .at_least("spread_rows", spread_rows, 1)
-      .at_least("oversample", oversample, 1.0);
+      .at_least("oversample", oversample, 1.0)
+      .require(detect_max_side == 0 || detect_max_side >= 64, "detect_max_side", detect_max_side,
+               "must be 0 (full resolution) or at least 64");
+}
+
+cv::Mat detection_image(const cv::Mat& gray, const OrbOptions& o, double* scale) {
+  *scale = 1.0;
+  const int side = std::max(gray.cols, gray.rows);
+  if (o.detect_max_side <= 0 || side <= o.detect_max_side) return gray;
+  const int factor = (side + o.detect_max_side - 1) / o.detect_max_side;
+  cv::Mat small;
+  // A whole factor keeps the pixel grids aligned: full = (small + 0.5) * factor - 0.5 exactly.
+  cv::resize(gray(cv::Rect(0, 0, gray.cols / factor * factor, gray.rows / factor * factor)), small,
+             cv::Size(gray.cols / factor, gray.rows / factor), 0, 0, cv::INTER_AREA);
+  *scale = factor;
+  return small;
 }
 
 namespace {
@@ -59,15 +75,18 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o, int threshold)
   o.check().throw_if_invalid("extract_orb");
   if (image.empty() || (image.type() != CV_8UC1 && image.type() != CV_8UC3))
     throw std::invalid_argument("extract_orb: expects a non-empty CV_8UC1 or CV_8UC3 image");
-  cv::Mat gray;
+  cv::Mat full;
   if (image.channels() == 3) {
-    cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(image, full, cv::COLOR_BGR2GRAY);
   } else {
-    gray = image;
+    full = image;
   }
   FeatureSet out;
-  out.image_width = gray.cols;
-  out.image_height = gray.rows;
+  out.image_width = full.cols;
+  out.image_height = full.rows;
+  double scale = 1.0;
+  const cv::Mat gray = detection_image(full, o, &scale);
+  out.detect_scale = static_cast<float>(scale);
   const int candidates = static_cast<int>(o.max_features * o.oversample);
   auto orb_with = [&](int threshold) {
     return cv::ORB::create(candidates, static_cast<float>(o.scale_factor), o.levels, 31, 0, 2, cv::ORB::HARRIS_SCORE,
@@ -132,8 +151,11 @@ FeatureSet extract_orb(const cv::Mat& image, const OrbOptions& o, int threshold)
   orb->compute(gray, kept, desc);
   kps = std::move(kept);
   out.keypoints.reserve(kps.size());
+  const float sc = static_cast<float>(scale);
   for (const cv::KeyPoint& k : kps) {
-    out.keypoints.push_back({k.pt.x, k.pt.y, k.size, k.angle, k.response, k.octave});
+    // Pixel centres on integers in both images: full = (detected + 0.5) * scale - 0.5.
+    out.keypoints.push_back({(k.pt.x + 0.5f) * sc - 0.5f, (k.pt.y + 0.5f) * sc - 0.5f, k.size * sc, k.angle,
+                             k.response, k.octave});
   }
   out.descriptors = kps.empty() ? cv::Mat() : desc.clone();
   return out;
