@@ -6,6 +6,7 @@
 
 #include "skystitch/align/global_alignment.h"
 #include "skystitch/align/overlap_graph.h"
+#include "skystitch/align/telemetry_consistency.h"
 #include "skystitch/estimate/testing.h"
 #include "skystitch/geometry/homography.h"
 
@@ -229,6 +230,110 @@ TEST(Align, AlignmentFollowsTemporalPriorsAndMarksFlowOnlySourcesPredicted) {
   EXPECT_GT(testing::homography_rms(g.pano_from_cam[0], truth[0], 0, 0, 1279, 1023, 8), 60.0);
   EXPECT_EQ(g.state[2], SourceState::kPrior);
 }
+
+
+// ---- Telemetry against the images (telemetry_consistency.h) ----
+
+namespace consistency {
+
+// A 3 x 4 formation with exact pairs; priors the truth moved by ~1 sigma of GPS (20 px), except
+// where `corrupt` changes one.
+struct Problem {
+  std::vector<ConsistencySource> sources;
+  std::vector<PairConstraint> pairs;
+};
+
+Problem make(uint64_t seed) {
+  const std::vector<Eigen::Matrix3d> truth = grid_truth(3, 4, seed);
+  std::vector<SourcePrior> priors;
+  Problem p;
+  make_problem(truth, 0.0, seed, &priors, &p.pairs);
+  std::mt19937_64 rng(seed + 7);
+  std::normal_distribution<double> n01(0, 1);
+  for (const Eigen::Matrix3d& t : truth) {
+    Eigen::Matrix3d off = Eigen::Matrix3d::Identity();
+    off(0, 2) = 20 * n01(rng), off(1, 2) = 20 * n01(rng);
+    p.sources.push_back({true, off * t, kW, kH, 20.0});
+  }
+  return p;
+}
+
+// Turns source s's prior by `deg` about its image centre.
+void turn(ConsistencySource* s, double deg) {
+  const Eigen::Vector2d c = apply_homography(s->prior_pano_from_cam, {(kW - 1) / 2.0, (kH - 1) / 2.0});
+  const double a = deg * M_PI / 180.0;
+  Eigen::Matrix3d r;
+  r << std::cos(a), -std::sin(a), c.x() - std::cos(a) * c.x() + std::sin(a) * c.y(), std::sin(a), std::cos(a),
+      c.y() - std::sin(a) * c.x() - std::cos(a) * c.y(), 0, 0, 1;
+  s->prior_pano_from_cam = r * s->prior_pano_from_cam;
+}
+
+TEST(TelemetryConsistency, ConsistentPriorsFlagNothing) {
+  for (uint64_t seed : {1, 2, 3}) {
+    const Problem p = make(seed);
+    const auto d = check_sources(p.sources, p.pairs, ConsistencyOptions{});
+    for (size_t s = 0; s < d.size(); ++s) {
+      EXPECT_TRUE(d[s].checked) << s;
+      EXPECT_FALSE(d[s].flagged) << s << ": " << d[s].sigmas << " sigmas";
+      EXPECT_LT(d[s].position_px, 5 * 20.0);
+      EXPECT_LT(std::abs(d[s].rotation_deg), 2.0);
+    }
+  }
+}
+
+TEST(TelemetryConsistency, AReversedYawIsFlaggedWithItsSize) {
+  Problem p = make(4);
+  turn(&p.sources[5], 180.0);
+  turn(&p.sources[6], 180.0);  // two neighbours wrong alike still agree only with each other
+  const auto d = check_sources(p.sources, p.pairs, ConsistencyOptions{});
+  for (size_t s = 0; s < d.size(); ++s) {
+    EXPECT_TRUE(d[s].checked) << s;
+    if (s == 5 || s == 6) {
+      EXPECT_TRUE(d[s].flagged) << s;
+      EXPECT_NEAR(std::abs(d[s].rotation_deg), 180.0, 3.0) << s;
+      // Where the pairs put it: its true centre, within the GPS noise of the gauge.
+      EXPECT_LT((apply_homography(d[s].placed_pano_from_cam, {kW / 2.0, kH / 2.0}) -
+                 apply_homography(p.sources[s].prior_pano_from_cam, {kW / 2.0, kH / 2.0}))
+                    .norm(),
+                60.0)
+          << d[s].position_px << " " << d[s].rotation_deg << " " << d[s].scale;
+    } else {
+      EXPECT_FALSE(d[s].flagged) << s;
+    }
+  }
+  // Within a few degrees of the compass's stated sigma nothing is flagged.
+  Problem q = make(4);
+  turn(&q.sources[5], 8.0);
+  for (const Disagreement& x : check_sources(q.sources, q.pairs, ConsistencyOptions{})) EXPECT_FALSE(x.flagged);
+}
+
+TEST(TelemetryConsistency, AGpsJumpIsFlaggedAndAPairAloneFlagsNothing) {
+  Problem p = make(5);
+  Eigen::Matrix3d jump = Eigen::Matrix3d::Identity();
+  jump(0, 2) = 400;  // 20 sigmas
+  p.sources[2].prior_pano_from_cam = jump * p.sources[2].prior_pano_from_cam;
+  const auto d = check_sources(p.sources, p.pairs, ConsistencyOptions{});
+  for (size_t s = 0; s < d.size(); ++s) EXPECT_EQ(d[s].flagged, s == 2) << s;
+  EXPECT_NEAR(d[2].position_px, 400.0, 60.0);
+  // The pair check sees the same jump in the pair alone.
+  for (const PairConstraint& c : p.pairs) {
+    const Disagreement pd = check_pair(p.sources[c.a], p.sources[c.b], c.b_from_a, ConsistencyOptions{});
+    if (c.a == 2 || c.b == 2) {
+      EXPECT_GT(pd.sigmas, 5.0);
+    } else {
+      EXPECT_LT(pd.sigmas, 5.0);
+    }
+  }
+  // Two sources only: which one is wrong cannot be told.
+  std::vector<ConsistencySource> two{p.sources[1], p.sources[2]};
+  std::vector<PairConstraint> one;
+  for (PairConstraint c : p.pairs)
+    if (c.a == 1 && c.b == 2) one.push_back({0, 1, c.b_from_a, c.points_a, 1.0, false});
+  ASSERT_EQ(one.size(), 1u);
+  for (const Disagreement& x : check_sources(two, one, ConsistencyOptions{})) EXPECT_FALSE(x.flagged);
+}
+
+}  // namespace consistency
 
 }  // namespace
 }  // namespace skystitch

@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <complex>
 #include <queue>
 #include <stdexcept>
 
@@ -133,7 +132,7 @@ std::vector<PriorTerm> prior_terms(const SourcePrior& p, const AlignOptions& o) 
   double radius = 0;
   for (size_t k = 0; k + 1 < pts.size(); ++k) radius += (apply_homography(p.pano_from_cam, pts[k]) - pc).norm();
   radius = std::max(1.0, radius / static_cast<double>(pts.size() - 1));
-  std::vector<PriorTerm> terms{{centre, centre, false, 1.0 / o.prior_sigma_px}};
+  std::vector<PriorTerm> terms{{centre, centre, false, 1.0 / (p.sigma_px > 0 ? p.sigma_px : o.prior_sigma_px)}};
   for (size_t k = 0; k + 1 < pts.size(); ++k) terms.push_back({pts[k], centre, true, 1.0 / (o.prior_shape_sigma * radius)});
   return terms;
 }
@@ -154,31 +153,16 @@ void fit_gauge(const std::vector<SourcePrior>& priors, const Tree& tree, std::ve
   int comps = 0;
   for (int c : tree.component) comps = std::max(comps, c + 1);
   for (int c = 0; c < comps; ++c) {
-    std::vector<std::complex<double>> from, to;
+    std::vector<Eigen::Vector2d> from, to;
     for (int s = 0; s < n; ++s) {
       if (tree.component[s] != c || state[s] == SourceState::kMissing || !anchored(priors[s])) continue;
       for (const Eigen::Vector2d& x : prior_points(priors[s])) {
-        const Eigen::Vector2d p = apply_homography((*pano)[s], x), q = apply_homography(anchor(priors[s]), x);
-        from.emplace_back(p.x(), p.y());
-        to.emplace_back(q.x(), q.y());
+        from.push_back(apply_homography((*pano)[s], x));
+        to.push_back(apply_homography(anchor(priors[s]), x));
       }
     }
-    if (from.size() < 2) continue;
-    std::complex<double> pm = 0, qm = 0;
-    for (size_t k = 0; k < from.size(); ++k) pm += from[k], qm += to[k];
-    pm /= static_cast<double>(from.size());
-    qm /= static_cast<double>(from.size());
-    std::complex<double> num = 0;
-    double den = 0;
-    for (size_t k = 0; k < from.size(); ++k) {
-      num += (to[k] - qm) * std::conj(from[k] - pm);
-      den += std::norm(from[k] - pm);
-    }
-    if (!(den > 0)) continue;
-    const std::complex<double> a = num / den, b = qm - a * pm;
-    if (!std::isfinite(a.real()) || !std::isfinite(a.imag()) || std::abs(std::abs(a) - 1.0) > 0.5) continue;
     Eigen::Matrix3d g;
-    g << a.real(), -a.imag(), b.real(), a.imag(), a.real(), b.imag(), 0, 0, 1;
+    if (!fit_similarity(from, to, &g) || std::abs(std::hypot(g(0, 0), g(1, 0)) - 1.0) > 0.5) continue;
     for (int s = 0; s < n; ++s)
       if (tree.component[s] == c && state[s] != SourceState::kMissing) (*pano)[s] = normalize_homography(g * (*pano)[s]);
   }
@@ -277,9 +261,10 @@ class JointProblem {
     double c = 0;
     for (const PairConstraint& p : pairs_) {
       if (var_[p.a] < 0 || var_[p.b] < 0) continue;
+      const double w2 = p.weight * pair_w2(p);
       for (const Eigen::Vector2d& x : p.points_a) {
         const Eigen::Vector2d d = apply_homography(pano[p.a], x) - apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
-        c += p.weight * wp_ * wp_ * d.squaredNorm();
+        c += w2 * d.squaredNorm();
       }
     }
     for (size_t s = 0; s < priors_.size(); ++s) {
@@ -313,11 +298,18 @@ class JointProblem {
   }
 
  private:
+  // A pair is trusted to its own measured residual where that is worse than pair_sigma_px: pairs
+  // that disagree with each other (lens distortion, parallax over trees) cannot then pull the
+  // formation smaller, which shrinks every pair's disagreement in panorama pixels, against the priors.
+  double pair_w2(const PairConstraint& p) const {
+    const double w = p.sigma_px > o_.pair_sigma_px ? 1.0 / p.sigma_px : wp_;
+    return w * w;
+  }
   void add_pairs(const std::vector<Eigen::Matrix3d>& pano, Eigen::MatrixXd* jtj, Eigen::VectorXd* jtr) const {
     for (const PairConstraint& p : pairs_) {
       const int va = var_[p.a], vb = var_[p.b];
       if (va < 0 || vb < 0) continue;
-      const double w2 = p.weight * wp_ * wp_;
+      const double w2 = p.weight * pair_w2(p);
       for (const Eigen::Vector2d& x : p.points_a) {
         Eigen::Vector2d ua, ub;
         const Eigen::Matrix<double, 2, 8> ja = jacobian(pano[p.a], x, &ua);
@@ -428,7 +420,16 @@ AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vec
     close_loops(pairs, tree, &r);
     fit_gauge(priors, tree, &r.pano_from_cam, r.state);
   } else {
-    solve_jointly(JointProblem(priors, pairs, r.state, o), o, &r);
+    const JointProblem problem(priors, pairs, r.state, o);
+    // The chain composes homographies, so on pairs that disagree with each other (a real lens, trees)
+    // it can start far from the solution (footprints shrunk or bent along the tree); where the
+    // telemetry places every source at a lower cost, the solve starts there instead.
+    std::vector<Eigen::Matrix3d> from_priors = r.pano_from_cam;
+    for (int s = 0; s < n; ++s)
+      if (r.state[s] != SourceState::kMissing && (priors[s].valid || priors[s].start_only))
+        from_priors[s] = priors[s].pano_from_cam;
+    if (problem.cost(from_priors) < problem.cost(r.pano_from_cam)) r.pano_from_cam = std::move(from_priors);
+    solve_jointly(problem, o, &r);
   }
   r.pair_rms_px = pair_disagreement_px(r.pano_from_cam, r.state, pairs);
   return r;

@@ -52,6 +52,9 @@ struct SourcePrior {
   Eigen::Matrix3d pano_from_cam = Eigen::Matrix3d::Identity();
   int width = 0;
   int height = 0;
+  double sigma_px = 0.0;        // 1 sigma of the prior's position (pano px); 0: AlignOptions::prior_sigma_px
+  bool start_only = false;      // !valid, but pano_from_cam is a placement to start the joint solve from
+                                //   (a flagged source where its pairs put it: telemetry_consistency.h)
   bool temporal_valid = false;  // the previous alignment advanced by the flow (fused temporal stage)
   Eigen::Matrix3d temporal_pano_from_cam = Eigen::Matrix3d::Identity();
 };
@@ -63,6 +66,8 @@ struct PairConstraint {
   std::vector<Eigen::Vector2d> points_a;                   // sample points of the overlap, pixels of a
   double weight = 1.0;                                     // relative confidence
   bool predicted = false;  // predicted from the last good pair and the flows (eq. 10), not measured
+  double sigma_px = 0.0;   // its measured residual, panorama px; above AlignOptions::pair_sigma_px it
+                           //   replaces it (joint least squares)
 };
 
 // kStitched: placed through at least one measured pair. kPredicted: placed by pairs predicted from

@@ -25,12 +25,16 @@ enum class PairRejection {
   kRansacFailed,  // RANSAC found no model with enough support
   kFewInliers,    // fewer inliers than PairCheckOptions::min_inliers
   kTilt,          // the implied plane tilt exceeds PairCheckOptions::max_tilt_deg
+  kContradictsTelemetry,  // its placement contradicts both sources' telemetry beyond the stated sigmas
+                          //   (align/telemetry_consistency.h), and neither source is flagged
 };
 inline constexpr EnumName<PairRejection> kPairRejectionNames[] = {{PairRejection::kNone, "ok"},
                                                                   {PairRejection::kFewMatches, "few_matches"},
                                                                   {PairRejection::kRansacFailed, "ransac_failed"},
                                                                   {PairRejection::kFewInliers, "few_inliers"},
-                                                                  {PairRejection::kTilt, "tilt"}};
+                                                                  {PairRejection::kTilt, "tilt"},
+                                                                  {PairRejection::kContradictsTelemetry,
+                                                                   "contradicts_telemetry"}};
 inline const char* pair_rejection_name(PairRejection r) { return enum_name(kPairRejectionNames, r); }
 
 // The support check after RANSAC: kFewMatches, kRansacFailed, kFewInliers or kNone.

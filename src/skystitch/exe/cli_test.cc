@@ -70,7 +70,7 @@ TEST(Cli, EverySimulateOptionStatesItsUnitAndDefault) {
   collect_options(sub, &options);
   ASSERT_GT(options.size(), 40u);
   // The unit closes the description in parentheses.
-  const std::regex unit(R"(\((m|m/s|m/px|deg|s|ms|us|Hz|px|grey levels|fraction|fraction, 0\.\.1|count|integer|path|name|flag|CRF)\)$)");
+  const std::regex unit(R"(\((m|m/s|m/px|deg|s|ms|us|Hz|px|grey levels|fraction|fraction, 0\.\.1|count|sigmas|integer|path|name|flag|CRF)\)$)");
   expect_units_and_defaults(options, unit);
 }
 
@@ -84,7 +84,7 @@ TEST(Cli, EveryStitchAndEvalOptionStatesItsUnitAndDefault) {
   UavCommandArgs uav;
   collect_options(add_uav_command(app, uav), &options);
   ASSERT_GT(options.size(), 30u);
-  const std::regex unit(R"(\((m|deg|px|ms|us|Hz|m/px|fraction|factor|count|integer|path|name|flag|CRF|grey levels)\)$)");
+  const std::regex unit(R"(\((m|deg|px|ms|us|Hz|m/px|fraction|factor|count|sigmas|integer|path|name|flag|CRF|grey levels)\)$)");
   expect_units_and_defaults(options, unit);
 }
 
@@ -97,7 +97,7 @@ TEST(Cli, EveryGroundAndSwarmOptionStatesItsUnitAndDefault) {
   collect_options(add_swarm_command(app, swarm), &options);
   ASSERT_GT(options.size(), 60u);
   const std::regex unit(
-      R"(\((m|deg|px|ms|s|Hz|m/px|fraction|factor|count|integer|path|name|flag|CRF|list|port|URL|IPv4 address|quality, 1\.\.100)\)$)");
+      R"(\((m|deg|px|ms|s|Hz|m/px|fraction|factor|count|sigmas|integer|path|name|flag|CRF|list|port|URL|IPv4 address|quality, 1\.\.100)\)$)");
   expect_units_and_defaults(options, unit);
 }
 
@@ -290,7 +290,7 @@ TEST(Cli, EveryBenchOptionStatesItsUnitAndDefault) {
   std::vector<const CLI::Option*> options;
   collect_options(add_bench_command(app, bench), &options);
   ASSERT_GT(options.size(), 40u);
-  const std::regex unit(R"(\((m|deg|px|ms|s|m/px|fraction|count|counts|integer|path|name|flag|CRF|grey levels)\)$)");
+  const std::regex unit(R"(\((m|deg|px|ms|s|m/px|fraction|count|counts|sigmas|integer|path|name|flag|CRF|grey levels)\)$)");
   expect_units_and_defaults(options, unit);
 }
 

@@ -46,6 +46,11 @@ void add_matching_options(CLI::App* sub, GroundStationOptions& g) {
   auto* m = sub->add_option_group("Matching");
   add_enum_option(m, "--matcher", g.matcher, kMatcherKindNames,
                   "search (telemetry-guided search region) or brute (all pairs of features) (name)");
+  m->add_option("--brute-retries", g.brute_retries,
+                "search: pairs per frame set matched again over all features when the search region failed and no "
+                "earlier frame verified their prior (a compass 180 deg off, a GPS jump); 0 = never (count)")
+      ->check(Range(0, 100000))
+      ->capture_default_str();
   m->add_option("--radius", g.match.radius_px, "Search radius around the predicted position (px)")
       ->check(Range(1.0, 10000.0))
       ->capture_default_str();
@@ -92,9 +97,26 @@ void add_estimation_options(CLI::App* sub, GroundStationOptions& g) {
       ->capture_default_str();
   add_enum_option(r, "--align", g.align.method, kAlignMethodNames,
                   "joint-ls (joint least squares) or loop-closing (SkyStitch) (name)");
-  r->add_option("--prior-sigma", g.prior_sigma_m, "Expected horizontal error of a telemetry prior (m)")
+  r->add_option("--prior-sigma", g.prior_sigma_m,
+                "Expected horizontal error of a telemetry prior, where its row states none (h_acc_m) (m)")
       ->check(Range(0.001, 10000.0))
       ->capture_default_str();
+  r->add_option("--scale-sigma", g.align.prior_shape_sigma,
+                "Expected relative error of a prior's footprint size and shape (altitude error / altitude) "
+                "(fraction)")
+      ->check(Range(0.0001, 1.0))
+      ->capture_default_str();
+  r->add_option("--yaw-sigma", g.consistency.rotation_sigma_deg,
+                "Expected error of a prior's rotation (compass or gimbal yaw) (deg)")
+      ->check(Range(0.01, 180.0))
+      ->capture_default_str();
+  r->add_option("--max-sigmas", g.consistency.max_sigmas,
+                "Telemetry contradicting the images by more than this many sigmas: the source is flagged and placed "
+                "from its pairs, or the pair is rejected (sigmas)")
+      ->check(Range(0.1, 1000.0))
+      ->capture_default_str();
+  r->add_flag("--no-telemetry-check{false}", g.check_telemetry,
+              "Do not check telemetry against the images (no source flagged, no pair rejected for it) (flag)");
 }
 
 void add_temporal_options(CLI::App* sub, GroundStationOptions& g, double* sync_tolerance_ms) {
@@ -176,6 +198,11 @@ CLI::Option_group* add_uav_feature_options(CLI::App* sub, UavNodeOptions* uav) {
   f->add_option("--fast-threshold", uav->orb.fast_threshold,
                 "Lowest FAST corner threshold; the node raises it frame by frame on busy ground (grey levels)")
       ->check(CLI::Range(1, 254))
+      ->capture_default_str();
+  f->add_option("--detect-side", uav->orb.detect_max_side,
+                "Frames with a longer side are detected on a copy shrunk to it, keypoints scaled back; 0 = full "
+                "resolution (px)")
+      ->check(CLI::Range(0, 65535))
       ->capture_default_str();
   f->add_option("--flow-points", uav->flow.max_points, "Corners tracked for the inter-frame homography (count)")
       ->check(CLI::Range(8, 100000))

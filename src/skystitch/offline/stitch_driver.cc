@@ -32,8 +32,8 @@ namespace {
 // What the run's log says once per kind, and what its summary counts.
 class StitchLog {
  public:
-  StitchLog(const RecordedScene& scene, const StitchRunOptions& o, int64_t tolerance_us)
-      : scene_(scene), o_(o), tolerance_us_(tolerance_us) {}
+  StitchLog(const RecordedScene& scene, const StitchRunOptions& o, int64_t tolerance_us, double gsd_m)
+      : scene_(scene), o_(o), tolerance_us_(tolerance_us), gsd_m_(gsd_m) {}
   void frame(const FrameAlignment& a, int64_t tick, StitchSummary* summary);
   void finish(const StitchSummary& summary, const std::string& out_dir, const std::vector<int64_t>& damaged) const;
 
@@ -43,6 +43,7 @@ class StitchLog {
   const RecordedScene& scene_;
   const StitchRunOptions& o_;
   int64_t tolerance_us_;
+  double gsd_m_;
   std::set<std::string> logged_;
   std::map<std::string, int64_t> rejections_;  // reason -> count
   std::map<std::string, std::vector<double>> timings_;
@@ -58,6 +59,12 @@ void StitchLog::frame(const FrameAlignment& a, int64_t tick, StitchSummary* summ
 void StitchLog::sources(const FrameAlignment& a, StitchSummary* summary) {
   for (size_t s = 0; s < a.sources.size(); ++s) {
     const std::string& id = scene_.uavs()[s].id;
+    const Disagreement& d = a.sources[s].telemetry;
+    if (d.flagged && logged_.insert("flagged:" + id).second)
+      spdlog::warn("{}: its telemetry contradicts its pairs at t={} us (position {:.1f} m, rotation {:.1f} deg, scale "
+                   "{:.3f}: {:.0f} sigmas): placed from the images (logged once per source; frames.jsonl's "
+                   "telemetry_check has every frame)",
+                   id, a.t_us, d.position_px * gsd_m_, d.rotation_deg, d.scale, d.sigmas);
     switch (a.sources[s].state) {
       case SourceState::kStitched: ++summary->stitched; break;
       case SourceState::kPredicted: ++summary->predicted; break;
@@ -184,7 +191,7 @@ Result<StitchSummary> stitch_scene(const std::string& scene_dir, const std::stri
                mode == TemporalMode::kFused ? std::string(" (") + fusion_method_name(o.station.temporal.fusion) + ")"
                                             : std::string());
   StitchSummary summary;
-  StitchLog log(*scene, o, (*frames)->tolerance_us());
+  StitchLog log(*scene, o, (*frames)->tolerance_us(), canvas->gsd_m);
   Stopwatch watch;
   ProgressBar bar("stitch", (*frames)->instants(), "frames", o.progress);
   while (true) {

@@ -11,6 +11,7 @@
 #include <Eigen/Core>
 
 #include "skystitch/align/global_alignment.h"
+#include "skystitch/align/telemetry_consistency.h"
 #include "skystitch/estimate/pair_checks.h"
 #include "skystitch/track/frame_flow.h"
 
@@ -31,8 +32,10 @@ struct PairResult {
   bool predicted = false;          // dropped, but predicted from its last good homography and the flows (eq. 10)
   double search_radius_px = 0.0;   // radius the search-region matcher used
   bool coarse_pass = false;        // the matcher's coarse vote pass ran (the prior was not yet verified)
+  bool brute_retry = false;        // matched again over all features after the search region failed, and kept
   double prior_residual_px = -1.0; // accepted pairs: largest offset of the search prior in the overlap (px of b)
   int64_t comparisons = 0;         // descriptor distances the matcher computed
+  double telemetry_sigmas = 0.0;   // kContradictsTelemetry: how far its placement is from the priors' (sigmas)
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated
   Eigen::Matrix3d b_from_a_prior = Eigen::Matrix3d::Identity();
 };
@@ -49,6 +52,9 @@ struct SourceResult {
   // pano_from_cam that frame's alignment).
   Eigen::Matrix3d extrapolated_pano_from_cam = Eigen::Matrix3d::Identity();
   InterFrameMotion flow;  // as it arrived with the frame (from_frame -1: none sent)
+  double prior_sigma_px = 0.0;  // 1 sigma of the prior's position (its h_acc_m, else the station's prior_sigma_m)
+  // Its prior against its group's pairs (check_telemetry); flagged: placed from the images only.
+  Disagreement telemetry;
 };
 
 // What each step of GroundStation::estimate() did, for logs and tests (not written to frames.jsonl).
@@ -62,10 +68,13 @@ struct EstimateSteps {
   int candidate_pairs = 0;
   int64_t comparisons = 0;      // descriptor distances, all pairs
   int coarse_passes = 0;
+  int brute_retries = 0;        // pairs matched again over all features (estimate_pairs)
   int ransac_problems = 0;      // pairs with 4 or more matches
   int refined = 0;              // pairs the sub-pixel stage re-solved
   int accepted = 0;
   int recovered = 0;            // failed pairs predicted from flow (eq. 10)
+  int telemetry_flagged = 0;    // sources whose telemetry contradicts their pairs (placed from the images)
+  int contradicting_pairs = 0;  // pairs rejected as contradicting unflagged telemetry
   int flow_placed = 0;          // temporal stage: sources placed by flow only (flow mode)
   int extrapolated = 0;
   int drift_placed = 0;         // prior-only sources placed by their drift-compensated prior

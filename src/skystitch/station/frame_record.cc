@@ -23,6 +23,13 @@ nlohmann::json sources_json(const FrameAlignment& a, const GroundStation& statio
     o["prior_pano_from_cam"] = r.prior_valid ? matrix_json(r.prior_pano_from_cam) : nlohmann::json(nullptr);
     o["features"] = r.features;
     if (r.telemetry_held) o["telemetry_held"] = true;
+    if (r.telemetry.checked) {
+      o["telemetry_check"] = {{"flagged", r.telemetry.flagged},
+                              {"position_m", r.telemetry.position_px * station.canvas().gsd_m},
+                              {"rotation_deg", r.telemetry.rotation_deg},
+                              {"scale", r.telemetry.scale},
+                              {"sigmas", r.telemetry.sigmas}};
+    }
     if (r.state == SourceState::kExtrapolated) o["extrapolated_pano_from_cam"] = matrix_json(r.extrapolated_pano_from_cam);
     if (r.flow.from_frame >= 0) {
       o["flow"] = {{"from_frame", r.flow.from_frame},
@@ -51,8 +58,10 @@ nlohmann::json pairs_json(const FrameAlignment& a, const GroundStation& station)
                         {"predicted", p.predicted},
                         {"search_radius_px", p.search_radius_px},
                         {"coarse_pass", p.coarse_pass},
+                        {"brute_retry", p.brute_retry},
                         {"comparisons", p.comparisons}};
     if (p.prior_residual_px >= 0) o["prior_residual_px"] = p.prior_residual_px;
+    if (p.rejection == PairRejection::kContradictsTelemetry) o["telemetry_sigmas"] = p.telemetry_sigmas;
     if (!p.refine_note.empty()) o["refine_note"] = p.refine_note;
     o["cam_b_from_cam_a"] = p.inliers > 0 || p.predicted ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
     pairs.push_back(o);

@@ -1,5 +1,6 @@
 #include "skystitch/station/ground_station.h"
 
+#include <cmath>
 #include <stdexcept>
 
 #include <Eigen/Dense>
@@ -17,12 +18,14 @@ OptionProblems GroundStationOptions::check() const {
   return OptionProblems()
       .above_at_most("min_pair_overlap", min_pair_overlap, 0.0, 1.0)
       .at_least("max_pairs_per_source", max_pairs_per_source, 0)
+      .at_least("brute_retries", brute_retries, 0)
       .nested("match", match.check())
       .nested("ransac", ransac.check())
       .nested("subpixel", subpixel.check())
       .nested("checks", checks.check())
       .nested("align", align.check())
       .above("prior_sigma_m", prior_sigma_m, 0.0)
+      .nested("consistency", consistency.check())
       .nested("compose", compose.check())
       .nested("temporal", temporal.check());
 }
@@ -75,6 +78,7 @@ FrameAlignment GroundStation::estimate(const FrameSet& set, TemporalFilter* filt
   timed("ransac", [&] { estimate_pairs(w); });
   timed("subpixel", [&] { refine_pairs(w); });
   check_pairs(w);
+  check_telemetry(w);
   recover_pairs(w);
   timed("align", [&] { align(w); });
   if (w.filter != nullptr) timed("temporal", [&] { advance_temporal(w); });
@@ -116,6 +120,8 @@ void GroundStation::compute_priors(Work& w) const {
     r.telemetry_held = p->telemetry_held;
     r.flow = p->flow;
     r.prior_valid = prior(s, p->telemetry, &r.prior_pano_from_cam, &w.enu_from_cam[s]);
+    const double h_acc = p->telemetry.h_acc_m;
+    r.prior_sigma_px = (std::isfinite(h_acc) && h_acc > 0 ? h_acc : options_.prior_sigma_m) / canvas_.gsd_m;
     w.search[s] = r.prior_pano_from_cam;
     w.search_valid[s] = r.prior_valid;
     w.out.steps.priors += r.prior_valid;

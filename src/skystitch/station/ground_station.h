@@ -5,9 +5,13 @@
 //                     alignments, else drift-corrected telemetry)
 //   select_pairs      candidate pairs from the predicted footprints, each source's strongest
 //   match_pairs       search-region (or brute-force) matching around each pair's prior
-//   estimate_pairs    batched RANSAC, then the support checks (matches, inliers)
+//   estimate_pairs    batched RANSAC, then the support checks (matches, inliers); pairs the search
+//                     region failed on, unverified, matched again over all features
 //   refine_pairs      the sub-pixel stage, every k-th frame set
 //   check_pairs       the ill-formed-homography check (tilt after orthorectification)
+//   check_telemetry   telemetry against the images: sources whose priors contradict their group's
+//                     pairs flagged (and placed from the images), pairs contradicting unflagged
+//                     priors rejected (align/telemetry_consistency.h)
 //   recover_pairs     failed pairs predicted from flow (paper eq. 10)
 //   align             global alignment (joint least squares or loop closing, flow as temporal priors)
 //   advance_temporal  flow-only and MEKF fusion, drift-compensated priors, extrapolation, the filter
@@ -22,6 +26,7 @@
 #include <opencv2/core.hpp>
 
 #include "skystitch/align/global_alignment.h"
+#include "skystitch/align/telemetry_consistency.h"
 #include "skystitch/compose/canvas.h"
 #include "skystitch/compose/compositor.h"
 #include "skystitch/estimate/pair_checks.h"
@@ -53,11 +58,16 @@ struct GroundStationOptions {
                                      //   pairs grow linearly with the sources (overlap_graph.h, strongest_pairs)
   MatcherKind matcher = MatcherKind::kSearchRegion;
   MatchOptions match;
+  int brute_retries = 16;            // search matcher: pairs per frame set matched again over all features when
+                                     //   the search region failed and no earlier frame verified their prior
   RansacOptions ransac;
   SubpixelOptions subpixel;
   PairCheckOptions checks;
   AlignOptions align;
   double prior_sigma_m = 2.0;        // expected horizontal error of a telemetry prior; weights the priors
+                                     //   (a sample's own h_acc_m, where it states one, replaces it)
+  bool check_telemetry = true;       // telemetry and images check each other (check_telemetry step)
+  ConsistencyOptions consistency;
   ComposeOptions compose;
   TemporalOptions temporal;          // used when estimate() is given a TemporalFilter
   OptionProblems check() const;
@@ -99,15 +109,18 @@ class GroundStation {
   // The telemetry prior pano_from_cam of a source, or false when the sample is unusable.
   bool prior(int source, const TelemetrySample& t, Eigen::Matrix3d* pano_from_cam, Eigen::Matrix3d* enu_from_cam) const;
 
+  struct Work;  // one frame set's state through the steps (station/estimate_work.h; internal)
+
  private:
-  struct Work;  // one frame set's state through the steps (station/estimate_work.h)
   void unpack_features(Work& w) const;
   void compute_priors(Work& w) const;
   void select_pairs(Work& w) const;
   void match_pairs(Work& w) const;
   void estimate_pairs(Work& w) const;
+  void ransac_pairs(Work& w, const std::vector<size_t>& candidates, uint64_t round) const;
   void refine_pairs(Work& w) const;
   void check_pairs(Work& w) const;
+  void check_telemetry(Work& w) const;
   void recover_pairs(Work& w) const;
   void align(Work& w) const;
   void advance_temporal(Work& w) const;

@@ -1,6 +1,9 @@
 // GroundStation::estimate()'s pair steps: candidate pairs, matching, RANSAC with the support checks,
 // the sub-pixel stage, the tilt check, and recovery of failed pairs from flow.
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <utility>
 
 #include <Eigen/Dense>
@@ -47,6 +50,18 @@ PairConstraint constraint_of(const PairResult& pr, const FramePacket& pa, const 
   c.predicted = predicted;
   return c;
 }
+
+}  // namespace
+
+namespace {
+
+Eigen::Matrix3d full_from_detected(double s) {
+  Eigen::Matrix3d t;
+  t << s, 0, 0.5 * s - 0.5, 0, s, 0.5 * s - 0.5, 0, 0, 1;
+  return t;
+}
+
+void store_matches(const MatchReport& m, const FeatureSet& fa, const FeatureSet& fb, GroundStation::Work& w, size_t k);
 
 }  // namespace
 
@@ -97,12 +112,7 @@ void GroundStation::match_pairs(Work& w) const {
                               : match_brute_force(fa, fb, mo);
     pr.matches = static_cast<int>(m.matches.size());
     pr.comparisons = m.comparisons;
-    Work::Matches& out = w.matches[k];
-    for (const FeatureMatch& fm : m.matches) {
-      out.src.emplace_back(fa.keypoints[fm.a].x, fa.keypoints[fm.a].y);
-      out.dst.emplace_back(fb.keypoints[fm.b].x, fb.keypoints[fm.b].y);
-      out.src_keypoint.push_back(fm.a);
-    }
+    store_matches(m, fa, fb, w, k);
   });
   for (const PairResult& pr : w.out.pairs) {
     w.out.steps.comparisons += pr.comparisons;
@@ -110,36 +120,126 @@ void GroundStation::match_pairs(Work& w) const {
   }
 }
 
-void GroundStation::estimate_pairs(Work& w) const {
+
+// Batched RANSAC over the candidates `ks`, then their support checks (matches, model, inliers).
+void GroundStation::ransac_pairs(Work& w, const std::vector<size_t>& ks, uint64_t round) const {
   const GroundStationOptions& o = options_;
-  w.refine_now = o.subpixel.enabled && w.set.index % o.subpixel.every_k_frames == 0;
   std::vector<HomographyEstimator> problems;
   std::vector<size_t> which;
-  for (size_t k = 0; k < w.candidates.size(); ++k) {
+  // Features detected on a shrunk image are only as precise as its pixels: such a pair's RANSAC runs
+  // in detection pixels (the inlier threshold means the same thing at any size) and its model is
+  // brought back to full-image pixels.
+  std::vector<Work::Matches> shrunk(w.candidates.size());
+  for (size_t k : ks) {
     if (w.matches[k].src.size() < 4) continue;
+    const double sa = w.features[w.candidates[k].a].detect_scale, sb = w.features[w.candidates[k].b].detect_scale;
+    const Work::Matches* m = &w.matches[k];
+    if (sa != 1.0 || sb != 1.0) {
+      for (const Eigen::Vector2d& p : m->src) shrunk[k].src.push_back((p.array() + 0.5) / sa - 0.5);
+      for (const Eigen::Vector2d& p : m->dst) shrunk[k].dst.push_back((p.array() + 0.5) / sb - 0.5);
+      m = &shrunk[k];
+    }
     // One refit with one Gauss-Newton step after the DLT when the sub-pixel stage re-solves the
     // pairs from re-measured points anyway (docs/STITCHING.md, section 13, for what it cost).
-    problems.emplace_back(&w.matches[k].src, &w.matches[k].dst, w.refine_now ? 1 : 3);
+    problems.emplace_back(&m->src, &m->dst, w.refine_now ? 1 : 3);
     which.push_back(k);
   }
   RansacOptions ro = o.ransac;
   ro.random_seed = ransac_detail::mix(o.ransac.random_seed, static_cast<uint64_t>(w.set.index));
+  if (round > 0) ro.random_seed = ransac_detail::mix(ro.random_seed, round);
   if (w.refine_now) ro.refit_rounds = std::min(ro.refit_rounds, 1);  // the sub-pixel stage re-solves
   auto reports = ransac_batch(problems, ro, pool_);
-  w.ransac.assign(w.candidates.size(), {});
-  for (size_t q = 0; q < which.size(); ++q) w.ransac[which[q]] = std::move(reports[q]);
-  w.out.steps.ransac_problems = static_cast<int>(problems.size());
-  // The support checks: enough matches for RANSAC to run, a model, enough inliers.
-  for (size_t k = 0; k < w.candidates.size(); ++k) {
+  for (size_t k : ks) w.ransac[k] = {};
+  for (size_t q = 0; q < which.size(); ++q) {
+    const size_t k = which[q];
+    w.ransac[k] = std::move(reports[q]);
+    if (shrunk[k].src.empty() || !w.ransac[k].success) continue;
+    const double sa = w.features[w.candidates[k].a].detect_scale, sb = w.features[w.candidates[k].b].detect_scale;
+    w.ransac[k].model = normalize_homography(full_from_detected(sb) * w.ransac[k].model * full_from_detected(sa).inverse());
+    w.ransac[k].rms_px *= sb;
+  }
+  w.out.steps.ransac_problems += static_cast<int>(problems.size());
+  for (size_t k : ks) {
     PairResult& pr = w.out.pairs[k];
     const auto& rr = w.ransac[k];
     pr.inliers = rr.inliers;
     pr.rejection = check_support(pr.matches, rr.success, rr.inliers, o.checks);
-    if (!rr.success) continue;
-    pr.rms_px = rr.rms_px;
-    pr.b_from_a = rr.model;
+    pr.b_from_a = rr.success ? rr.model : pr.b_from_a_prior;
+    pr.rms_px = rr.success ? rr.rms_px : 0.0;
   }
 }
+
+void GroundStation::estimate_pairs(Work& w) const {
+  const GroundStationOptions& o = options_;
+  w.refine_now = o.subpixel.enabled && w.set.index % o.subpixel.every_k_frames == 0;
+  w.ransac.assign(w.candidates.size(), {});
+  std::vector<size_t> all(w.candidates.size());
+  for (size_t k = 0; k < all.size(); ++k) all[k] = k;
+  ransac_pairs(w, all, 0);
+  if (o.matcher != MatcherKind::kSearchRegion || o.brute_retries <= 0) return;
+  // Prior-free retries: a pair the search region could not match, whose prior no earlier frame set
+  // verified, is matched again over all features (free of the prior's offset and rotation: a
+  // compass 180 degrees off, a GPS jump), most overlapping first; it keeps whichever did better.
+  std::vector<size_t> retry;
+  for (size_t k = 0; k < w.candidates.size(); ++k) {
+    const PairResult& pr = w.out.pairs[k];
+    if (pr.rejection == PairRejection::kNone || w.features[pr.a].size() == 0 || w.features[pr.b].size() == 0) continue;
+    if (w.filter != nullptr && w.filter->verified_radius(pr.a, pr.b)) continue;
+    retry.push_back(k);
+  }
+  std::stable_sort(retry.begin(), retry.end(),
+                   [&](size_t x, size_t y) { return w.out.pairs[x].predicted_overlap > w.out.pairs[y].predicted_overlap; });
+  if (static_cast<int>(retry.size()) > o.brute_retries) retry.resize(o.brute_retries);
+  if (retry.empty()) return;
+  std::vector<Work::Matches> kept_matches;
+  std::vector<PairResult> kept_pairs;
+  std::vector<RansacReport<Eigen::Matrix3d>> kept_ransac;
+  for (size_t k : retry) {
+    kept_matches.push_back(std::move(w.matches[k]));
+    kept_pairs.push_back(w.out.pairs[k]);
+    kept_ransac.push_back(std::move(w.ransac[k]));
+    w.matches[k] = {};
+  }
+  parallel_for(pool_, retry.size(), [&](size_t q) {
+    const size_t k = retry[q];
+    const FeatureSet& fa = w.features[w.candidates[k].a];
+    const FeatureSet& fb = w.features[w.candidates[k].b];
+    const MatchReport m = match_brute_force(fa, fb, o.match);
+    w.out.pairs[k].matches = static_cast<int>(m.matches.size());
+    w.out.pairs[k].comparisons += m.comparisons;
+    store_matches(m, fa, fb, w, k);
+  });
+  ransac_pairs(w, retry, 1);
+  for (size_t q = 0; q < retry.size(); ++q) {
+    const size_t k = retry[q];
+    PairResult& pr = w.out.pairs[k];
+    w.out.steps.comparisons += pr.comparisons - kept_pairs[q].comparisons;
+    ++w.out.steps.brute_retries;
+    if (pr.inliers > kept_pairs[q].inliers) {
+      pr.brute_retry = true;
+      continue;
+    }
+    const int64_t comparisons = pr.comparisons;
+    pr = kept_pairs[q];
+    pr.comparisons = comparisons;
+    w.matches[k] = std::move(kept_matches[q]);
+    w.ransac[k] = std::move(kept_ransac[q]);
+  }
+}
+
+namespace {
+
+void store_matches(const MatchReport& m, const FeatureSet& fa, const FeatureSet& fb, GroundStation::Work& w, size_t k) {
+  GroundStation::Work::Matches& out = w.matches[k];
+  out = {};
+  for (const FeatureMatch& fm : m.matches) {
+    out.src.emplace_back(fa.keypoints[fm.a].x, fa.keypoints[fm.a].y);
+    out.dst.emplace_back(fb.keypoints[fm.b].x, fb.keypoints[fm.b].y);
+    out.src_keypoint.push_back(fm.a);
+  }
+}
+
+}  // namespace
 
 void GroundStation::refine_pairs(Work& w) const {
   if (!w.refine_now) return;
@@ -185,10 +285,50 @@ void GroundStation::check_pairs(Work& w) const {
     const FramePacket& pa = *w.set.packets[pr.a];
     const FramePacket& pb = *w.set.packets[pr.b];
     PairConstraint c = constraint_of(pr, pa, pb, std::min(1.0, pr.inliers / 100.0), false);
+    // Its residual (pixels of b) in panorama pixels, at b's prior scale.
+    const SourceResult& rb = w.out.sources[pr.b];
+    if (rb.prior_valid)
+      c.sigma_px = pr.rms_px * std::sqrt(std::abs(
+                                   homography_jacobian(rb.prior_pano_from_cam,
+                                                       Eigen::Vector2d((pb.image.cols - 1) / 2.0, (pb.image.rows - 1) / 2.0))
+                                       .determinant()));
     for (const Eigen::Vector2d& x : c.points_a)
       pr.prior_residual_px = std::max(pr.prior_residual_px,
                                       (apply_homography(pr.b_from_a_prior, x) - apply_homography(pr.b_from_a, x)).norm());
     if (c.points_a.size() >= 3) w.constraints.push_back(std::move(c));
+  }
+}
+
+// Telemetry and images check each other (align/telemetry_consistency.h): first the sources, whose
+// priors each group of paired sources tests by its majority; then every accepted pair whose sources
+// are both unflagged against their two priors.
+void GroundStation::check_telemetry(Work& w) const {
+  if (!options_.check_telemetry) return;
+  std::vector<ConsistencySource> sources(w.n);
+  for (int s = 0; s < w.n; ++s) {
+    const FramePacket* p = w.set.packets[s];
+    const SourceResult& r = w.out.sources[s];
+    if (p != nullptr) sources[s] = {r.prior_valid, r.prior_pano_from_cam, p->image.cols, p->image.rows, r.prior_sigma_px};
+  }
+  const ConsistencyOptions& o = options_.consistency;
+  const std::vector<Disagreement> d = check_sources(sources, w.constraints, o);
+  for (int s = 0; s < w.n; ++s) {
+    w.out.sources[s].telemetry = d[s];
+    w.out.steps.telemetry_flagged += d[s].flagged;
+  }
+  for (size_t k = 0; k < w.out.pairs.size(); ++k) {
+    PairResult& pr = w.out.pairs[k];
+    if (!pr.accepted || !sources[pr.a].valid || !sources[pr.b].valid || d[pr.a].flagged || d[pr.b].flagged) continue;
+    const Disagreement pd = check_pair(sources[pr.a], sources[pr.b], pr.b_from_a, o);
+    if (pd.sigmas <= o.max_sigmas) continue;
+    pr.accepted = false;
+    pr.rejection = PairRejection::kContradictsTelemetry;
+    pr.telemetry_sigmas = pd.sigmas;
+    --w.out.steps.accepted;
+    ++w.out.steps.contradicting_pairs;
+    w.constraints.erase(std::remove_if(w.constraints.begin(), w.constraints.end(),
+                                       [&](const PairConstraint& c) { return c.a == pr.a && c.b == pr.b && !c.predicted; }),
+                        w.constraints.end());
   }
 }
 

@@ -12,7 +12,13 @@ void GroundStation::align(Work& w) const {
     const FramePacket* p = w.set.packets[s];
     if (p == nullptr) continue;
     const SourceResult& r = w.out.sources[s];
-    priors[s] = {r.prior_valid, r.prior_pano_from_cam, p->image.cols, p->image.rows};
+    // A flagged source's telemetry contradicts its pairs: it is placed from the images alone.
+    priors[s] = {r.prior_valid && !r.telemetry.flagged, r.prior_pano_from_cam, p->image.cols, p->image.rows,
+                 r.prior_sigma_px};
+    if (r.telemetry.flagged) {
+      priors[s].pano_from_cam = r.telemetry.placed_pano_from_cam;
+      priors[s].start_only = true;
+    }
     if (joint_filter && w.prediction[s]) {
       priors[s].temporal_valid = true;
       priors[s].temporal_pano_from_cam = *w.prediction[s];
