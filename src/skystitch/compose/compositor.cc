@@ -15,7 +15,8 @@ OptionProblems ComposeOptions::check() const {
       .at_least("feather_px", feather_px, 1)
       .above("gain_noise_sigma", gain_noise_sigma, 0.0)
       .above("gain_prior_sigma", gain_prior_sigma, 0.0)
-      .at_least("tile_px", tile_px, 16);
+      .at_least("tile_px", tile_px, 16)
+      .above("max_stretch", max_stretch, 1.0);
 }
 
 ComposeReport compose_panorama(const Canvas& canvas, const std::vector<ComposeSource>& sources,

@@ -35,6 +35,8 @@ struct ComposeOptions {
   double gain_noise_sigma = 10.0; // grey levels: how well overlap means agree once gains are right
   double gain_prior_sigma = 0.1;  // how far a gain may stray from 1
   int tile_px = 64;              // multi-band tile side
+  double max_stretch = 8.0;      // an oblique frame's sky, and pixels covering more than this many times
+                                 //   the ground of its steepest one, are cut before compositing (ground_crop.h)
   OptionProblems check() const;
 };
 

@@ -70,7 +70,7 @@ TEST(Cli, EverySimulateOptionStatesItsUnitAndDefault) {
   collect_options(sub, &options);
   ASSERT_GT(options.size(), 40u);
   // The unit closes the description in parentheses.
-  const std::regex unit(R"(\((m|m/s|m/px|deg|s|ms|us|Hz|px|grey levels|fraction|fraction, 0\.\.1|count|sigmas|integer|path|name|flag|CRF)\)$)");
+  const std::regex unit(R"(\((m|m/s|m/px|deg|s|ms|us|Hz|px|grey levels|fraction|fraction, 0\.\.1|count|sigmas|coefficient|integer|path|name|flag|CRF)\)$)");
   expect_units_and_defaults(options, unit);
 }
 

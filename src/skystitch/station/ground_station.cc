@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "skystitch/compose/exposure.h"
+#include "skystitch/compose/ground_crop.h"
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/orthorectify.h"
 #include "skystitch/station/estimate_work.h"
@@ -172,13 +173,25 @@ cv::Mat GroundStation::compose(const FrameSet& set, FrameAlignment* a, const Exp
     throw std::invalid_argument("GroundStation::compose: the exposure model must hold one entry per source");
   std::vector<ComposeSource> inputs;
   std::vector<cv::Vec3d> gains;  // of a kept exposure model, for the sources composed
+  std::vector<cv::Mat> cropped;  // views of oblique frames cut to their near ground (ground_crop.h)
+  cropped.reserve(sources_.size());
   for (size_t s = 0; s < sources_.size(); ++s) {
     const SourceState st = a->sources[s].state;
     if (st == SourceState::kMissing) continue;
     const FramePacket* p = set.packets[s];
     if (p == nullptr && st == SourceState::kExtrapolated && s < set.held.size()) p = set.held[s];
     if (p == nullptr) continue;
-    inputs.push_back({&p->image, a->sources[s].pano_from_cam});
+    const Eigen::Matrix3d& h = a->sources[s].pano_from_cam;
+    const GroundCrop crop = ground_crop(h, p->image.cols, p->image.rows, options_.compose.max_stretch);
+    if (crop.empty) continue;
+    if (crop.cut) {
+      cropped.push_back(p->image(crop.rect));
+      Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+      shift(0, 2) = crop.rect.x, shift(1, 2) = crop.rect.y;
+      inputs.push_back({&cropped.back(), normalize_homography(h * shift)});
+    } else {
+      inputs.push_back({&p->image, h});
+    }
     if (exposure != nullptr) gains.push_back(exposure->gains()[s]);
   }
   cv::Mat pano;

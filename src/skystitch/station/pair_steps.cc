@@ -149,7 +149,7 @@ void GroundStation::ransac_pairs(Work& w, const std::vector<size_t>& ks, uint64_
   if (round > 0) ro.random_seed = ransac_detail::mix(ro.random_seed, round);
   if (w.refine_now) ro.refit_rounds = std::min(ro.refit_rounds, 1);  // the sub-pixel stage re-solves
   auto reports = ransac_batch(problems, ro, pool_);
-  for (size_t k : ks) w.ransac[k] = {};
+  for (size_t k : ks) w.ransac[k] = RansacReport<Eigen::Matrix3d>{false, 0, 0, 0.0, 0.0, Eigen::Matrix3d::Identity(), {}};
   for (size_t q = 0; q < which.size(); ++q) {
     const size_t k = which[q];
     w.ransac[k] = std::move(reports[q]);
@@ -164,8 +164,12 @@ void GroundStation::ransac_pairs(Work& w, const std::vector<size_t>& ks, uint64_
     const auto& rr = w.ransac[k];
     pr.inliers = rr.inliers;
     pr.rejection = check_support(pr.matches, rr.success, rr.inliers, o.checks);
-    pr.b_from_a = rr.success ? rr.model : pr.b_from_a_prior;
-    pr.rms_px = rr.success ? rr.rms_px : 0.0;
+    pr.b_from_a = pr.b_from_a_prior;
+    pr.rms_px = 0.0;
+    if (rr.success) {
+      pr.b_from_a = rr.model;
+      pr.rms_px = rr.rms_px;
+    }
   }
 }
 
