@@ -75,6 +75,7 @@ struct LiveUavSummary {
   int64_t errors = 0;          // exceptions on damaged data, caught and counted
   int64_t damaged_units = 0;   // KLV units refused (checksum, framing, or not fitting the frame's others)
   double features_share = 1.0; // share of feature chunks that arrived
+  int64_t third_party = 0;      // frames of a third-party sender: features computed at the ground
 };
 
 struct LiveGroundSummary {

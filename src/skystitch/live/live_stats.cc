@@ -28,6 +28,7 @@ LiveUavSummary uav_summary(const std::string& id, const ReceiverStatus& r, const
   u.errors = r.counts.errors;
   u.damaged_units = r.counts.damaged_units;
   u.features_share = r.counts.features_share();
+  u.third_party = r.counts.third_party;
   return u;
 }
 
@@ -47,7 +48,9 @@ nlohmann::json counts_json(const LiveUavSummary& u) {
           {"missing_events", u.missing_events},
           {"errors", u.errors},
           {"damaged_units", u.damaged_units},
-          {"features_share", u.features_share}};
+          {"features_share", u.features_share},
+          {"features_from", u.third_party > 0 ? "ground" : "uav"},
+          {"third_party_frames", u.third_party}};
 }
 
 LiveStats::LiveStats(const std::vector<GroundStream>& streams)

@@ -118,7 +118,10 @@ void Receiver::read_stream(VideoReader& reader) {
   std::vector<std::vector<uint8_t>> units;
   int refused_run = 0;
   int64_t undecodable_seen = 0;
-  while (!stop_.load() && reader.read(&image, nullptr, &damaged, &units)) {
+  int64_t index = 0;
+  third_party_t0_us_.reset();  // a reopened stream restarts its video clock
+  video_period_us_ = reader.fps() > 0 ? 1e6 / reader.fps() : 40000.0;
+  while (!stop_.load() && reader.read(&image, &index, &damaged, &units)) {
     count_undecodable(reader, &undecodable_seen);
     if (!reader.seen_key_frame()) {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -128,7 +131,7 @@ void Receiver::read_stream(VideoReader& reader) {
       continue;
     }
     try {
-      take_picture(std::move(image), damaged, units, &refused_run);
+      take_picture(std::move(image), index, damaged, units, &refused_run);
     } catch (const std::exception& e) {
       std::lock_guard<std::mutex> lock(mutex_);
       if (counts_.errors++ == 0)
@@ -142,10 +145,22 @@ void Receiver::read_stream(VideoReader& reader) {
   }
 }
 
-void Receiver::take_picture(cv::Mat image, bool damaged, const std::vector<std::vector<uint8_t>>& units,
+void Receiver::take_picture(cv::Mat image, int64_t index, bool damaged, const std::vector<std::vector<uint8_t>>& units,
                             int* refused_run) {
   LinkReport report;
-  auto packet = packet_from_link(image, units, options_.ground_alt_m, &report);
+  auto packet = packet_from_link(image, units, options_.ground_alt_m, &report, !skystitch_seen_);
+  skystitch_seen_ = skystitch_seen_ || report.header || report.chunks_received > 0;
+  // A third-party sender need not repeat its metadata with every picture: such a picture keeps the
+  // last metadata's telemetry, at most a second old, as the importer does.
+  if (!packet.ok() && units.empty() && node_ && last_third_party_ &&
+      std::llabs(static_cast<long long>(index - last_third_party_index_)) * video_period_us_ <= 1e6) {
+    FramePacket held = *last_third_party_;
+    held.image = image;
+    held.telemetry_held = true;
+    report = LinkReport{};
+    report.third_party = true;
+    packet = std::move(held);
+  }
   if (!packet.ok()) {
     std::lock_guard<std::mutex> lock(mutex_);
     ++counts_.refused;
@@ -160,6 +175,31 @@ void Receiver::take_picture(cv::Mat image, bool damaged, const std::vector<std::
     return;
   }
   *refused_run = 0;
+  if (report.third_party) {
+    if (!node_) {
+      UavNodeOptions no;
+      no.compute_flow = true;
+      node_ = std::make_unique<UavNode>(no);
+      spdlog::info("{}: a third-party stream (MISB metadata, no skystitch packets): features and flow are computed "
+                   "here",
+                   spec_.id);
+    }
+    if (!packet->telemetry_held) {
+      last_third_party_ = *packet;
+      last_third_party_->image = cv::Mat();
+      last_third_party_index_ = index;
+    }
+    const int64_t frame = third_party_frame_++;
+    packet->telemetry.frame = frame;
+    // MISB time stamps come with the metadata units, which a sender need not repeat with every
+    // picture: capture times follow the video's own clock from the first time stamp on.
+    if (!third_party_t0_us_)
+      third_party_t0_us_ = packet->t_us - static_cast<int64_t>(std::llround(static_cast<double>(index) * video_period_us_));
+    packet->telemetry.t_us = *third_party_t0_us_ + static_cast<int64_t>(std::llround(static_cast<double>(index) * video_period_us_));
+    FramePacket computed = node_->process(frame, packet->image, packet->telemetry);
+    computed.features_at_ground = true;
+    *packet = std::move(computed);
+  }
   Arrival a;
   a.arrival_us = clock_.now_us();
   a.capture_wall_us = report.wall_us;
@@ -176,6 +216,7 @@ void Receiver::take_picture(cv::Mat image, bool damaged, const std::vector<std::
     any_ = true;
     ++counts_.frames_in;
     if (damaged) ++counts_.concealed;
+    counts_.third_party += report.third_party;
     if (report.chunks_expected > 0) {
       counts_.chunks_expected += report.chunks_expected;
       counts_.chunks_received += report.chunks_received;

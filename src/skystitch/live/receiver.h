@@ -13,10 +13,12 @@
 #include <functional>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 
 #include "skystitch/live/frame_set_sync.h"
+#include "skystitch/station/uav_node.h"
 #include "skystitch/util/bounded_queue.h"
 #include "skystitch/util/clock.h"
 #include "skystitch/util/options.h"
@@ -54,6 +56,7 @@ struct ReceiverCounts {
   int64_t errors = 0;          // exceptions on damaged data, caught (each costs the frame or the open stream)
   int64_t damaged_units = 0;   // KLV units refused (checksum, framing, or not fitting the frame's others)
   int64_t chunks_expected = 0, chunks_received = 0;
+  int64_t third_party = 0;     // frames of a third-party sender (MISB metadata only): features computed here
   double features_share() const {
     return chunks_expected > 0 ? static_cast<double>(chunks_received) / chunks_expected : 0.0;
   }
@@ -84,7 +87,7 @@ class Receiver {
  private:
   void run();
   void read_stream(VideoReader& reader);
-  void take_picture(cv::Mat image, bool damaged, const std::vector<std::vector<uint8_t>>& units, int* refused_run);
+  void take_picture(cv::Mat image, int64_t index, bool damaged, const std::vector<std::vector<uint8_t>>& units, int* refused_run);
   void count_undecodable(VideoReader& reader, int64_t* seen);
 
   GroundStream spec_;
@@ -100,6 +103,14 @@ class Receiver {
   std::deque<int64_t> recent_;  // arrival times of the last second
   double link_ms_ = -1.0;
   std::string last_refusal_;
+  // A third-party sender's frames get their features and flow here, as a UAV node would compute them.
+  std::unique_ptr<UavNode> node_;
+  int64_t third_party_frame_ = 0;
+  std::optional<int64_t> third_party_t0_us_;  // capture time of video frame 0 (the first MISB time stamp's)
+  double video_period_us_ = 40000.0;
+  bool skystitch_seen_ = false;                // this stream carried skystitch packets: never third-party
+  std::optional<FramePacket> last_third_party_;  // the last picture's metadata (telemetry only)
+  int64_t last_third_party_index_ = 0;
 };
 
 }  // namespace skystitch

@@ -2,7 +2,9 @@
 // scene's telemetry, its features and its flow.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <cmath>
+#include <filesystem>
 #include <map>
 
 #include "skystitch/feature/feature_set.h"
@@ -10,10 +12,13 @@
 #include "skystitch/klv/st0601.h"
 #include "skystitch/klv/uav_set.h"
 #include "skystitch/io/video.h"
+#include "skystitch/live/receiver.h"
 #include "skystitch/live/uav_stream.h"
 #include "skystitch/net/uav_link.h"
 #include "skystitch/sim/testing.h"
 #include "skystitch/station/uav_node.h"
+#include "skystitch/util/clock.h"
+#include "skystitch/util/testing.h"
 #include "skystitch/sensor/telemetry.h"
 
 namespace skystitch {
@@ -252,6 +257,71 @@ TEST_F(UavStream, MaxRateDropsFramesByCaptureTimeAndErrorsNameWhatIsWrong) {
   auto no_scene = stream_uav((dir_.path() / "nothing").string(), "uav00", (dir_.path() / "x.ts").string(), fast());
   ASSERT_FALSE(no_scene.ok());
   EXPECT_NE(no_scene.status().message().find("scene.json"), std::string::npos) << no_scene.status().message();
+}
+
+// Third-party senders: plain MPEG-TS with MISB metadata and no skystitch packets. The link decodes
+// their telemetry only where the receiver allows it (a stream that never carried skystitch
+// packets); the receiver numbers the frames, times them by the video clock from the first time
+// stamp, and computes features and flow as a node would.
+TEST(UavLink, ThirdPartyMisbPicturesBecomeTelemetryOnlyPackets) {
+  const std::string dir = testing::shared_data_dir() + "/klv/";
+  if (!std::filesystem::exists(dir + "aphill_short.ts")) GTEST_SKIP() << dir << " is absent (../shared/data not beside the checkout)";
+  struct Case {
+    const char* file;
+    double lat, lon;  // where its sensor is
+  };
+  // EG 0104 from a real Predator flight over Fort A.P. Hill, Virginia (H.264 and MPEG-2). The shared
+  // ST 0601 file (h264_klv.ts) carries its metadata apart from the pictures' time stamps, which
+  // the reader cannot pair: such a stream is not covered yet.
+  for (const Case& c : {Case{"aphill_short.ts", 38.1, -77.3}, Case{"aphill_klv_10s.ts", 38.1, -77.3}}) {
+    auto reader = VideoReader::open(dir + c.file);
+    ASSERT_TRUE(reader.ok()) << reader.status().message();
+    cv::Mat image;
+    std::vector<std::vector<uint8_t>> units;
+    int third_party = 0, with_units = 0;
+    while ((*reader)->read(&image, nullptr, nullptr, &units)) {
+      if (units.empty()) continue;
+      ++with_units;
+      EXPECT_FALSE(packet_from_link(image, units, 0.0).ok()) << c.file;  // not allowed: refused as before
+      LinkReport report;
+      auto p = packet_from_link(image, units, 0.0, &report, true);
+      if (!p.ok()) continue;
+      EXPECT_TRUE(report.third_party);
+      EXPECT_EQ(p->frame, -1);
+      EXPECT_TRUE(p->features.empty());
+      EXPECT_NEAR(p->telemetry.lat_deg, c.lat, 0.2) << c.file;
+      EXPECT_NEAR(p->telemetry.lon_deg, c.lon, 0.2) << c.file;
+      EXPECT_GT(p->t_us, 946684800000000LL) << c.file;  // after 2000
+      ++third_party;
+    }
+    EXPECT_GT(with_units, 0) << c.file;
+    EXPECT_GE(third_party, with_units * 9 / 10) << c.file;
+  }
+  // The receiver on the real EG 0104 video: every picture a packet with features computed here.
+  SteadyClock clock;
+  Receiver r({"uav00", dir + "aphill_short.ts"}, ReceiverOptions{}, clock, [] {});
+  r.start();
+  std::vector<Arrival> got;
+  while (got.size() < 40) {
+    auto a = r.queue().pop_for(std::chrono::seconds(20));
+    if (!a) break;
+    got.push_back(std::move(*a));
+  }
+  r.stop();
+  ASSERT_GE(got.size(), 40u);
+  for (size_t k = 0; k < got.size(); ++k) {
+    const FramePacket& p = got[k].packet;
+    EXPECT_TRUE(p.features_at_ground);
+    EXPECT_EQ(p.frame, static_cast<int64_t>(k));
+    auto f = deserialize_features(p.features);
+    ASSERT_TRUE(f.ok());
+    EXPECT_GT(f->size(), 200u);
+    if (k > 0) {
+      EXPECT_NEAR(static_cast<double>(p.t_us - got[k - 1].packet.t_us), 1e6 / 29.97, 1500.0);  // its video clock
+      EXPECT_TRUE(p.flow.valid);
+    }
+  }
+  EXPECT_GE(r.status().counts.third_party, static_cast<int64_t>(got.size()));
 }
 
 }  // namespace

@@ -5,7 +5,9 @@
 #include <optional>
 
 #include "skystitch/feature/feature_set.h"
+#include "skystitch/klv/eg0104.h"
 #include "skystitch/klv/uav_set.h"
+#include "skystitch/sensor/misb.h"
 
 namespace skystitch {
 
@@ -32,6 +34,7 @@ klv::UavSet header_of(const FramePacket& p, int chunks, uint64_t wall_us) {
 struct Received {
   std::optional<klv::UavSet> header;
   std::optional<klv::Uas0601> st0601;
+  std::optional<MisbView> view;  // any sender's MISB metadata (ST 0601 or EG 0104)
   std::map<int, FeatureSet> chunks;  // by index: in the node's order
   int64_t frame = -1;
   uint64_t t_us = 0;
@@ -71,11 +74,18 @@ void take_unit(const std::vector<uint8_t>& unit, Received* in, LinkReport* r) {
   if (packets[0].key == klv::kUasLocalSetKey) {
     auto m = klv::decode_0601(bytes);
     if (m.ok()) {
+      in->view = view_from_0601(*m);
       in->st0601 = std::move(*m);
     } else {
       ++r->damaged_units;
       in->last_error = m.status().message();
     }
+    return;
+  }
+  if (klv::same_key(packets[0].key, klv::kEg0104SetKey)) {
+    bool refused = false;
+    if (auto v = view_from_packet(packets[0], bytes, &refused)) in->view = std::move(v);
+    if (refused) ++r->damaged_units, in->last_error = "an EG 0104 set that does not decode";
     return;
   }
   if (packets[0].key != klv::kUavSetKey) {
@@ -174,7 +184,7 @@ std::vector<std::vector<uint8_t>> link_units(const FramePacket& p, const klv::Ua
 }
 
 Result<FramePacket> packet_from_link(const cv::Mat& image, std::span<const std::vector<uint8_t>> units,
-                                     double ground_alt_m, LinkReport* report) {
+                                     double ground_alt_m, LinkReport* report, bool accept_third_party) {
   LinkReport local;
   LinkReport& r = report != nullptr ? *report : local;
   r = LinkReport{};
@@ -186,6 +196,18 @@ Result<FramePacket> packet_from_link(const cv::Mat& image, std::span<const std::
   r.st0601 = in.st0601.has_value();
   r.chunks_received = static_cast<int>(in.chunks.size());
   if (in.header) r.wall_us = in.header->wall_us;
+  if (accept_third_party && in.frame < 0 && !in.header && in.view && in.view->time_us) {
+    // A third-party sender (plain MPEG-TS with MISB metadata): no features, no frame index; the
+    // receiver numbers its frames and computes features and flow itself.
+    FramePacket p;
+    p.t_us = *in.view->time_us;
+    p.image = image;
+    p.telemetry = telemetry_from_view(*in.view, -1, p.t_us);
+    if (!p.telemetry.is_finite())
+      return Status::error("third-party MISB metadata without a usable position, altitude above ground and attitude");
+    r.third_party = true;
+    return p;
+  }
   if (in.frame < 0)
     return Status::error("no skystitch packet of this frame arrived intact" +
                          (in.last_error.empty() ? "" : " (" + in.last_error + ")"));

@@ -39,6 +39,8 @@ struct LinkReport {
   int chunks_expected = -1;  // from the header or any chunk (-1: unknown)
   int chunks_received = 0;
   uint64_t wall_us = 0;      // capture wall-clock time, 0: not received
+  bool third_party = false;  // no skystitch packet, but MISB metadata (ST 0601 or EG 0104) with a time
+                             //   stamp: the packet has telemetry only (frame -1, no features)
 };
 
 // `ground_alt_m`: the ground plane's height, to turn ST 0601's true altitude into height above
@@ -47,7 +49,12 @@ struct LinkReport {
 // image size or descriptor width differs from the first chunk's is refused as damaged. Never
 // throws on what arrives. Errors: no frame identity or no usable telemetry arrived (the frame
 // cannot be used at all).
+// `accept_third_party`: a picture with no skystitch packet but MISB metadata (ST 0601 or EG 0104)
+// with a time stamp becomes a telemetry-only packet (frame -1, LinkReport::third_party). The
+// receiver allows it only on a stream that has never carried skystitch packets, so that a node's
+// damaged frame is never taken for another sender's.
 Result<FramePacket> packet_from_link(const cv::Mat& image, std::span<const std::vector<uint8_t>> units,
-                                     double ground_alt_m, LinkReport* report = nullptr);
+                                     double ground_alt_m, LinkReport* report = nullptr,
+                                     bool accept_third_party = false);
 
 }  // namespace skystitch

@@ -47,16 +47,9 @@ struct KlvState {
       std::string error;
       for (const klv::Packet& p : klv::split_packets(unit, &error)) {
         const std::span<const uint8_t> bytes = std::span<const uint8_t>(unit).subspan(p.offset, p.size());
-        std::optional<MisbView> v;
-        if (p.key == klv::kUasLocalSetKey) {
-          auto m = klv::decode_0601(bytes);
-          if (m.ok()) v = view_from_0601(*m);
-          else ++bad_units;  // a checksum that fails: the whole packet is refused, never half read
-        } else if (klv::same_key(p.key, klv::kEg0104SetKey)) {
-          auto m = klv::decode_eg0104(bytes);
-          if (m.ok()) v = view_from_0104(*m);
-          else ++bad_units;
-        }
+        bool refused = false;
+        const std::optional<MisbView> v = view_from_packet(p, bytes, &refused);
+        bad_units += refused;  // a checksum that fails: the whole packet is refused, never half read
         if (!v) continue;
         view = v;
         fresh = true;

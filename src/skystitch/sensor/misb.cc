@@ -123,4 +123,18 @@ TelemetrySample telemetry_from_view(const MisbView& view, int64_t frame, int64_t
   return s;
 }
 
+std::optional<MisbView> view_from_packet(const klv::Packet& p, std::span<const uint8_t> bytes, bool* refused) {
+  *refused = false;
+  if (p.key == klv::kUasLocalSetKey) {
+    auto m = klv::decode_0601(bytes);
+    if (m.ok()) return view_from_0601(*m);
+    *refused = true;
+  } else if (klv::same_key(p.key, klv::kEg0104SetKey)) {
+    auto m = klv::decode_eg0104(bytes);
+    if (m.ok()) return view_from_0104(*m);
+    *refused = true;
+  }
+  return std::nullopt;
+}
+
 }  // namespace skystitch

@@ -8,6 +8,7 @@
 
 #include <array>
 #include <optional>
+#include <span>
 
 #include <Eigen/Core>
 
@@ -15,6 +16,7 @@
 #include "skystitch/geometry/camera.h"
 #include "skystitch/geometry/rotation.h"
 #include "skystitch/klv/eg0104.h"
+#include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
 #include "skystitch/sensor/telemetry.h"
 
@@ -38,6 +40,11 @@ struct MisbView {
 enum class NorthReference { kTrue, kUtmGrid };
 
 MisbView view_from_0601(const klv::Uas0601& m);
+
+// The view of one KLV packet: an ST 0601 local set or an EG 0104 universal set (the shared Predator
+// streams' grid north); nullopt for any other key. *refused: the packet has a MISB key but does not
+// decode (its checksum fails, it is truncated): refused whole, never half read.
+std::optional<MisbView> view_from_packet(const klv::Packet& packet, std::span<const uint8_t> bytes, bool* refused);
 MisbView view_from_0104(const klv::Eg0104& m, NorthReference north = NorthReference::kUtmGrid);
 
 // The ground's height (m, MSL) under the frame: the frame centre elevation where given, else where

@@ -52,6 +52,7 @@ struct SourceResult {
   // pano_from_cam that frame's alignment).
   Eigen::Matrix3d extrapolated_pano_from_cam = Eigen::Matrix3d::Identity();
   InterFrameMotion flow;  // as it arrived with the frame (from_frame -1: none sent)
+  bool features_at_ground = false;  // the sender sent none (a third-party stream): computed on arrival
   double prior_sigma_px = 0.0;  // 1 sigma of the prior's position (its h_acc_m, else the station's prior_sigma_m)
   // Its prior against its group's pairs (check_telemetry); flagged: placed from the images only.
   Disagreement telemetry;

@@ -22,6 +22,7 @@ struct FramePacket {
   std::vector<uint8_t> features;  // serialize_features()
   cv::Mat image;                  // BGR frame
   InterFrameMotion flow;          // from the previous frame, when the node computes it
+  bool features_at_ground = false; // a third-party sender's frame: features and flow computed on arrival
 };
 
 // One frame set: per source, the packet it sent for this capture time, or nothing.

@@ -23,6 +23,7 @@ nlohmann::json sources_json(const FrameAlignment& a, const GroundStation& statio
     o["prior_pano_from_cam"] = r.prior_valid ? matrix_json(r.prior_pano_from_cam) : nlohmann::json(nullptr);
     o["features"] = r.features;
     if (r.telemetry_held) o["telemetry_held"] = true;
+    if (r.features_at_ground) o["features_from"] = "ground";  // a third-party stream: computed on arrival
     if (r.telemetry.checked) {
       o["telemetry_check"] = {{"flagged", r.telemetry.flagged},
                               {"position_m", r.telemetry.position_px * station.canvas().gsd_m},

@@ -119,6 +119,7 @@ void GroundStation::compute_priors(Work& w) const {
     r.frame = p->frame;
     r.features = static_cast<int>(w.features[s].size());
     r.telemetry_held = p->telemetry_held;
+    r.features_at_ground = p->features_at_ground;
     r.flow = p->flow;
     r.prior_valid = prior(s, p->telemetry, &r.prior_pano_from_cam, &w.enu_from_cam[s]);
     const double h_acc = p->telemetry.h_acc_m;
