@@ -38,12 +38,14 @@ Eigen::Matrix3d similarity_between(const Eigen::Matrix3d& from, const Eigen::Mat
 // against its prior, fitted over its footprint): chained similarities keep a pair's small
 // perspective error from growing along the tree, as chained homographies would.
 struct Groups {
-  std::vector<int> group;                    // per source, -1: in no pair
-  std::vector<Eigen::Matrix3d> root_from_cam;  // the group's placement from its pairs (pano px, gauge of its root)
+  std::vector<int> group;  // per source, -1: in no pair
+  std::vector<Eigen::Matrix3d>
+      root_from_cam;  // the group's placement from its pairs (pano px, gauge of its root)
   int count = 0;
 };
 
-Groups place_from_pairs(const std::vector<ConsistencySource>& sources, const std::vector<PairConstraint>& pairs) {
+Groups place_from_pairs(const std::vector<ConsistencySource>& sources,
+                        const std::vector<PairConstraint>& pairs) {
   const int n = static_cast<int>(sources.size());
   Groups g{std::vector<int>(n, -1), std::vector<Eigen::Matrix3d>(n, Eigen::Matrix3d::Identity()), 0};
   std::vector<Eigen::Matrix3d> correction(n, Eigen::Matrix3d::Identity());  // placed = correction * prior
@@ -68,10 +70,12 @@ Groups place_from_pairs(const std::vector<ConsistencySource>& sources, const std
         const PairConstraint& p = pairs[k];
         const int from = u == p.a ? p.b : p.a;
         // u through the pair from `from`'s prior: pano_from_u = pano_from_from * from_from_u.
-        const Eigen::Matrix3d from_from_u = u == p.a ? Eigen::Matrix3d(p.b_from_a) : Eigen::Matrix3d(p.b_from_a.inverse());
+        const Eigen::Matrix3d from_from_u =
+            u == p.a ? Eigen::Matrix3d(p.b_from_a) : Eigen::Matrix3d(p.b_from_a.inverse());
         const ConsistencySource& su = sources[u];
         const Eigen::Matrix3d through = sources[from].prior_pano_from_cam * from_from_u;
-        correction[u] = correction[from] * similarity_between(su.prior_pano_from_cam, through, su.width, su.height);
+        correction[u] =
+            correction[from] * similarity_between(su.prior_pano_from_cam, through, su.width, su.height);
       }
       g.root_from_cam[u] = correction[u] * sources[u].prior_pano_from_cam;
       for (int e : adj[u]) {
@@ -97,8 +101,8 @@ Fit evaluate(const Eigen::Matrix3d& pano_from_root, const std::vector<int>& memb
   f.pano_from_root = pano_from_root;
   for (int s : members) {
     const ConsistencySource& c = sources[s];
-    f.d.push_back(placement_disagreement(pano_from_root * g.root_from_cam[s], c.prior_pano_from_cam, c.width, c.height,
-                                         c.position_sigma_px, o.rotation_sigma_deg, o.scale_sigma));
+    f.d.push_back(placement_disagreement(pano_from_root * g.root_from_cam[s], c.prior_pano_from_cam, c.width,
+                                         c.height, c.position_sigma_px, o.rotation_sigma_deg, o.scale_sigma));
     if (f.d.back().sigmas <= o.max_sigmas) ++f.inliers, f.sum_sigmas += f.d.back().sigmas;
   }
   return f;
@@ -106,7 +110,8 @@ Fit evaluate(const Eigen::Matrix3d& pano_from_root, const std::vector<int>& memb
 
 // The similarity from the group's pair placement onto the priors of `fitted` (member positions).
 bool fit_members(const std::vector<int>& members, const std::vector<char>& fitted,
-                 const std::vector<ConsistencySource>& sources, const Groups& g, Eigen::Matrix3d* pano_from_root) {
+                 const std::vector<ConsistencySource>& sources, const Groups& g,
+                 Eigen::Matrix3d* pano_from_root) {
   std::vector<Eigen::Vector2d> from, to;
   for (size_t m = 0; m < members.size(); ++m) {
     if (!fitted[m]) continue;
@@ -133,7 +138,8 @@ Disagreement placement_disagreement(const Eigen::Matrix3d& placed, const Eigen::
   // 180 degrees must not average +180 and -180 to 0).
   double cross = 0, dot = 0, log_scale = 0;
   for (const Eigen::Vector2d& axis : {Eigen::Vector2d(r, 0), Eigen::Vector2d(0, r)}) {
-    const Eigen::Vector2d u = apply_homography(placed, c + axis) - pc, v = apply_homography(prior, c + axis) - qc;
+    const Eigen::Vector2d u = apply_homography(placed, c + axis) - pc,
+                          v = apply_homography(prior, c + axis) - qc;
     cross += v.x() * u.y() - v.y() * u.x();
     dot += v.dot(u);
     log_scale += std::log(u.norm() / v.norm()) / 2;
@@ -148,7 +154,8 @@ Disagreement placement_disagreement(const Eigen::Matrix3d& placed, const Eigen::
 }
 
 std::vector<Disagreement> check_sources(const std::vector<ConsistencySource>& sources,
-                                        const std::vector<PairConstraint>& pairs, const ConsistencyOptions& o) {
+                                        const std::vector<PairConstraint>& pairs,
+                                        const ConsistencyOptions& o) {
   o.check().throw_if_invalid("check_sources");
   const int n = static_cast<int>(sources.size());
   std::vector<Disagreement> out(n);
@@ -167,7 +174,8 @@ std::vector<Disagreement> check_sources(const std::vector<ConsistencySource>& so
       Eigen::Matrix3d h;
       if (!fit_members(members, only, sources, g, &h)) continue;
       Fit f = evaluate(h, members, sources, g, o);
-      if (f.inliers > best.inliers || (f.inliers == best.inliers && f.sum_sigmas < best.sum_sigmas)) best = std::move(f);
+      if (f.inliers > best.inliers || (f.inliers == best.inliers && f.sum_sigmas < best.sum_sigmas))
+        best = std::move(f);
     }
     for (int round = 0; round < 2 && 2 * best.inliers > static_cast<int>(members.size()); ++round) {
       std::vector<char> agree(members.size());
@@ -175,25 +183,26 @@ std::vector<Disagreement> check_sources(const std::vector<ConsistencySource>& so
       Eigen::Matrix3d h;
       if (!fit_members(members, agree, sources, g, &h)) break;
       best = evaluate(h, members, sources, g, o);
-      }
+    }
     // No consistent majority: the images cannot say whose telemetry is wrong.
     if (2 * best.inliers <= static_cast<int>(members.size())) continue;
     for (size_t m = 0; m < members.size(); ++m) {
       out[members[m]] = best.d[m];
-      out[members[m]].placed_pano_from_cam = normalize_homography(best.pano_from_root * g.root_from_cam[members[m]]);
+      out[members[m]].placed_pano_from_cam =
+          normalize_homography(best.pano_from_root * g.root_from_cam[members[m]]);
       out[members[m]].flagged = best.d[m].sigmas > o.max_sigmas;
     }
   }
   return out;
 }
 
-Disagreement check_pair(const ConsistencySource& a, const ConsistencySource& b, const Eigen::Matrix3d& b_from_a,
-                        const ConsistencyOptions& o) {
+Disagreement check_pair(const ConsistencySource& a, const ConsistencySource& b,
+                        const Eigen::Matrix3d& b_from_a, const ConsistencyOptions& o) {
   const double root2 = std::sqrt(2.0);
   return placement_disagreement(normalize_homography(a.prior_pano_from_cam * b_from_a.inverse()),
                                 b.prior_pano_from_cam, b.width, b.height,
-                                std::hypot(a.position_sigma_px, b.position_sigma_px), root2 * o.rotation_sigma_deg,
-                                root2 * o.scale_sigma);
+                                std::hypot(a.position_sigma_px, b.position_sigma_px),
+                                root2 * o.rotation_sigma_deg, root2 * o.scale_sigma);
 }
 
 }  // namespace skystitch

@@ -65,10 +65,11 @@ Disagreement placement_disagreement(const Eigen::Matrix3d& placed, const Eigen::
 
 // Per source (same order as `sources`); measured pairs only (predicted ones are not evidence).
 std::vector<Disagreement> check_sources(const std::vector<ConsistencySource>& sources,
-                                        const std::vector<PairConstraint>& pairs, const ConsistencyOptions& options);
+                                        const std::vector<PairConstraint>& pairs,
+                                        const ConsistencyOptions& options);
 
 // Pair a-b placed from a's prior through the pair's b_from_a, against b's prior.
-Disagreement check_pair(const ConsistencySource& a, const ConsistencySource& b, const Eigen::Matrix3d& b_from_a,
-                        const ConsistencyOptions& options);
+Disagreement check_pair(const ConsistencySource& a, const ConsistencySource& b,
+                        const Eigen::Matrix3d& b_from_a, const ConsistencyOptions& options);
 
 }  // namespace skystitch

@@ -1,11 +1,10 @@
 #include "skystitch/compose/ground_crop.h"
 
-#include <gtest/gtest.h>
-
 #include <algorithm>
 #include <cmath>
 
 #include <Eigen/Dense>
+#include <gtest/gtest.h>
 
 #include "skystitch/geometry/camera.h"
 #include "skystitch/geometry/homography.h"
@@ -34,7 +33,9 @@ Eigen::Matrix3d pano_from_cam(double below_deg, double roll_deg, CameraIntrinsic
 
 // The linear panorama size of image pixel (u, v) under g, and whether it sees the ground (its ray
 // points the same way as the frame's bottom centre, which always does here).
-double stretch(const Eigen::Matrix3d& g, double u, double v) { return std::sqrt(std::abs(homography_jacobian(g, {u, v}).determinant())); }
+double stretch(const Eigen::Matrix3d& g, double u, double v) {
+  return std::sqrt(std::abs(homography_jacobian(g, {u, v}).determinant()));
+}
 bool ground(const Eigen::Matrix3d& g, double u, double v) {
   return (g * Eigen::Vector3d(u, v, 1)).z() * (g * Eigen::Vector3d(319.5, 479, 1)).z() > 0;
 }
@@ -54,10 +55,12 @@ void expect_tight(const Eigen::Matrix3d& g, const GroundCrop& c, double max) {
   double outside = 0;
   if (c.rect.y > 0) outside = std::max({outside, stretch(g, 0, c.rect.y - 1), stretch(g, 639, c.rect.y - 1)});
   if (c.rect.y + c.rect.height < 480)
-    outside = std::max({outside, stretch(g, 0, c.rect.y + c.rect.height), stretch(g, 639, c.rect.y + c.rect.height)});
+    outside = std::max(
+        {outside, stretch(g, 0, c.rect.y + c.rect.height), stretch(g, 639, c.rect.y + c.rect.height)});
   if (c.rect.x > 0) outside = std::max({outside, stretch(g, c.rect.x - 1, 0), stretch(g, c.rect.x - 1, 479)});
   if (c.rect.x + c.rect.width < 640)
-    outside = std::max({outside, stretch(g, c.rect.x + c.rect.width, 0), stretch(g, c.rect.x + c.rect.width, 479)});
+    outside =
+        std::max({outside, stretch(g, c.rect.x + c.rect.width, 0), stretch(g, c.rect.x + c.rect.width, 479)});
   EXPECT_GT(outside, max * least * 0.97);
 }
 

@@ -23,8 +23,8 @@ cv::Mat camera_matrix_of(const CameraIntrinsics& k) {
 LensCorrection::LensCorrection(const CameraIntrinsics& k) {
   if (!k.has_distortion() || k.width <= 0 || k.height <= 0) return;
   const cv::Mat km = camera_matrix_of(k);
-  cv::initUndistortRectifyMap(km, k.distortion, cv::noArray(), km, cv::Size(k.width, k.height), CV_16SC2, map_x_,
-                              map_y_);
+  cv::initUndistortRectifyMap(km, k.distortion, cv::noArray(), km, cv::Size(k.width, k.height), CV_16SC2,
+                              map_x_, map_y_);
 }
 
 cv::Mat LensCorrection::undistort(const cv::Mat& frame) const {

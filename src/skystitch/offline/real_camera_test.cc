@@ -1,23 +1,27 @@
 // Issue 14's checks that need the whole offline pipeline on simulated scenes: telemetry and images
 // checking each other (a reversed compass, a GPS jump: flagged once, with its size, and placed from
 // the images) and a distorting lens corrected on the node.
-#include <gtest/gtest.h>
-
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <map>
 #include <string>
 
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
 #include "skystitch/eval/stitch_eval.h"
+#include "skystitch/geo/wgs84.h"
 #include "skystitch/geometry/homography.h"
-#include "skystitch/offline/importer.h"
-#include "skystitch/util/statistics.h"
-#include "skystitch/util/testing.h"
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/io/recorded_scene.h"
+#include "skystitch/offline/importer.h"
 #include "skystitch/offline/testing.h"
 #include "skystitch/sensor/calibration.h"
+#include "skystitch/sensor/exif.h"
 #include "skystitch/sensor/telemetry.h"
+#include "skystitch/util/statistics.h"
+#include "skystitch/util/testing.h"
 
 namespace skystitch {
 namespace {
@@ -99,19 +103,21 @@ std::unique_ptr<testing::TempDir> TelemetryCheckScene::dir_;
 // others, and nothing else is flagged.
 TEST_F(TelemetryCheckScene, AReversedCompassIsFlaggedAndPlacedFromTheImages) {
   const std::string scene = copy("reversed");
-  edit_telemetry(scene + "/uav04.csv", [](TelemetrySample& t) { t.attitude.yaw_deg = wrap_degrees_360(t.attitude.yaw_deg + 180); });
+  edit_telemetry(scene + "/uav04.csv",
+                 [](TelemetrySample& t) { t.attitude.yaw_deg = wrap_degrees_360(t.attitude.yaw_deg + 180); });
   const StitchOut on = stitch_and_eval(scene, out("reversed_on"), quiet_run());
   StitchRunOptions off_options = quiet_run();
   off_options.station.check_telemetry = false;
   const StitchOut off = stitch_and_eval(scene, out("reversed_off"), off_options);
   const StitchOut clean_run = stitch_and_eval(clean(), out("clean"), quiet_run());
   const auto f = flags_of(on.frames);
-  std::printf("[ reversed ] uav04 flagged %d/%d frames, median |rotation| %.1f deg; composited median %.3f px (clean "
-              "%.3f, check off %.3f), max %.3f (clean %.3f, off %.3f)\n",
-              f.at("uav04").flagged, f.at("uav04").checked,
-              f.at("uav04").rotation.empty() ? 0.0 : median(f.at("uav04").rotation), on.eval.composited.median,
-              clean_run.eval.composited.median, off.eval.composited.median, on.eval.composited.max,
-              clean_run.eval.composited.max, off.eval.composited.max);
+  std::printf(
+      "[ reversed ] uav04 flagged %d/%d frames, median |rotation| %.1f deg; composited median %.3f px (clean "
+      "%.3f, check off %.3f), max %.3f (clean %.3f, off %.3f)\n",
+      f.at("uav04").flagged, f.at("uav04").checked,
+      f.at("uav04").rotation.empty() ? 0.0 : median(f.at("uav04").rotation), on.eval.composited.median,
+      clean_run.eval.composited.median, off.eval.composited.median, on.eval.composited.max,
+      clean_run.eval.composited.max, off.eval.composited.max);
   ASSERT_EQ(on.frames.size(), 20u);
   EXPECT_GE(f.at("uav04").flagged, 19);
   EXPECT_NEAR(median(f.at("uav04").rotation), 180.0, 10.0);
@@ -143,10 +149,11 @@ TEST_F(TelemetryCheckScene, AGpsJumpIsFlaggedWithItsSize) {
   o.station.min_pair_overlap = 0.05;  // its prior footprint still overlaps its neighbours'
   const StitchOut on = stitch_and_eval(scene, out("jump"), o);
   const auto f = flags_of(on.frames);
-  std::printf("[ gps jump ] uav01 flagged %d/%d frames, median position %.1f m; composited median %.3f max %.3f px\n",
-              f.at("uav01").flagged, f.at("uav01").checked,
-              f.at("uav01").position.empty() ? 0.0 : median(f.at("uav01").position), on.eval.composited.median,
-              on.eval.composited.max);
+  std::printf(
+      "[ gps jump ] uav01 flagged %d/%d frames, median position %.1f m; composited median %.3f max %.3f px\n",
+      f.at("uav01").flagged, f.at("uav01").checked,
+      f.at("uav01").position.empty() ? 0.0 : median(f.at("uav01").position), on.eval.composited.median,
+      on.eval.composited.max);
   ASSERT_EQ(on.frames.size(), 20u);
   EXPECT_GE(f.at("uav01").flagged, 19);
   EXPECT_NEAR(median(f.at("uav01").position), 25.0, 5.0);
@@ -178,10 +185,12 @@ TEST(LensScene, ABarrelLensIsCorrectedOnTheNode) {
   cal->intrinsics.distortion.assign(5, 0.0);
   ASSERT_TRUE(write_calibration(pinhole + "/camera.yaml", *cal));
   const StitchOut ignored = stitch_and_eval(pinhole, (dir.path() / "ignored").string(), quiet_run());
-  std::printf("[ lens k1=-0.2 ] corrected: composited median %.3f max %.3f px, stitched %d | ignored: median %.3f max "
-              "%.3f px, stitched %d\n",
-              corrected.eval.composited.median, corrected.eval.composited.max, corrected.eval.sources_stitched,
-              ignored.eval.composited.median, ignored.eval.composited.max, ignored.eval.sources_stitched);
+  std::printf(
+      "[ lens k1=-0.2 ] corrected: composited median %.3f max %.3f px, stitched %d | ignored: median %.3f "
+      "max "
+      "%.3f px, stitched %d\n",
+      corrected.eval.composited.median, corrected.eval.composited.max, corrected.eval.sources_stitched,
+      ignored.eval.composited.median, ignored.eval.composited.max, ignored.eval.sources_stitched);
   EXPECT_LT(corrected.eval.composited.median, 0.2);
   EXPECT_GE(corrected.eval.sources_stitched, static_cast<int>(0.9 * 20 * 6));
   EXPECT_GT(ignored.eval.composited.median, 5.0 * corrected.eval.composited.median);
@@ -242,18 +251,76 @@ TEST(Brighton, TheReversedStripIsFlaggedAndEveryPhotoIsPlacedThroughPairs) {
     flagged += check["flagged"].get<bool>();
     if (s["pano_from_cam"].is_null()) continue;
     const Eigen::Matrix3d placed = matrix(s["pano_from_cam"]), prior = matrix(s["prior_pano_from_cam"]);
-    centre_m.push_back((apply_homography(placed, {1999.5, 1124.5}) - apply_homography(prior, {1999.5, 1124.5})).norm() * gsd);
+    centre_m.push_back(
+        (apply_homography(placed, {1999.5, 1124.5}) - apply_homography(prior, {1999.5, 1124.5})).norm() *
+        gsd);
     area_ratio.push_back(area(placed) / area(prior));
   }
   ASSERT_EQ(centre_m.size(), 18u);
-  std::printf("[ brighton ] flagged %d; centre from EXIF: median %.1f m, max %.1f m; footprint area / telemetry's: "
-              "min %.2f median %.2f max %.2f; align rms %.2f px (panorama)\n",
-              flagged, median(centre_m), *std::max_element(centre_m.begin(), centre_m.end()),
-              *std::min_element(area_ratio.begin(), area_ratio.end()), median(area_ratio),
-              *std::max_element(area_ratio.begin(), area_ratio.end()), j["align"]["rms_px"].get<double>());
+  std::printf(
+      "[ brighton ] flagged %d; centre from EXIF: median %.1f m, max %.1f m; footprint area / telemetry's: "
+      "min %.2f median %.2f max %.2f; align rms %.2f px (panorama)\n",
+      flagged, median(centre_m), *std::max_element(centre_m.begin(), centre_m.end()),
+      *std::min_element(area_ratio.begin(), area_ratio.end()), median(area_ratio),
+      *std::max_element(area_ratio.begin(), area_ratio.end()), j["align"]["rms_px"].get<double>());
   EXPECT_LT(*std::max_element(centre_m.begin(), centre_m.end()), 15.0);
   EXPECT_GT(*std::min_element(area_ratio.begin(), area_ratio.end()), 0.3);
   EXPECT_LT(*std::max_element(area_ratio.begin(), area_ratio.end()), 1.5);
+}
+
+// A photo without GPS (its EXIF stripped, as a re-saved photo loses it) among five of the same
+// strip: imported with a warning and no usable row, paired with every other photo over all their
+// features, and placed from the images alone, near where its EXIF (kept aside) says it was.
+TEST(Brighton, APhotoWithoutGpsIsPlacedFromTheImages) {
+  const std::string images = testing::shared_data_dir() + "/brighton_beach/images";
+  if (!fs::exists(images)) GTEST_SKIP() << images << " is absent (../shared/data not beside the checkout)";
+  testing::TempDir dir("brighton_nogps");
+  fs::create_directories(dir.file("photos"));
+  for (const char* name : {"DJI_0030.JPG", "DJI_0031.JPG", "DJI_0032.JPG", "DJI_0033.JPG", "DJI_0034.JPG"})
+    fs::copy_file(images + "/" + name, dir.file("photos") + "/" + name);
+  ASSERT_TRUE(
+      cv::imwrite(dir.file("photos") + "/DJI_0035.JPG", cv::imread(images + "/DJI_0035.JPG")));  // no EXIF
+  const auto truth = read_photo_metadata(images + "/DJI_0035.JPG");
+  ASSERT_TRUE(truth.ok() && truth->lat_deg && truth->lon_deg);
+  ImportOptions io;
+  io.progress = false;
+  io.as_sources = true;
+  // Its intrinsics from a neighbour's (no EXIF: no focal length): one calibration for all.
+  fs::create_directories(dir.file("one"));
+  fs::copy_file(images + "/DJI_0030.JPG", dir.file("one") + "/DJI_0030.JPG");
+  auto first = import_scene(dir.file("one"), dir.file("probe"), io);
+  ASSERT_TRUE(first.ok()) << first.status().message();
+  io.calibration_path = dir.file("probe") + "/p00.yaml";
+  auto imported = import_scene(dir.file("photos"), dir.file("scene"), io);
+  ASSERT_TRUE(imported.ok()) << imported.status().message();
+  EXPECT_GE(imported->warnings.size(), 1u);
+  auto summary = stitch_scene(dir.file("scene"), dir.file("out"), quiet_run());
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  const auto frames = read_jsonl(dir.file("out") + "/frames.jsonl");
+  ASSERT_EQ(frames.size(), 1u);
+  const nlohmann::json& j = frames[0];
+  // The photo without a capture time sorts first: p00.
+  const nlohmann::json* blind = nullptr;
+  for (const auto& s : j["sources"])
+    if (s["prior_pano_from_cam"].is_null()) blind = &s;
+  ASSERT_NE(blind, nullptr);
+  EXPECT_EQ((*blind)["status"], "stitched");
+  ASSERT_FALSE((*blind)["pano_from_cam"].is_null());
+  // Its centre on the ground against its true EXIF position, through the canvas's georeference.
+  Eigen::Matrix3d h;
+  for (int k = 0; k < 9; ++k) h(k / 3, k % 3) = (*blind)["pano_from_cam"][k].get<double>();
+  const Eigen::Vector2d c = apply_homography(h, {1999.5, 1124.5});
+  const auto& g = j["georef"];
+  const double gsd = g["m_per_px"].get<double>();
+  const double e = g["E0_m"].get<double>() + c.x() * gsd, n = g["N0_m"].get<double>() - c.y() * gsd;
+  auto scene = RecordedScene::open(dir.file("scene"));
+  ASSERT_TRUE(scene.ok());
+  const LocalEnu enu(scene->info().reference);
+  const Eigen::Vector3d want =
+      enu.enu_from_geodetic({*truth->lat_deg, *truth->lon_deg, scene->info().reference.alt_m});
+  const double off = std::hypot(e - want.x(), n - want.y());
+  std::printf("[ no gps ] placed %.1f m from its EXIF position\n", off);
+  EXPECT_LT(off, 8.0);
 }
 
 }  // namespace

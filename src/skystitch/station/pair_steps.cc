@@ -74,6 +74,19 @@ void GroundStation::select_pairs(Work& w) const {
   const GroundStationOptions& o = options_;
   w.candidates = strongest_pairs(candidate_pairs(footprints, o.min_pair_overlap, o.prior_sigma_m / canvas_.gsd_m),
                                  o.max_pairs_per_source);
+  // A frame with no prior at all (a photo without GPS, no flow to follow) can only be placed by its
+  // pairs: it is paired with every other present frame that has features, matched over all features.
+  for (int s = 0; s < w.n; ++s) {
+    if (w.set.packets[s] == nullptr || w.search_valid[s] || w.features[s].size() == 0) continue;
+    for (int t = 0; t < w.n; ++t) {
+      if (t == s || w.set.packets[t] == nullptr || w.features[t].size() == 0) continue;
+      if (!w.search_valid[t] && t < s) continue;  // two blind frames: once
+      const CandidatePair c{std::min(s, t), std::max(s, t), 0.0};
+      bool known = false;
+      for (const CandidatePair& k : w.candidates) known = known || (k.a == c.a && k.b == c.b);
+      if (!known) w.candidates.push_back(c);
+    }
+  }
   w.out.pairs.resize(w.candidates.size());
   w.matches.assign(w.candidates.size(), {});
   w.out.steps.candidate_pairs = static_cast<int>(w.candidates.size());
@@ -107,9 +120,10 @@ void GroundStation::match_pairs(Work& w) const {
     const FeatureSet& fa = w.features[c.a];
     const FeatureSet& fb = w.features[c.b];
     if (fa.size() == 0 || fb.size() == 0) return;
-    const MatchReport m = o.matcher == MatcherKind::kSearchRegion
-                              ? match_search_region(fa, grids[c.b], pr.b_from_a_prior, mo)
-                              : match_brute_force(fa, fb, mo);
+    // Without a prior on both sides there is nowhere to search: all features.
+    const bool search = o.matcher == MatcherKind::kSearchRegion && w.search_valid[c.a] && w.search_valid[c.b];
+    pr.coarse_pass = pr.coarse_pass && search;
+    const MatchReport m = search ? match_search_region(fa, grids[c.b], pr.b_from_a_prior, mo) : match_brute_force(fa, fb, mo);
     pr.matches = static_cast<int>(m.matches.size());
     pr.comparisons = m.comparisons;
     store_matches(m, fa, fb, w, k);
@@ -189,6 +203,7 @@ void GroundStation::estimate_pairs(Work& w) const {
     const PairResult& pr = w.out.pairs[k];
     if (pr.rejection == PairRejection::kNone || w.features[pr.a].size() == 0 || w.features[pr.b].size() == 0) continue;
     if (w.filter != nullptr && w.filter->verified_radius(pr.a, pr.b)) continue;
+    if (!w.search_valid[pr.a] || !w.search_valid[pr.b]) continue;  // matched over all features already
     retry.push_back(k);
   }
   std::stable_sort(retry.begin(), retry.end(),
@@ -281,8 +296,13 @@ void GroundStation::check_pairs(Work& w) const {
     if (pr.rejection != PairRejection::kNone) continue;
     const Eigen::Matrix3d& ka = sources_[pr.a].calibration.intrinsics.camera_matrix;
     const Eigen::Matrix3d& kb = sources_[pr.b].calibration.intrinsics.camera_matrix;
-    pr.rejection = check_tilt(pr.b_from_a, ka, w.enu_from_cam[pr.a], kb, w.enu_from_cam[pr.b], options_.checks,
-                              &pr.tilt_deg);
+    // A frame without telemetry has no attitude to orthorectify by: its partner's stands in (a yaw
+    // difference leaves the tilt unchanged; roll and pitch are the assumption). Neither: unchecked.
+    const bool va = w.out.sources[pr.a].prior_valid, vb = w.out.sources[pr.b].prior_valid;
+    const Eigen::Matrix3d& orient_a = va ? w.enu_from_cam[pr.a] : w.enu_from_cam[pr.b];
+    const Eigen::Matrix3d& orient_b = vb ? w.enu_from_cam[pr.b] : w.enu_from_cam[pr.a];
+    pr.rejection = va || vb ? check_tilt(pr.b_from_a, ka, orient_a, kb, orient_b, options_.checks, &pr.tilt_deg)
+                            : PairRejection::kNone;
     if (pr.rejection != PairRejection::kNone) continue;
     pr.accepted = true;
     ++w.out.steps.accepted;
