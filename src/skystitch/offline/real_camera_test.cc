@@ -31,23 +31,9 @@ using testing::grid_scene;
 using testing::quiet_run;
 using testing::read_jsonl;
 using testing::simulate;
+using testing::stitch_and_eval;
+using testing::StitchRun;
 
-struct StitchOut {
-  EvalReport eval;
-  std::vector<nlohmann::json> frames;
-};
-
-StitchOut stitch_and_eval(const std::string& scene, const std::string& out, const StitchRunOptions& o) {
-  StitchOut run;
-  auto summary = stitch_scene(scene, out, o);
-  EXPECT_TRUE(summary.ok()) << summary.status().message();
-  if (!summary.ok()) return run;
-  auto report = evaluate_stitch(scene, out, EvalOptions{});
-  EXPECT_TRUE(report.ok()) << report.status().message();
-  if (report.ok()) run.eval = *report;
-  run.frames = read_jsonl(out + "/frames.jsonl");
-  return run;
-}
 
 // Rewrites one UAV's telemetry through `edit`.
 template <class Edit>
@@ -105,11 +91,11 @@ TEST_F(TelemetryCheckScene, AReversedCompassIsFlaggedAndPlacedFromTheImages) {
   const std::string scene = copy("reversed");
   edit_telemetry(scene + "/uav04.csv",
                  [](TelemetrySample& t) { t.attitude.yaw_deg = wrap_degrees_360(t.attitude.yaw_deg + 180); });
-  const StitchOut on = stitch_and_eval(scene, out("reversed_on"), quiet_run());
+  const StitchRun on = stitch_and_eval(scene, out("reversed_on"), quiet_run());
   StitchRunOptions off_options = quiet_run();
   off_options.station.check_telemetry = false;
-  const StitchOut off = stitch_and_eval(scene, out("reversed_off"), off_options);
-  const StitchOut clean_run = stitch_and_eval(clean(), out("clean"), quiet_run());
+  const StitchRun off = stitch_and_eval(scene, out("reversed_off"), off_options);
+  const StitchRun clean_run = stitch_and_eval(clean(), out("clean"), quiet_run());
   const auto f = flags_of(on.frames);
   std::printf(
       "[ reversed ] uav04 flagged %d/%d frames, median |rotation| %.1f deg; composited median %.3f px (clean "
@@ -147,7 +133,7 @@ TEST_F(TelemetryCheckScene, AGpsJumpIsFlaggedWithItsSize) {
   });
   StitchRunOptions o = quiet_run();
   o.station.min_pair_overlap = 0.05;  // its prior footprint still overlaps its neighbours'
-  const StitchOut on = stitch_and_eval(scene, out("jump"), o);
+  const StitchRun on = stitch_and_eval(scene, out("jump"), o);
   const auto f = flags_of(on.frames);
   std::printf(
       "[ gps jump ] uav01 flagged %d/%d frames, median position %.1f m; composited median %.3f max %.3f px\n",
@@ -178,13 +164,13 @@ TEST(LensScene, ABarrelLensIsCorrectedOnTheNode) {
   ASSERT_TRUE(cal.ok()) << cal.status().message();
   ASSERT_EQ(cal->intrinsics.distortion.size(), 5u);
   EXPECT_DOUBLE_EQ(cal->intrinsics.distortion[0], -0.2);
-  const StitchOut corrected = stitch_and_eval(scene, (dir.path() / "corrected").string(), quiet_run());
+  const StitchRun corrected = stitch_and_eval(scene, (dir.path() / "corrected").string(), quiet_run());
   // The same frames with the coefficients dropped from the calibration: a pinhole assumed.
   const std::string pinhole = (dir.path() / "pinhole").string();
   fs::copy(scene, pinhole, fs::copy_options::recursive);
   cal->intrinsics.distortion.assign(5, 0.0);
   ASSERT_TRUE(write_calibration(pinhole + "/camera.yaml", *cal));
-  const StitchOut ignored = stitch_and_eval(pinhole, (dir.path() / "ignored").string(), quiet_run());
+  const StitchRun ignored = stitch_and_eval(pinhole, (dir.path() / "ignored").string(), quiet_run());
   std::printf(
       "[ lens k1=-0.2 ] corrected: composited median %.3f max %.3f px, stitched %d | ignored: median %.3f "
       "max "

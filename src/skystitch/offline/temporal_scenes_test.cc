@@ -26,25 +26,11 @@ using testing::grid_scene;
 using testing::quiet_run;
 using testing::read_jsonl;
 using testing::simulate;
+using testing::stitch_and_eval;
+using testing::StitchRun;
 
 // ---- The checks on simulated scenes ----
 
-struct StitchRun {
-  EvalReport eval;
-  std::vector<nlohmann::json> frames;
-};
-
-StitchRun stitch_and_eval(const std::string& scene, const std::string& out, const StitchRunOptions& o) {
-  StitchRun run;
-  auto summary = stitch_scene(scene, out, o);
-  EXPECT_TRUE(summary.ok()) << summary.status().message();
-  if (!summary.ok()) return run;
-  auto report = evaluate_stitch(scene, out, EvalOptions{});
-  EXPECT_TRUE(report.ok()) << report.status().message();
-  if (report.ok()) run.eval = *report;
-  run.frames = read_jsonl(out + "/frames.jsonl");
-  return run;
-}
 
 StitchRunOptions mode(TemporalMode m, bool subpixel) {
   StitchRunOptions o = quiet_run();
