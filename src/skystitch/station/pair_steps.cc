@@ -361,7 +361,8 @@ void GroundStation::check_telemetry(Work& w) const {
 void GroundStation::recover_pairs(Work& w) const {
   if (!w.fused()) return;
   for (PairResult& pr : w.out.pairs) {
-    if (pr.accepted) continue;
+    // A pair rejected for contradicting the telemetry is not brought back by its flow either.
+    if (pr.accepted || pr.rejection == PairRejection::kContradictsTelemetry) continue;
     const FramePacket& pa = *w.set.packets[pr.a];
     const FramePacket& pb = *w.set.packets[pr.b];
     const auto h = w.filter->recover_pair(pr.a, pr.b, pa.flow, pb.flow, options_.checks.min_inliers);
