@@ -35,6 +35,8 @@ struct PairResult {
   bool brute_retry = false;        // matched again over all features after the search region failed, and kept
   double prior_residual_px = -1.0; // accepted pairs: largest offset of the search prior in the overlap (px of b)
   int64_t comparisons = 0;         // descriptor distances the matcher computed
+  double seam_residual_px = -1.0;  // accepted: its homography against the final mosaic over its overlap, RMS,
+                                   //   px of b (-1: not placed)
   double telemetry_sigmas = 0.0;   // kContradictsTelemetry: how far its placement is from the priors' (sigmas)
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated
   Eigen::Matrix3d b_from_a_prior = Eigen::Matrix3d::Identity();

@@ -63,6 +63,7 @@ nlohmann::json pairs_json(const FrameAlignment& a, const GroundStation& station)
                         {"comparisons", p.comparisons}};
     if (p.prior_residual_px >= 0) o["prior_residual_px"] = p.prior_residual_px;
     if (p.rejection == PairRejection::kContradictsTelemetry) o["telemetry_sigmas"] = p.telemetry_sigmas;
+    if (p.seam_residual_px >= 0) o["seam_residual_px"] = p.seam_residual_px;
     if (!p.refine_note.empty()) o["refine_note"] = p.refine_note;
     o["cam_b_from_cam_a"] = p.inliers > 0 || p.predicted ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
     pairs.push_back(o);

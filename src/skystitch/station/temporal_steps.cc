@@ -1,5 +1,9 @@
 // GroundStation::estimate()'s last steps: global alignment, and the temporal stage around it
 // (track/temporal_filter.h holds the state; these steps ask it and tell it the outcome).
+#include <cmath>
+
+#include <Eigen/Dense>
+
 #include "skystitch/geometry/homography.h"
 #include "skystitch/station/estimate_work.h"
 
@@ -33,6 +37,19 @@ void GroundStation::align(Work& w) const {
   }
   w.out.loops_closed = ar.loops_closed;
   w.out.align_rms_px = ar.pair_rms_px;
+  // Each measured pair against the mosaic: its own homography's points of a in b against where the
+  // final placements put them, RMS over its overlap samples, pixels of b (the seam misalignment).
+  for (PairResult& pr : w.out.pairs) {
+    if (!pr.accepted || ar.state[pr.a] == SourceState::kMissing || ar.state[pr.b] == SourceState::kMissing) continue;
+    const Eigen::Matrix3d mosaic_b_from_a = normalize_homography(ar.pano_from_cam[pr.b].inverse() * ar.pano_from_cam[pr.a]);
+    for (const PairConstraint& c : w.constraints) {
+      if (c.a != pr.a || c.b != pr.b || c.predicted || c.points_a.empty()) continue;
+      double sum = 0;
+      for (const Eigen::Vector2d& x : c.points_a)
+        sum += (apply_homography(mosaic_b_from_a, x) - apply_homography(pr.b_from_a, x)).squaredNorm();
+      pr.seam_residual_px = std::sqrt(sum / static_cast<double>(c.points_a.size()));
+    }
+  }
 }
 
 void GroundStation::advance_temporal(Work& w) const {
