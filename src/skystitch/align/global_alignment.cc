@@ -299,8 +299,9 @@ class JointProblem {
 
  private:
   // A pair is trusted to its own measured residual where that is worse than pair_sigma_px: pairs
-  // that disagree with each other (lens distortion, parallax over trees) cannot then pull the
-  // formation smaller, which shrinks every pair's disagreement in panorama pixels, against the priors.
+  // that disagree with each other (lens distortion, parallax over trees) then weigh less against
+  // the priors. They still pull: shrinking the whole formation shrinks every pair's disagreement in
+  // panorama pixels (the Brighton survey ends at 0.42-0.73 of its telemetry's footprint area).
   double pair_w2(const PairConstraint& p) const {
     const double w = p.sigma_px > o_.pair_sigma_px ? 1.0 / p.sigma_px : wp_;
     return w * w;
