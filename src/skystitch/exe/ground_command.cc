@@ -44,7 +44,8 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
                   "Recorded scene whose calibrations, world origin and canvas to use (the swarm's) (path)")
       ->default_str("none");
   sub->add_option("--calibration", o.calibration_path,
-                  "Without --scene: every UAV's calibration, camera.yaml (path)")
+                  "Without --scene: every UAV's calibration, camera.yaml; none: each UAV's camera from its "
+                  "stream's MISB fields of view (path)")
       ->default_str("none");
   sub->add_option("--ground-alt", o.ground_alt_m, "Without --scene: ellipsoidal height of the ground (m)")
       ->capture_default_str();
@@ -58,7 +59,7 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
   sub->add_option("--http-port", o.http_port, "Browser view port; 0 = any free port, -1 = none (port)")
       ->check(CLI::Range(-1, 65535))
       ->capture_default_str();
-  sub->add_option("--fps", o.fps, "Output frame rate; 0 = the scene's, else 20 (Hz)")
+  sub->add_option("--fps", o.fps, "Output frame rate; 0 = the scene's, else the first stream's, else 20 (Hz)")
       ->check(CLI::Range(0.0, 1000.0))
       ->capture_default_str();
   sub->add_option("--max-wait", o.max_wait_ms,

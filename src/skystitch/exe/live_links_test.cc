@@ -24,10 +24,13 @@
 #include <nlohmann/json.hpp>
 
 #include "skystitch/eval/stitch_eval.h"
+#include "skystitch/geo/wgs84.h"
+#include "skystitch/io/data_stream.h"
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
 #include "skystitch/station/testing.h"
+#include "skystitch/sensor/misb.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/exe/live_testing.h"
 #include "skystitch/util/testing.h"
@@ -97,6 +100,67 @@ TEST(Live, AGroundStationWithoutASceneTakesItsCanvasFromTheFirstFrames) {
   }
   std::printf("[ live ] without a scene: %zu frames, %d with both UAVs, both stitched in %d, canvas %dx%d px\n", records.size(), present,
               both, records.back()["georef"]["width_px"].get<int>(), records.back()["georef"]["height_px"].get<int>());
+}
+
+// A third-party stream (the real aphill_short.ts: H.264 with EG 0104 metadata, no skystitch
+// packets) and no calibration: the station takes the camera from the stream's fields of view and
+// its frame rate from the container, computes features itself, and places each frame where its
+// own metadata says the frame centre is (checked within 10 % of the footprint's diagonal, ~3 m).
+TEST(Live, AThirdPartyStreamWithoutACalibrationTakesItsCameraFromItsFieldsOfView) {
+  const std::string path = shared_data_dir() + "/klv/aphill_short.ts";
+  if (!fs::exists(path)) GTEST_SKIP() << path << " is absent (../shared/data not beside the checkout)";
+  TempDir dir("live_third_party");
+  const std::string out = dir.file("ground");
+  Process ground({"ground", "--stream", "uav00=" + path, "--out", out, "--http-port", "-1", "--quiet", "--duration", "4"},
+                 dir.file("ground.log"));
+  ASSERT_EQ(ground.wait(60), 0) << ground.log();
+  EXPECT_NE(ground.log().find("the camera from the stream's fields of view (0.80 x 0.60 deg over 720x480"),
+            std::string::npos)
+      << ground.log();
+  EXPECT_NE(ground.log().find("29.970 frames/s, the streams' own rate"), std::string::npos) << ground.log();
+  // The stream's own frame centres, by time.
+  auto stream = read_data_stream(path);
+  ASSERT_TRUE(stream.ok()) << stream.status().message();
+  std::vector<std::pair<int64_t, Geodetic>> centres;
+  for (const DataPacket& d : stream->packets)
+    for (const klv::Packet& p : klv::split_packets(d.bytes)) {
+      bool refused = false;
+      const auto v = view_from_packet(p, std::span<const uint8_t>(d.bytes).subspan(p.offset, p.size()), &refused);
+      if (v && v->time_us && v->frame_center && v->corners_deg) centres.emplace_back(*v->time_us, *v->frame_center);
+    }
+  ASSERT_GT(centres.size(), 20u);
+  const auto records = read_jsonl(out + "/frames.jsonl");
+  int placed = 0;
+  for (const auto& r : records) {
+    const auto& src = r["sources"][0];
+    if (src["status"] == "missing") continue;
+    EXPECT_EQ(src["features_from"], "ground");
+    EXPECT_GT(src["features"].get<int>(), 100);
+    Eigen::Matrix3d h;
+    for (int k = 0; k < 9; ++k) h(k / 3, k % 3) = src["pano_from_cam"][k].get<double>();
+    const Eigen::Vector3d q = h * Eigen::Vector3d(360.0, 240.0, 1.0);
+    const auto& g = r["georef"];
+    const double u = q.x() / q.z() / g["width_px"].get<double>(), v = q.y() / q.z() / g["height_px"].get<double>();
+    const auto& c = g["corners"];  // top-left, top-right, bottom-right, bottom-left: a north-up grid
+    auto lerp = [&](const char* key) {
+      const double top = (1 - u) * c[0][key].get<double>() + u * c[1][key].get<double>();
+      const double bottom = (1 - u) * c[3][key].get<double>() + u * c[2][key].get<double>();
+      return (1 - v) * top + v * bottom;
+    };
+    const int64_t t = r["t_us"].get<int64_t>();
+    const auto nearest = std::min_element(centres.begin(), centres.end(), [&](const auto& a, const auto& b) {
+      return std::llabs(a.first - t) < std::llabs(b.first - t);
+    });
+    ASSERT_LT(std::llabs(nearest->first - t), 100000) << "no metadata time near the frame's " << t;
+    const LocalEnu enu({nearest->second.lat_deg, nearest->second.lon_deg, 0.0});  // horizontal distance only
+    const Eigen::Vector3d e = enu.enu_from_geodetic({lerp("lat_deg"), lerp("lon_deg"), 0.0});
+    const double off_m = e.head<2>().norm();
+    std::printf("[ live ] third-party frame at %lld us: centre %.2f m from the stream's own frame centre\n",
+                static_cast<long long>(t), off_m);
+    EXPECT_LT(off_m, 3.0);
+    ++placed;
+  }
+  EXPECT_GE(placed, 1) << ground.log();
 }
 
 // Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station

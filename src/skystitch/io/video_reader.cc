@@ -36,6 +36,9 @@ struct VideoReader::Impl {
   int consecutive_errors = 0;
   int klv_index = -1;                                        // the KLV data stream, if any
   std::deque<std::pair<int64_t, std::vector<uint8_t>>> klv;  // (pts us, bytes) waiting for their frame
+  // Asynchronous KLV (no time stamp, MISB ST 1402): (position in the file, bytes) until the video
+  // packet that follows it in the multiplex gives it that frame's time.
+  std::deque<std::pair<int64_t, std::vector<uint8_t>>> async_klv;
   VideoReaderOptions options;
   bool seen_key = false;
   int64_t video_packets = 0;          // handed to the decoder
@@ -73,6 +76,11 @@ struct VideoReader::Impl {
   bool convert(cv::Mat* bgr);
   int64_t frame_index();
   void take_klv(std::vector<std::vector<uint8_t>>* out);
+  void stamp_async_klv(const AVPacket* video);
+  void push_klv(int64_t us, std::vector<uint8_t> bytes) {
+    klv.emplace_back(us, std::move(bytes));
+    while (klv.size() > std::max<size_t>(1, options.max_klv_units)) klv.pop_front();
+  }
   bool take_frame(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<std::vector<uint8_t>>* units);
   void send_live(AVPacket* p);
   bool feed();
@@ -231,6 +239,18 @@ void VideoReader::Impl::take_klv(std::vector<std::vector<uint8_t>>* out) {
   klv = std::move(later);
 }
 
+// Asynchronous KLV units take the time of the video packet that follows them in the multiplex (the
+// demultiplexer hands a large video packet on only when it is complete, after data that came later
+// in the file, so the file positions decide); a unit without a position takes the next video packet.
+void VideoReader::Impl::stamp_async_klv(const AVPacket* video) {
+  if (async_klv.empty() || video->pts == AV_NOPTS_VALUE) return;
+  const int64_t us = av_rescale_q(video->pts, format->streams[stream_index]->time_base, AVRational{1, 1000000});
+  while (!async_klv.empty() && (async_klv.front().first < 0 || video->pos < 0 || async_klv.front().first < video->pos)) {
+    push_klv(us, std::move(async_klv.front().second));
+    async_klv.pop_front();
+  }
+}
+
 bool VideoReader::Impl::take_frame(cv::Mat* bgr, int64_t* index, bool* damaged, std::vector<std::vector<uint8_t>>* units) {
   if (!convert(bgr)) {
     finished = true;
@@ -294,12 +314,17 @@ bool VideoReader::Impl::feed() {
     avcodec_send_packet(codec, nullptr);
     return true;
   }
-  if (packet->stream_index == klv_index && packet->pts != AV_NOPTS_VALUE) {
-    const int64_t us = av_rescale_q(packet->pts, format->streams[klv_index]->time_base, AVRational{1, 1000000});
-    klv.emplace_back(us, std::vector<uint8_t>(packet->data, packet->data + packet->size));
-    while (klv.size() > std::max<size_t>(1, options.max_klv_units)) klv.pop_front();
+  if (packet->stream_index == klv_index) {
+    std::vector<uint8_t> bytes(packet->data, packet->data + packet->size);
+    if (packet->pts != AV_NOPTS_VALUE) {
+      push_klv(av_rescale_q(packet->pts, format->streams[klv_index]->time_base, AVRational{1, 1000000}), std::move(bytes));
+    } else {
+      async_klv.emplace_back(packet->pos, std::move(bytes));
+      while (async_klv.size() > std::max<size_t>(1, options.max_klv_units)) async_klv.pop_front();
+    }
   }
   if (packet->stream_index == stream_index) {
+    stamp_async_klv(packet);
     if (live) {
       send_live(packet);
     } else {

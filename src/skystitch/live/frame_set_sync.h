@@ -51,6 +51,9 @@ struct Arrival {
   int64_t arrival_us = 0;        // on the synchroniser's clock
   uint64_t capture_wall_us = 0;  // the UAV's wall clock at capture (for latency), 0: unknown
   double features_share = 1.0;   // share of its feature chunks that arrived
+  double hfov_deg = 0.0;         // the fields of view its metadata gave, 0: none
+  double vfov_deg = 0.0;
+  double stream_fps = 0.0;       // its stream's frame rate, 0: unknown
 };
 
 enum class SyncVerdict {

@@ -70,6 +70,8 @@ struct StationSetup {
   double fps = 0.0;
   double ground_alt_m = 0.0;
   std::optional<Canvas> canvas;
+  bool camera_from_stream = false;  // no scene, no calibration: each UAV's camera from its metadata's fields of view
+  bool fps_from_stream = false;     // no scene, no --fps: the streams' own frame rate
 };
 
 Result<StationSetup> setup_from_scene(const LiveGroundOptions& o) {
@@ -104,17 +106,29 @@ Result<StationSetup> station_setup(const LiveGroundOptions& o) {
     if (!from_scene.ok()) return from_scene.status();
     s = std::move(*from_scene);
   } else {
-    if (o.calibration_path.empty())
-      return Status::error("ground: give --scene (a recorded scene's calibrations and canvas) or --calibration");
-    auto cal = read_calibration(o.calibration_path);
-    if (!cal.ok()) return cal.status();
-    for (const GroundStream& g : o.streams) s.setups.push_back({g.id, *cal});
+    CameraCalibration cal;
+    if (o.calibration_path.empty()) {
+      s.camera_from_stream = true;  // filled from the first frames (place_canvas)
+    } else {
+      auto file = read_calibration(o.calibration_path);
+      if (!file.ok()) return file.status();
+      cal = *file;
+    }
+    for (const GroundStream& g : o.streams) s.setups.push_back({g.id, cal});
     s.ground_alt_m = o.ground_alt_m;
     s.fps = o.fps;
+    s.fps_from_stream = o.fps <= 0;
   }
   if (s.fps <= 0) s.fps = 20.0;
   return s;
 }
+
+// What a UAV's first frames tell a station that has no scene.
+struct FirstFrame {
+  cv::Size size;
+  double hfov_deg = 0, vfov_deg = 0;  // 0: the metadata gave none
+  double stream_fps = 0;
+};
 
 // Receivers notify it, the pipeline waits on it (a poll interval: the logic reads the clock).
 class Wake {
@@ -150,6 +164,7 @@ class LiveRun {
   bool cancelled() const { return o_.cancel != nullptr && o_.cancel->load(); }
   Status start_view();
   Status place_canvas();
+  Status cameras_from_streams(const std::vector<std::optional<FirstFrame>>& first);
   Status open_outputs();
   void collect();
   void log_events(const SyncEvents& ev);
@@ -228,11 +243,14 @@ Status LiveRun::place_canvas() {
   spdlog::info("waiting up to {:.0f} s for every UAV's first frame to place the canvas", o_.first_frames_wait_s);
   const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(o_.first_frames_wait_s);
   std::vector<std::vector<TelemetrySample>> rows(n_);
+  std::vector<std::optional<FirstFrame>> first(n_);  // for each UAV's camera and frame rate
   while (!cancelled()) {
     size_t have = 0;
     for (size_t s = 0; s < n_; ++s) {
       for (Arrival& a : receivers_[s]->queue().drain()) {
         if (rows[s].empty()) rows[s].push_back(a.packet.telemetry);
+        if (!first[s] || (first[s]->hfov_deg <= 0 && a.hfov_deg > 0))
+          first[s] = FirstFrame{a.packet.image.size(), a.hfov_deg, a.vfov_deg, a.stream_fps};
         early_[s].push_back(std::move(a));
         if (static_cast<int>(early_[s].size()) > o_.queue_frames) early_[s].pop_front();
       }
@@ -242,6 +260,7 @@ Status LiveRun::place_canvas() {
     wake_.wait_for(std::chrono::milliseconds(20));
   }
   if (cancelled()) return Status();
+  if (Status st = cameras_from_streams(first); !st) return st;
   for (const auto& r : rows)
     if (!r.empty()) {
       setup_.reference = {r[0].lat_deg, r[0].lon_deg, o_.ground_alt_m};
@@ -252,6 +271,35 @@ Status LiveRun::place_canvas() {
   auto c = telemetry_canvas(LocalEnu(setup_.reference), setup_.setups, rows, co);
   if (!c.ok()) return Status::error("ground: cannot place the canvas from the first frames: " + c.status().message());
   setup_.canvas = *c;
+  return Status();
+}
+
+// Without a calibration: each UAV's camera from the fields of view its metadata gave with its first
+// frames (a pinhole with its principal point at the centre, no lens distortion, mounted nadir);
+// without --fps: the first stream's frame rate.
+Status LiveRun::cameras_from_streams(const std::vector<std::optional<FirstFrame>>& first) {
+  if (setup_.fps_from_stream)
+    for (const auto& a : first)
+      if (a && a->stream_fps > 0) {
+        setup_.fps = a->stream_fps;
+        spdlog::info("ground: {:.3f} frames/s, the streams' own rate (--fps to change)", setup_.fps);
+        break;
+      }
+  if (!setup_.camera_from_stream) return Status();
+  for (size_t s = 0; s < n_; ++s) {
+    const std::string& id = setup_.setups[s].id;
+    if (!first[s]) return Status::error("ground: " + id + " sent no frame to take its camera from: give --calibration");
+    const FirstFrame& a = *first[s];
+    const int w = a.size.width, h = a.size.height;
+    if (!(a.hfov_deg > 0 && a.vfov_deg > 0) || w <= 0 || h <= 0)
+      return Status::error("ground: " + id + "'s metadata gives no fields of view to take its camera from: give "
+                           "--calibration camera.yaml");
+    CameraCalibration& c = setup_.setups[s].calibration;
+    c.intrinsics = intrinsics_from_fov(w, h, a.hfov_deg, a.vfov_deg);
+    spdlog::warn("{}: no --calibration: the camera from the stream's fields of view ({:.2f} x {:.2f} deg over {}x{}, "
+                 "f = {:.1f} px), principal point at the centre, lens distortion unknown",
+                 id, a.hfov_deg, a.vfov_deg, w, h, c.intrinsics.camera_matrix(0, 0));
+  }
   return Status();
 }
 

@@ -30,13 +30,14 @@ namespace skystitch {
 struct LiveGroundOptions {
   std::vector<GroundStream> streams;
   std::string scene_dir;         // calibrations, world origin and canvas of this recorded scene (swarm)
-  std::string calibration_path;  // without a scene: the calibration (camera.yaml) of every UAV
+  std::string calibration_path;  // without a scene: the calibration (camera.yaml) of every UAV; empty:
+                                 //   each UAV's camera from its stream's MISB fields of view
   double ground_alt_m = 0.0;     // without a scene: the ground plane's ellipsoidal height (m)
   double live_margin_m = 30.0;   // without a scene: ground around the first frames' footprints (m)
   double first_frames_wait_s = 3.0;  // without a scene: how long to wait for every UAV's first frame
   GroundStationOptions station;
   CanvasOptions canvas;
-  double fps = 0.0;               // output frame rate; 0: the scene's, else 20
+  double fps = 0.0;               // output frame rate; 0: the scene's, else the first stream's, else 20
   double sync_tolerance_ms = 0.0; // a frame belongs to a set this close to its capture time (0: half a period)
   double max_wait_ms = 250.0;     // a set waits at most this long after its first frame for the others
   double missing_after_s = 1.0;   // a UAV with no frame this long is missing

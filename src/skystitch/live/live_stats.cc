@@ -98,14 +98,14 @@ nlohmann::json LiveStats::uav_json(size_t s, const FrameAlignment& a, const Read
   for (const PairResult& p : a.pairs)
     if ((p.a == static_cast<int>(s) || p.b == static_cast<int>(s)) && p.accepted) inliers += p.inliers;
   u["inliers"] = inliers;
-  u["latency_ms"] = nullptr;
+  u["latency_ms"] = nullptr;  // unknown for a sender that gives no capture wall-clock time (third-party)
   if (ready.frames[s] && ready.frames[s]->capture_wall_us > 0) {
     const double l = (out_us - static_cast<int64_t>(ready.frames[s]->capture_wall_us)) / 1000.0;
     u["latency_ms"] = l;
     latencies->push_back(l);
     latencies_.push_back(l);
-    ++used_[s];  // the record shows the count before this frame, as the summary counts it after
   }
+  if (ready.frames[s]) ++used_[s];  // the record shows the count before this frame, as the summary counts it after
   return u;
 }
 
@@ -187,10 +187,12 @@ void LiveStats::write_summary(const LiveGroundSummary& s, const std::string& pat
   for (const LiveUavSummary& u : s.uavs) uavs.push_back(counts_json(u));
   j["uavs"] = uavs;
   std::ofstream(path) << j.dump(2) << '\n';
-  spdlog::info("ground station: wrote {} frames in {:.1f} s ({:.2f} frames/s), median latency {:.0f} ms (p95 {:.0f}), "
-               "{} ready sets skipped, peak memory {:.0f} MB",
-               s.frames_out, s.seconds, s.fps_out, s.median_latency_ms, s.p95_latency_ms, s.sets_skipped,
-               s.peak_rss_mb);
+  const std::string latency = s.latency_samples > 0 ? fmt::format("median latency {:.0f} ms (p95 {:.0f})",
+                                                                    s.median_latency_ms, s.p95_latency_ms)
+                                                      : std::string("latency unknown (no sender gave capture times)");
+  spdlog::info("ground station: wrote {} frames in {:.1f} s ({:.2f} frames/s), {}, {} ready sets skipped, peak memory "
+               "{:.0f} MB",
+               s.frames_out, s.seconds, s.fps_out, latency, s.sets_skipped, s.peak_rss_mb);
 }
 
 }  // namespace skystitch

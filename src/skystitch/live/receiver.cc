@@ -100,10 +100,12 @@ void Receiver::run() {
   }
 }
 
-// Refused packets, and packets that gave no picture (one frame per packet on a live link).
+// Refused packets, and packets that gave no picture (one frame per packet on a node's link; a
+// third-party sender's stream may carry a frame in two packets, interlaced fields: refused only).
 void Receiver::count_undecodable(VideoReader& reader, int64_t* seen) {
-  const int64_t now_corrupt = std::max(reader.corrupt_packets(), reader.video_packets() - reader.frames_read());
-  if (now_corrupt == *seen) return;
+  const int64_t packets_without_picture = node_ ? 0 : reader.video_packets() - reader.frames_read();
+  const int64_t now_corrupt = std::max(reader.corrupt_packets(), packets_without_picture);
+  if (now_corrupt <= *seen) return;
   std::lock_guard<std::mutex> lock(mutex_);
   if (counts_.undecodable == 0)
     spdlog::warn("{}: video data the decoder cannot use (a stream joined mid-GOP, or damaged): dropped and counted",
@@ -120,10 +122,11 @@ void Receiver::read_stream(VideoReader& reader) {
   int64_t undecodable_seen = 0;
   int64_t index = 0;
   third_party_t0_us_.reset();  // a reopened stream restarts its video clock
-  video_period_us_ = reader.fps() > 0 ? 1e6 / reader.fps() : 40000.0;
+  stream_fps_ = reader.fps();
+  video_period_us_ = stream_fps_ > 0 ? 1e6 / stream_fps_ : 40000.0;
   while (!stop_.load() && reader.read(&image, &index, &damaged, &units)) {
-    count_undecodable(reader, &undecodable_seen);
     if (!reader.seen_key_frame()) {
+      count_undecodable(reader, &undecodable_seen);
       std::lock_guard<std::mutex> lock(mutex_);
       if (counts_.before_key++ == 0)
         spdlog::info("{}: the stream started mid-GOP: pictures before its first key frame are dropped and counted",
@@ -138,6 +141,7 @@ void Receiver::read_stream(VideoReader& reader) {
         spdlog::error("{}: a frame could not be read ({}); such frames are dropped (counted, logged once)", spec_.id,
                       e.what());
     }
+    count_undecodable(reader, &undecodable_seen);  // after the picture: a third-party stream is known as one
     image = cv::Mat();
     // A stream restarted within the timeout (a rebooted node) restarts its timestamps, which the open
     // demultiplexer cannot pair with their metadata: start over on a fresh open.
@@ -206,6 +210,9 @@ void Receiver::take_picture(cv::Mat image, int64_t index, bool damaged, const st
   const int64_t arrival_wall = wall_clock_us();
   a.features_share =
       report.chunks_expected > 0 ? static_cast<double>(report.chunks_received) / report.chunks_expected : 0.0;
+  a.hfov_deg = report.hfov_deg;
+  a.stream_fps = stream_fps_;
+  a.vfov_deg = report.vfov_deg;
   a.packet = std::move(*packet);
   {
     std::lock_guard<std::mutex> lock(mutex_);

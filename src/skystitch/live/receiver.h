@@ -107,6 +107,7 @@ class Receiver {
   std::unique_ptr<UavNode> node_;
   int64_t third_party_frame_ = 0;
   std::optional<int64_t> third_party_t0_us_;  // capture time of video frame 0 (the first MISB time stamp's)
+  double stream_fps_ = 0.0;  // from the container, 0: unknown
   double video_period_us_ = 40000.0;
   bool skystitch_seen_ = false;                // this stream carried skystitch packets: never third-party
   std::optional<FramePacket> last_third_party_;  // the last picture's metadata (telemetry only)

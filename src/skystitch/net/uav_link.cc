@@ -196,6 +196,11 @@ Result<FramePacket> packet_from_link(const cv::Mat& image, std::span<const std::
   r.st0601 = in.st0601.has_value();
   r.chunks_received = static_cast<int>(in.chunks.size());
   if (in.header) r.wall_us = in.header->wall_us;
+  if (in.view && in.view->hfov_deg && in.view->vfov_deg && *in.view->hfov_deg > 0 && *in.view->vfov_deg > 0 &&
+      *in.view->hfov_deg < 180 && *in.view->vfov_deg < 180) {
+    r.hfov_deg = *in.view->hfov_deg;
+    r.vfov_deg = *in.view->vfov_deg;
+  }
   if (accept_third_party && in.frame < 0 && !in.header && in.view && in.view->time_us) {
     // A third-party sender (plain MPEG-TS with MISB metadata): no features, no frame index; the
     // receiver numbers its frames and computes features and flow itself.

@@ -41,6 +41,8 @@ struct LinkReport {
   uint64_t wall_us = 0;      // capture wall-clock time, 0: not received
   bool third_party = false;  // no skystitch packet, but MISB metadata (ST 0601 or EG 0104) with a time
                              //   stamp: the packet has telemetry only (frame -1, no features)
+  double hfov_deg = 0.0;     // the camera's fields of view from the MISB metadata, 0: not given
+  double vfov_deg = 0.0;
 };
 
 // `ground_alt_m`: the ground plane's height, to turn ST 0601's true altitude into height above

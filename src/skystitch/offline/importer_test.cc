@@ -7,12 +7,14 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "skystitch/io/data_stream.h"
 #include "skystitch/io/recorded_scene.h"
 #include "skystitch/io/video.h"
 #include "skystitch/klv/st0601.h"
 #include "skystitch/sensor/dji_srt.h"
 #include "skystitch/sensor/exif.h"
 #include "skystitch/sensor/mavlink.h"
+#include "skystitch/sensor/misb.h"
 #include "skystitch/util/testing.h"
 
 namespace skystitch {
@@ -80,6 +82,43 @@ TEST(Import, AphillEg0104VideoBecomesAScene) {
   EXPECT_EQ(c.width, 720);
   // 0.8 degrees across 720 px: f = 360 / tan(0.4 deg).
   EXPECT_NEAR(c.camera_matrix(0, 0), 360.0 / std::tan(0.4 * M_PI / 180.0), 1.0);
+}
+
+// h264_klv.ts carries its ST 0601 units without time stamps (asynchronous metadata): each unit
+// belongs to the frame that follows it in the multiplex, so frame k gets the k-th unit's values.
+TEST(Import, AsynchronousKlvUnitsTakeTheFrameThatFollowsThem) {
+  const std::string path = shared("klv/h264_klv.ts");
+  if (!fs::exists(path)) GTEST_SKIP() << path << " is absent (../shared/data not beside the checkout)";
+  auto stream = read_data_stream(path);
+  ASSERT_TRUE(stream.ok()) << stream.status().message();
+  std::vector<double> unit_lat;  // the sensor latitude of each data packet, in multiplex order
+  for (const DataPacket& d : stream->packets) {
+    ASSERT_EQ(d.pts_us, -1) << "the file was expected to carry asynchronous metadata";
+    for (const klv::Packet& p : klv::split_packets(d.bytes)) {
+      bool refused = false;
+      const auto v = view_from_packet(p, std::span<const uint8_t>(d.bytes).subspan(p.offset, p.size()), &refused);
+      if (v && v->sensor) unit_lat.push_back(v->sensor->lat_deg);
+    }
+  }
+  testing::TempDir dir("import_async_klv");
+  auto r = import_scene(path, dir.file("scene"), quiet());
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  const auto rows = rows_of(dir.file("scene"));
+  ASSERT_EQ(rows.size(), 30u);
+  ASSERT_EQ(unit_lat.size(), rows.size());
+  EXPECT_EQ(r->frames_without_telemetry, 0);
+  EXPECT_EQ(r->frames_held, 0);
+  int distinct = 0;
+  for (size_t k = 0; k < rows.size(); ++k) {
+    EXPECT_NEAR(rows[k].lat_deg, unit_lat[k], 1e-9) << "frame " << k;
+    distinct += k > 0 && rows[k].lat_deg != rows[k - 1].lat_deg;
+  }
+  EXPECT_GT(distinct, 20);  // the units differ, so a frame holding another's unit would show
+  // No calibration given: the camera comes from the units' fields of view.
+  auto scene = RecordedScene::open(dir.file("scene"));
+  ASSERT_TRUE(scene.ok());
+  EXPECT_EQ(scene->uavs()[0].calibration.intrinsics.width, 160);
+  EXPECT_GT(scene->uavs()[0].calibration.intrinsics.camera_matrix(0, 0), 0.0);
 }
 
 TEST(Import, St0601UnitsWithBadChecksumsAreRefusedNeverRead) {
