@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
 
 namespace skystitch::klv {
@@ -10,7 +11,8 @@ const Key kUavSetKey = {'s', 'k', 'y', 's', 't', 'i', 't', 'c', 'h', '.', 'u', '
 
 namespace {
 
-enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6, kTelemetry = 7, kChunk = 8, kWallTime = 9 };
+enum : uint64_t { kCrc = 1, kFrame = 2, kTime = 3, kFeatures = 4, kFlow = 5, kFlowInliers = 6, kTelemetry = 7, kChunk = 8, kWallTime = 9,
+                  kGimbal = 10, kAccuracy = 11 };
 
 void append_item(uint64_t tag, std::span<const uint8_t> value, std::vector<uint8_t>* out) {
   append_ber_oid(tag, out);
@@ -62,6 +64,16 @@ std::vector<uint8_t> encode_uav_set(const UavSet& s) {
     std::vector<uint8_t> t;
     for (double d : s.telemetry) append_uint(std::bit_cast<uint64_t>(d), 8, &t);
     append_item(kTelemetry, t, &items);
+  }
+  if (s.gimbal_mode != 0) {
+    std::vector<uint8_t> g{s.gimbal_mode};
+    for (double d : s.gimbal) append_uint(std::bit_cast<uint64_t>(d), 8, &g);
+    append_item(kGimbal, g, &items);
+  }
+  if (std::isfinite(s.h_acc_m) || std::isfinite(s.range_m)) {
+    std::vector<uint8_t> a = be(std::bit_cast<uint64_t>(s.h_acc_m), 8);
+    append_uint(std::bit_cast<uint64_t>(s.range_m), 8, &a);
+    append_item(kAccuracy, a, &items);
   }
   std::vector<uint8_t> out(kUavSetKey.begin(), kUavSetKey.end());
   append_ber_length(items.size() + 6, &out);
@@ -124,6 +136,17 @@ Result<UavSet> decode_uav_set(std::span<const uint8_t> packet) {
       case kWallTime:
         if (it.length != 8) return Status::error("skystitch UAV set: wall time item is not 8 bytes");
         out.wall_us = read_uint(v);
+        break;
+      case kGimbal:
+        if (it.length != 25) return Status::error("skystitch UAV set: gimbal item is not 25 bytes");
+        if (v[0] > 2) return Status::error("skystitch UAV set: unknown gimbal mode " + std::to_string(v[0]));
+        out.gimbal_mode = v[0];
+        for (int k = 0; k < 3; ++k) out.gimbal[k] = std::bit_cast<double>(read_uint(v.subspan(1 + 8 * k, 8)));
+        break;
+      case kAccuracy:
+        if (it.length != 16) return Status::error("skystitch UAV set: accuracy item is not 16 bytes");
+        out.h_acc_m = std::bit_cast<double>(read_uint(v.first(8)));
+        out.range_m = std::bit_cast<double>(read_uint(v.subspan(8, 8)));
         break;
       default: break;  // a newer writer's item: skipped
     }

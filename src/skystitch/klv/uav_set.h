@@ -8,7 +8,11 @@
 //   6 flow inliers (uint32), 7 telemetry at full precision (6 IEEE doubles: latitude, longitude,
 //   altitude above ground, roll, pitch, yaw; ST 0601's 16-bit altitude steps 0.3 m),
 //   8 chunk (uint16 index, uint16 count), 9 capture wall-clock time (uint64 us since 1970, for
-//   latency), and last 1 CRC-32 (IEEE 802.3) of every byte before its value.
+//   latency), 10 gimbal (uint8 mode: 1 relative to the airframe, 2 absolute; then roll, pitch, yaw
+//   as 3 IEEE doubles, degrees, sensor/telemetry.h's GimbalAngles), 11 accuracy (2 IEEE doubles:
+//   stated horizontal accuracy and rangefinder distance, m, NaN: none), and last 1 CRC-32 (IEEE
+//   802.3) of every byte before its value. Items 10 and 11 are absent when they hold nothing; a
+//   reader that predates them skips them.
 // A frame travels as one header packet (no chunk item: flow, telemetry, wall time, the chunk count
 // in item 8 with index 0xFFFF) and `count` feature chunks (items 2, 3, 8 and 4, each a self-contained
 // serialize_features() subset), each its own KLV packet in its own PES packet: a lost transport
@@ -17,6 +21,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <span>
 #include <vector>
 
@@ -42,6 +47,10 @@ struct UavSet {
   int chunk_index = -1;
   int chunk_count = 0;
   uint64_t wall_us = 0;  // capture wall-clock time, 0: not sent
+  uint8_t gimbal_mode = 0;              // 0: no gimbal item (a camera fixed to the airframe), 1 relative, 2 absolute
+  std::array<double, 3> gimbal{};       // roll, pitch, yaw (deg)
+  double h_acc_m = std::numeric_limits<double>::quiet_NaN();  // stated horizontal accuracy (m), NaN: none
+  double range_m = std::numeric_limits<double>::quiet_NaN();  // rangefinder distance (m), NaN: none
   static constexpr int kHeaderChunk = 0xFFFF;
 };
 

@@ -24,6 +24,10 @@ klv::UavSet header_of(const FramePacket& p, int chunks, uint64_t wall_us) {
   const TelemetrySample& t = p.telemetry;
   header.telemetry_valid = t.is_finite();
   header.telemetry = {t.lat_deg, t.lon_deg, t.alt_agl_m, t.attitude.roll_deg, t.attitude.pitch_deg, t.attitude.yaw_deg};
+  header.gimbal_mode = t.gimbal.mode == GimbalMode::kRelative ? 1 : t.gimbal.mode == GimbalMode::kAbsolute ? 2 : 0;
+  header.gimbal = {t.gimbal.roll_deg, t.gimbal.pitch_deg, t.gimbal.yaw_deg};
+  header.h_acc_m = t.h_acc_m;
+  header.range_m = t.range_m;
   header.chunk_index = klv::UavSet::kHeaderChunk;
   header.chunk_count = chunks;
   header.wall_us = wall_us;
@@ -135,6 +139,11 @@ bool telemetry_of(const Received& in, double ground_alt_m, TelemetrySample* t) {
     const auto& v = in.header->telemetry;
     t->lat_deg = v[0], t->lon_deg = v[1], t->alt_agl_m = v[2];
     t->attitude = {v[3], v[4], v[5]};
+    const auto& h = *in.header;
+    t->gimbal.mode = h.gimbal_mode == 1 ? GimbalMode::kRelative : h.gimbal_mode == 2 ? GimbalMode::kAbsolute : GimbalMode::kNone;
+    t->gimbal.roll_deg = h.gimbal[0], t->gimbal.pitch_deg = h.gimbal[1], t->gimbal.yaw_deg = h.gimbal[2];
+    t->h_acc_m = h.h_acc_m;
+    t->range_m = h.range_m;
     return true;
   }
   if (!in.st0601) return false;

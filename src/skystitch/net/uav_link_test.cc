@@ -2,6 +2,8 @@
 // refuses what does not fit, and keeps the rest of the frame.
 #include "skystitch/net/uav_link.h"
 
+#include <cmath>
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -81,6 +83,37 @@ TEST(UavLink, RoundTripGivesTheNodesPacketBack) {
   ASSERT_TRUE(from_0601.ok()) << from_0601.status().message();
   EXPECT_NEAR(from_0601->telemetry.alt_agl_m, 20.0, 0.5);
   EXPECT_FALSE(from_0601->flow.valid);
+}
+
+// A gimballed camera's angles, the stated accuracy and the rangefinder travel in the header: a
+// camera pointed by its gimbal is placed the same at the ground as on board.
+TEST(UavLink, GimbalAccuracyAndRangeTravelInTheHeader) {
+  for (const GimbalMode mode : {GimbalMode::kNone, GimbalMode::kRelative, GimbalMode::kAbsolute}) {
+    FramePacket sent = packet(3);
+    sent.telemetry.gimbal = {mode, 0.5, -62.25, 17.125};
+    sent.telemetry.h_acc_m = mode == GimbalMode::kNone ? std::numeric_limits<double>::quiet_NaN() : 1.75;
+    sent.telemetry.range_m = mode == GimbalMode::kAbsolute ? 41.5 : std::numeric_limits<double>::quiet_NaN();
+    auto got = packet_from_link(sent.image, link_units(sent, st0601_of(sent), 0, 12), 10.0);
+    ASSERT_TRUE(got.ok()) << got.status().message();
+    const TelemetrySample& t = got->telemetry;
+    EXPECT_EQ(t.gimbal.mode, mode);
+    if (mode != GimbalMode::kNone) {
+      EXPECT_EQ(t.gimbal.roll_deg, 0.5);
+      EXPECT_EQ(t.gimbal.pitch_deg, -62.25);
+      EXPECT_EQ(t.gimbal.yaw_deg, 17.125);
+      EXPECT_EQ(t.h_acc_m, 1.75);
+    } else {
+      EXPECT_TRUE(std::isnan(t.h_acc_m));
+    }
+    EXPECT_EQ(std::isnan(t.range_m), mode != GimbalMode::kAbsolute);
+    if (mode == GimbalMode::kAbsolute) EXPECT_EQ(t.range_m, 41.5);
+  }
+  // An unknown gimbal mode is a damaged header, refused whole.
+  klv::UavSet h;
+  h.frame = 1;
+  h.chunk_index = klv::UavSet::kHeaderChunk;
+  h.gimbal_mode = 7;
+  EXPECT_FALSE(klv::decode_uav_set(klv::encode_uav_set(h)).ok());
 }
 
 // The crafted stream that aborted the station: chunks whose descriptors have another width reached

@@ -102,7 +102,9 @@ Eigen::Matrix3d camera_orientation(const TelemetrySample& t, const Eigen::Matrix
 bool TelemetrySample::is_finite() const {
   return std::isfinite(lat_deg) && std::isfinite(lon_deg) && std::isfinite(alt_agl_m) &&
          std::isfinite(attitude.roll_deg) && std::isfinite(attitude.pitch_deg) &&
-         std::isfinite(attitude.yaw_deg);
+         std::isfinite(attitude.yaw_deg) &&
+         (gimbal.mode == GimbalMode::kNone ||
+          (std::isfinite(gimbal.roll_deg) && std::isfinite(gimbal.pitch_deg) && std::isfinite(gimbal.yaw_deg)));
 }
 
 Result<std::vector<TelemetrySample>> read_telemetry_csv(const std::string& path) {

@@ -42,7 +42,8 @@ struct TelemetrySample {
   double h_acc_m =
       std::numeric_limits<double>::quiet_NaN();  // stated horizontal accuracy (1 sigma); NaN: unknown
 
-  // False when any value is NaN or infinite: the sample carries no usable telemetry and consumers
+  // False when any value is NaN or infinite (the gimbal's angles where it has a mode; the range and
+  // accuracy may be NaN): the sample carries no usable telemetry and consumers
   // must fall back (the CSV may hold "nan" for a sensor that had no fix).
   bool is_finite() const;
 };
