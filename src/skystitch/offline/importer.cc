@@ -35,41 +35,11 @@ TelemetrySample invalid_row() {
   return s;
 }
 
-// The KLV units of one frame as a view: the last ST 0601 or EG 0104 packet that decodes.
-struct KlvState {
-  std::optional<MisbView> view;
-  std::optional<double> ground;
-  int64_t bad_units = 0;
-  std::vector<double> hfov, vfov;
-  bool read(const std::vector<std::vector<uint8_t>>& units) {
-    bool fresh = false;
-    for (const std::vector<uint8_t>& unit : units) {
-      std::string error;
-      for (const klv::Packet& p : klv::split_packets(unit, &error)) {
-        const std::span<const uint8_t> bytes = std::span<const uint8_t>(unit).subspan(p.offset, p.size());
-        bool refused = false;
-        const std::optional<MisbView> v = view_from_packet(p, bytes, &refused);
-        bad_units += refused;  // a checksum that fails: the whole packet is refused, never half read
-        if (!v) continue;
-        view = v;
-        fresh = true;
-        if (const auto g = ground_elevation(*v)) ground = g;
-        if (v->hfov_deg && v->vfov_deg && *v->hfov_deg > 0 && *v->vfov_deg > 0) {
-          hfov.push_back(*v->hfov_deg);
-          vfov.push_back(*v->vfov_deg);
-        }
-      }
-      if (!error.empty()) ++bad_units;
-    }
-    return fresh;
-  }
-};
-
 struct VideoFrames {
   std::vector<int64_t> video_us;                     // of each frame written
   std::vector<std::optional<TelemetrySample>> klv;   // KLV: the frame's row
   std::optional<int64_t> klv_t0_us;                  // KLV: UNIX time of video time 0
-  KlvState state;
+  MisbTrack state;
   int64_t held = 0;
   int width = 0, height = 0;
   double fps = 0.0;
@@ -99,11 +69,11 @@ Result<SourceFiles> read_video(const std::string& path, bool with_klv, const std
     out->video_us.push_back(video_us);
     if (with_klv) {
       const bool fresh = out->state.read(units);
-      out->held += !fresh && out->state.view.has_value();
+      out->held += !fresh && out->state.view().has_value();
       std::optional<TelemetrySample> row;
-      if (out->state.view) {
-        row = telemetry_from_view(*out->state.view, 0, 0);
-        if (!out->klv_t0_us && fresh && out->state.view->time_us) out->klv_t0_us = *out->state.view->time_us - video_us;
+      if (const auto& view = out->state.view()) {
+        row = telemetry_from_view(*view, 0, 0);
+        if (!out->klv_t0_us && fresh && view->time_us) out->klv_t0_us = *view->time_us - video_us;
       }
       out->klv.push_back(row);
     }
@@ -128,12 +98,12 @@ Result<CameraCalibration> klv_rows(const std::string& path, VideoFrames& v, cons
     rows->push_back(row);
   }
   summary->frames_held = v.held;
-  if (v.state.bad_units > 0)
-    warn(summary, path + ": " + std::to_string(v.state.bad_units) + " KLV units refused (checksum or structure)");
+  if (v.state.bad_units() > 0)
+    warn(summary, path + ": " + std::to_string(v.state.bad_units()) + " KLV units refused (checksum or structure)");
   std::optional<CameraIntrinsics> from_fov;
-  if (!v.state.hfov.empty()) {
-    const double h = median(v.state.hfov), vv = median(v.state.vfov);
-    const auto [lo, hi] = std::minmax_element(v.state.hfov.begin(), v.state.hfov.end());
+  if (!v.state.hfov_deg().empty()) {
+    const double h = median(v.state.hfov_deg()), vv = median(v.state.vfov_deg());
+    const auto [lo, hi] = std::minmax_element(v.state.hfov_deg().begin(), v.state.hfov_deg().end());
     if (*hi > 1.05 * *lo)
       warn(summary, path + ": the camera zoomed (horizontal field of view " + std::to_string(*lo) + " to " +
                         std::to_string(*hi) + " degrees); the calibration holds the median");
@@ -223,7 +193,7 @@ Result<ImportSummary> import_video(const std::string& path, const std::string& o
   if (Status s = files->finish(rows, *camera, &scene.uavs[0]); !s.ok()) return s;
   const auto first = std::find_if(rows.begin(), rows.end(), [](const TelemetrySample& r) { return r.is_finite(); });
   if (first == rows.end()) warn(&summary, path + ": no frame has usable telemetry");
-  if (first != rows.end()) scene.reference = {first->lat_deg, first->lon_deg, v.state.ground.value_or(0.0)};
+  if (first != rows.end()) scene.reference = {first->lat_deg, first->lon_deg, v.state.ground_m().value_or(0.0)};
   if (Status s = write_scene(out_dir, scene); !s.ok()) return s;
   summary.sources = 1;
   summary.frames = static_cast<int64_t>(rows.size());

@@ -1,4 +1,5 @@
 #include "skystitch/sensor/mavlink.h"
+#include "skystitch/sensor/mavlink_live.h"
 
 #include <cmath>
 #include <cstring>
@@ -236,6 +237,66 @@ TEST(Mavlink, GimbalAnglesBecomeAbsolute) {
   ASSERT_EQ(rows[0].gimbal.mode, GimbalMode::kAbsolute);
   EXPECT_NEAR(rows[0].gimbal.pitch_deg, -90.0, 1e-3);
   EXPECT_NEAR(rows[0].gimbal.yaw_deg, 100.0, 1e-3);
+}
+
+// ATTITUDE and GLOBAL_POSITION_INT of a vehicle flying north at 2 m/s with a yaw that turns at
+// 10 deg/s, at its boot time `boot_ms`.
+std::vector<uint8_t> live_frames(uint32_t boot_ms, uint8_t sysid = 1) {
+  const double t = boot_ms / 1000.0;
+  std::vector<uint8_t> att;
+  put<uint32_t>(&att, 0, boot_ms);
+  put<float>(&att, 4, 0.02f);
+  put<float>(&att, 8, -0.03f);
+  put<float>(&att, 12, static_cast<float>((10.0 * t) * M_PI / 180.0));
+  put<float>(&att, 24, 0.0f);
+  std::vector<uint8_t> gpi;
+  put<uint32_t>(&gpi, 0, boot_ms);
+  put<int32_t>(&gpi, 4, static_cast<int32_t>(std::lround((50.0 + 2.0 * t / 111194.9) * 1e7)));
+  put<int32_t>(&gpi, 8, 80000000);
+  put<int32_t>(&gpi, 12, 530000);
+  put<int32_t>(&gpi, 16, 40000);  // 40 m above home
+  put<uint16_t>(&gpi, 26, 65535);
+  std::vector<uint8_t> out = encode_frame(2, 0, sysid, 1, msg::kAttitude, att);
+  const auto g = encode_frame(2, 1, sysid, 1, msg::kGlobalPositionInt, gpi);
+  out.insert(out.end(), g.begin(), g.end());
+  return out;
+}
+
+// The vehicle's boot clock is placed on the node's by the least-delayed message: with a link delay
+// of 30..230 ms (jitter) the telemetry at a node time is the vehicle's at that time less the
+// smallest delay (30 ms), not shaken by the jitter; a reboot re-anchors; old messages are dropped.
+TEST(Mavlink, LiveTelemetryPlacesTheVehiclesClockOnTheNodesDespiteJitter) {
+  LiveTelemetry live(5.0);
+  EXPECT_FALSE(live.at(1).has_value());
+  const int64_t node_at_boot = 1'800'000'000'000'000;  // the node's clock when the vehicle booted
+  std::mt19937 rng(3);
+  std::uniform_int_distribution<int> delay_ms(30, 230);
+  for (uint32_t boot = 1000; boot <= 20000; boot += 20) {
+    const int delay = boot == 1000 ? 200 : delay_ms(rng);  // the first message is a slow one
+    live.feed(live_frames(boot), node_at_boot + (boot + delay) * 1000LL);
+  }
+  EXPECT_EQ(live.stats().crc_failures, 0);
+  EXPECT_LT(live.kept_messages(), 2u * 5 * 50 + 20);  // 5 s of two messages at 50 Hz
+  // At node time boot 18.03 s: the vehicle's 18.00 s (the smallest delay seen was 30 ms).
+  const auto s = live.at(node_at_boot + 18'030'000);
+  ASSERT_TRUE(s.has_value());
+  ASSERT_TRUE(s->is_finite());
+  EXPECT_NEAR(s->attitude.yaw_deg, 180.0, 0.05);
+  EXPECT_NEAR(s->attitude.roll_deg, 0.02 * 180 / M_PI, 1e-3);
+  EXPECT_NEAR((s->lat_deg - 50.0) * 111194.9, 36.0, 0.05);  // 18 s at 2 m/s
+  EXPECT_NEAR(s->alt_agl_m, 40.0, 1e-6);
+  EXPECT_EQ(s->t_us, node_at_boot + 18'030'000);
+  // Before the history kept (the last 5 s): no telemetry.
+  const auto old = live.at(node_at_boot + 10'000'000);
+  ASSERT_TRUE(old.has_value());
+  EXPECT_FALSE(old->is_finite());
+  // The vehicle reboots 1 s later: its boot clock restarts at 0.5 s, and is re-anchored.
+  const int64_t reboot = node_at_boot + 21'000'000;
+  for (uint32_t boot = 500; boot <= 3000; boot += 20) live.feed(live_frames(boot), reboot + (boot + 30) * 1000LL);
+  EXPECT_EQ(live.clock_resets(), 1);
+  const auto after = live.at(reboot + 2'030'000);
+  ASSERT_TRUE(after.has_value() && after->is_finite());
+  EXPECT_NEAR(after->attitude.yaw_deg, 20.0, 0.05);
 }
 
 TEST(Mavlink, BadFilesAreClearErrors) {

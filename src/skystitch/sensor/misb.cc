@@ -137,4 +137,28 @@ std::optional<MisbView> view_from_packet(const klv::Packet& p, std::span<const u
   return std::nullopt;
 }
 
+bool MisbTrack::read(std::span<const std::vector<uint8_t>> units) {
+  bool fresh = false;
+  for (const std::vector<uint8_t>& unit : units) {
+    std::string error;
+    for (const klv::Packet& p : klv::split_packets(unit, &error)) {
+      const std::span<const uint8_t> bytes = std::span<const uint8_t>(unit).subspan(p.offset, p.size());
+      bool refused = false;
+      const std::optional<MisbView> v = view_from_packet(p, bytes, &refused);
+      bad_units_ += refused;  // a checksum that fails: the whole packet is refused, never half read
+      if (!v) continue;
+      view_ = v;
+      fresh = true;
+      if (const auto g = ground_elevation(*v)) ground_ = g;
+      if (v->hfov_deg && v->vfov_deg && *v->hfov_deg > 0 && *v->vfov_deg > 0 && *v->hfov_deg < 180 &&
+          *v->vfov_deg < 180) {
+        hfov_.push_back(*v->hfov_deg);
+        vfov_.push_back(*v->vfov_deg);
+      }
+    }
+    if (!error.empty()) ++bad_units_;
+  }
+  return fresh;
+}
+
 }  // namespace skystitch

@@ -9,6 +9,7 @@
 #include <array>
 #include <optional>
 #include <span>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -68,5 +69,25 @@ std::optional<std::array<Eigen::Vector2d, 4>> project_footprint(const MisbCamera
 // A telemetry row: position, height above the ground (sensor altitude less the ground elevation),
 // the platform's attitude (NaN where the set has none) and the line of sight as an absolute gimbal.
 TelemetrySample telemetry_from_view(const MisbView& view, int64_t frame, int64_t t_us);
+
+// A video's MISB metadata followed frame by frame: each frame's KLV units (whole data packets, each
+// one or more KLV packets) update the last view that decodes; a sender may send metadata less often
+// than pictures, so a frame without a fresh unit keeps the last one. Damaged units are counted.
+class MisbTrack {
+ public:
+  // True when a unit of this frame decoded (the view is fresh).
+  bool read(std::span<const std::vector<uint8_t>> units);
+  const std::optional<MisbView>& view() const { return view_; }
+  std::optional<double> ground_m() const { return ground_; }  // the last ground elevation given
+  int64_t bad_units() const { return bad_units_; }            // refused (checksum, structure)
+  const std::vector<double>& hfov_deg() const { return hfov_; }  // every fresh view's fields of view
+  const std::vector<double>& vfov_deg() const { return vfov_; }
+
+ private:
+  std::optional<MisbView> view_;
+  std::optional<double> ground_;
+  int64_t bad_units_ = 0;
+  std::vector<double> hfov_, vfov_;
+};
 
 }  // namespace skystitch
