@@ -13,7 +13,9 @@ struct UavCommandArgs {
   std::string scene_dir;
   std::string uav_id;
   std::string target;
-  std::string video, telemetry, calibration;
+  std::string video, telemetry, calibration, srt, mavlink;
+  double hfov_deg = 0.0;
+  double time_offset_s = 0.0;
   double ground_alt_m = 0.0;
   double fps = 20.0;
   bool fast = false;

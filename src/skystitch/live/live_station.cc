@@ -240,8 +240,11 @@ Status LiveRun::start_view() {
 // those that came within first_frames_wait_s). The frames are kept for the synchroniser.
 Status LiveRun::place_canvas() {
   if (setup_.canvas) return Status();
-  spdlog::info("waiting up to {:.0f} s for every UAV's first frame to place the canvas", o_.first_frames_wait_s);
+  spdlog::info("waiting up to {:.0f} s for every UAV's first frame to place the canvas (and for as long as none "
+               "comes)",
+               o_.first_frames_wait_s);
   const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(o_.first_frames_wait_s);
+  auto next_note = std::chrono::steady_clock::now() + std::chrono::seconds(10);
   std::vector<std::vector<TelemetrySample>> rows(n_);
   std::vector<std::optional<FirstFrame>> first(n_);  // for each UAV's camera and frame rate
   while (!cancelled()) {
@@ -257,6 +260,11 @@ Status LiveRun::place_canvas() {
       have += !rows[s].empty();
     }
     if (have == n_ || (have > 0 && std::chrono::steady_clock::now() > until)) break;
+    if (have == 0 && std::chrono::steady_clock::now() > next_note) {
+      spdlog::info("still no frame from any UAV; listening on {}{}", o_.streams.front().url,
+                   n_ > 1 ? fmt::format(" and {} more", n_ - 1) : std::string());
+      next_note += std::chrono::seconds(10);
+    }
     wake_.wait_for(std::chrono::milliseconds(20));
   }
   if (cancelled()) return Status();

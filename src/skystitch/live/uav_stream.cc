@@ -34,8 +34,14 @@ Result<UavSource> scene_uav_source(const std::string& scene_dir, const std::stri
   auto scene = RecordedScene::open(scene_dir, {true, uav_id});
   if (!scene.ok()) return scene.status();
   const RecordedUav& u = scene->uavs().front();
-  return UavSource{u.id, u.video_path, u.telemetry_path, u.calibration_path, scene->info().reference.alt_m,
-                   scene->fps()};
+  UavSource s;
+  s.id = u.id;
+  s.video = u.video_path;
+  s.telemetry = u.telemetry_path;
+  s.calibration = u.calibration_path;
+  s.ground_alt_m = scene->info().reference.alt_m;
+  s.fps = scene->fps();
+  return s;
 }
 
 Result<UavStreamSummary> stream_uav(const std::string& scene_dir, const std::string& uav_id, const std::string& target,
@@ -62,6 +68,7 @@ class NodeRun {
     return n;
   }
   bool next(RecordedFrame* f);
+  Status take_camera();
   bool pace(const TelemetrySample& t, uint64_t* wall_us);
   klv::Uas0601 st0601(const TelemetrySample& t) const;
   Status send(const RecordedFrame& f, const TelemetrySample& t, uint64_t wall_us);
@@ -69,15 +76,17 @@ class NodeRun {
   const UavSource& src_;
   const std::string& target_;
   const UavStreamOptions& o_;
-  RecordedUav uav_;
-  std::unique_ptr<UavRecordingReader> reader_;
+  std::unique_ptr<NodeFrames> frames_;
+  std::optional<CameraCalibration> camera_;  // known at once, or (KLV) with the first frame
   VideoWriterOptions vo_;
   std::unique_ptr<VideoWriter> writer_;  // opened at the first frame: a live input's size is known then
   UavNodeOptions node_options_;
   UavNode node_;
   UavStreamSummary summary_;
   double hfov_deg_ = 0, vfov_deg_ = 0;
-  int64_t t_first_ = 0, period_us_ = 0, loop_us_ = 0, epoch_us_ = 0, rows_ = 0;
+  int64_t period_us_ = 0, loop_us_ = 0, epoch_us_ = 0, rows_ = 0;
+  std::optional<int64_t> t_first_;                // capture time of the first frame
+  int64_t last_t_us_ = 0;                         // of the last frame read in this playback
   int64_t last_sent_us_ = INT64_MIN, round_ = 0;  // round: playbacks completed (--loop)
   std::vector<double> onboard_ms_;
 };
@@ -85,19 +94,19 @@ class NodeRun {
 Status NodeRun::open() {
   if (Status s = o_.check().status("uav"); !s) return s;
   if (!(src_.fps > 0)) return Status::error("uav: the frame rate must be positive");
-  auto uav = RecordedUav::from_files(src_.id, src_.video, src_.telemetry, src_.calibration);
-  if (!uav.ok()) return uav.status();
-  uav_ = std::move(*uav);
+  if (src_.kind() == NodeTelemetry::kMavlink && (!o_.realtime || o_.loop || o_.speed != 1.0))
+    return Status::error("uav: live MAVLink telemetry pairs frames by the wall clock: no --fast, --loop or --speed");
   node_options_ = node_options(o_);
-  node_options_.lens = uav_.calibration.intrinsics;  // the node corrects a distorting lens before sending
-  node_ = UavNode(node_options_);
   VideoReaderOptions input;
   input.timeout_s = 10.0;  // a network camera that stops sending ends the node's run
   input.cancel = o_.cancel;
-  auto reader = UavRecordingReader::open(uav_, input);
-  if (!reader.ok()) return reader.status();
-  reader_ = std::move(*reader);
-  vo_.fps = std::max(1, static_cast<int>(std::lround(src_.fps)));
+  auto frames = NodeFrames::open(src_, input);
+  if (!frames.ok()) return frames.status();
+  frames_ = std::move(*frames);
+  if (frames_->camera().ok())
+    if (Status s = take_camera(); !s) return s;
+  t_first_ = frames_->start_us();  // a recording's first row (every node of a swarm paces from it)
+  vo_.fps = std::max(1, static_cast<int>(std::lround(frames_->fps())));
   vo_.gop = vo_.fps;
   vo_.crf = o_.crf;
   vo_.preset = o_.preset;
@@ -106,13 +115,9 @@ Status NodeRun::open() {
   vo_.drop_share = o_.drop_share;
   vo_.corrupt_share = o_.corrupt_share;
   vo_.fault_seed = o_.fault_seed;
-  const CameraIntrinsics& in = uav_.calibration.intrinsics;
-  hfov_deg_ = 2.0 * std::atan(0.5 * in.width / in.camera_matrix(0, 0)) * 180.0 / M_PI;
-  vfov_deg_ = 2.0 * std::atan(0.5 * in.height / in.camera_matrix(1, 1)) * 180.0 / M_PI;
-  rows_ = static_cast<int64_t>(uav_.telemetry.size());
-  t_first_ = uav_.telemetry.front().t_us;
-  period_us_ = static_cast<int64_t>(std::llround(1e6 / vo_.fps));
-  loop_us_ = uav_.telemetry.back().t_us - t_first_ + period_us_;  // one playback's length
+  rows_ = frames_->frame_count();
+  period_us_ = static_cast<int64_t>(std::llround(1e6 / frames_->fps()));
+  loop_us_ = frames_->span_us().value_or(0);  // else known when the first playback ends
   epoch_us_ = o_.epoch_us > 0 ? o_.epoch_us : wall_clock_us();
   if (o_.realtime && o_.epoch_us > 0 && wall_clock_us() > o_.epoch_us + 1000000)
     spdlog::info("uav {}: joining {:.1f} s after the swarm's start: frames whose time has passed are skipped", src_.id,
@@ -122,17 +127,35 @@ Status NodeRun::open() {
   return Status();
 }
 
+// The camera, once known: the node corrects a distorting lens before sending, and ST 0601 carries
+// its fields of view.
+Status NodeRun::take_camera() {
+  if (camera_) return Status();
+  auto c = frames_->camera();
+  if (!c.ok()) return c.status();
+  camera_ = *c;
+  node_options_.lens = camera_->intrinsics;
+  node_ = UavNode(node_options_);
+  const CameraIntrinsics& in = camera_->intrinsics;
+  hfov_deg_ = 2.0 * std::atan(0.5 * in.width / in.camera_matrix(0, 0)) * 180.0 / M_PI;
+  vfov_deg_ = 2.0 * std::atan(0.5 * in.height / in.camera_matrix(1, 1)) * 180.0 / M_PI;
+  return Status();
+}
+
 // The next frame with usable telemetry, playing the recording again at its end with --loop.
 bool NodeRun::next(RecordedFrame* f) {
-  while (!reader_->next(f)) {
+  while (!frames_->next(f)) {
     if (!o_.loop || summary_.sent == 0) return false;
-    if (Status s = reader_->restart(); !s) {
+    if (loop_us_ <= 0 && t_first_) loop_us_ = last_t_us_ - *t_first_ + period_us_;  // the first playback's length
+    if (Status s = frames_->restart(); !s) {
       spdlog::error("uav {}: {}", src_.id, s.message());
       return false;
     }
     node_ = UavNode(node_options_);  // no flow across the jump back to the first frame
     ++round_;
   }
+  if (!t_first_) t_first_ = f->telemetry.t_us;
+  last_t_us_ = f->telemetry.t_us;
   return true;
 }
 
@@ -148,7 +171,7 @@ bool NodeRun::pace(const TelemetrySample& t, uint64_t* wall_us) {
     *wall_us = static_cast<uint64_t>(wall_clock_us());
     return true;
   }
-  int64_t due_us = epoch_us_ + static_cast<int64_t>(std::llround((t.t_us - t_first_) / o_.speed));
+  int64_t due_us = epoch_us_ + static_cast<int64_t>(std::llround((t.t_us - t_first_.value_or(t.t_us)) / o_.speed));
   const int64_t now = wall_clock_us();
   const int64_t slack = static_cast<int64_t>(period_us_ / o_.speed);
   if (now > due_us + slack) {
@@ -175,7 +198,7 @@ klv::Uas0601 NodeRun::st0601(const TelemetrySample& t) const {
   m.platform_roll_deg = t.attitude.roll_deg;
   m.sensor_latitude_deg = t.lat_deg;
   m.sensor_longitude_deg = t.lon_deg;
-  m.sensor_altitude_m = src_.ground_alt_m + t.alt_agl_m;  // the ground plane's height + AGL
+  m.sensor_altitude_m = frames_->ground_alt_m() + t.alt_agl_m;  // the ground plane's height + AGL
   m.sensor_hfov_deg = hfov_deg_;
   m.sensor_vfov_deg = vfov_deg_;
   m.version = 17;
@@ -186,7 +209,7 @@ Status NodeRun::send(const RecordedFrame& f, const TelemetrySample& t, uint64_t 
   const FramePacket p = node_.process(t.frame, f.image, t);  // p.image: the frame through the lens correction
   const std::vector<std::vector<uint8_t>> units = link_units(p, st0601(t), wall_us, o_.features_per_chunk);
   if (!writer_) {
-    const CameraIntrinsics& in = uav_.calibration.intrinsics;
+    const CameraIntrinsics& in = camera_->intrinsics;
     if (f.image.cols != in.width || f.image.rows != in.height)
       return Status::error(src_.video + ": frames are " + std::to_string(f.image.cols) + "x" +
                            std::to_string(f.image.rows) + " but the calibration says " + std::to_string(in.width) +
@@ -214,17 +237,21 @@ Result<UavStreamSummary> NodeRun::run() {
       break;
     }
     if (!next(&f)) break;
+    if (!camera_)
+      if (Status s = take_camera(); !s) return s;
     TelemetrySample t = f.telemetry;
     t.t_us += round_ * loop_us_;  // capture times keep increasing across playbacks
-    t.frame += round_ * rows_;
+    t.frame += round_ * std::max<int64_t>(rows_, f.frame + 1);
     uint64_t wall_us = 0;
     if (!pace(t, &wall_us)) continue;
+    if (!frames_->complete(&f, static_cast<int64_t>(wall_us))) continue;  // a live port's telemetry, now due
+    if (src_.kind() == NodeTelemetry::kMavlink) t = f.telemetry;
     if (Status s = send(f, t, wall_us); !s) return s;
     bar.advance();
   }
   bar.finish();
-  summary_.without_telemetry = reader_->without_telemetry();
-  summary_.damaged = reader_->damaged_frames();
+  summary_.without_telemetry = frames_->without_telemetry();
+  summary_.damaged = frames_->damaged_frames();
   if (writer_) {
     if (Status s = writer_->close(); !s) return s;
     summary_.transport_packets = writer_->transport_packets();

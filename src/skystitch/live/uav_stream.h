@@ -1,5 +1,6 @@
 // `skystitch uav`: one UAV node. It plays one UAV of a recorded scene (its video and telemetry, in
-// real time or as fast as it can), runs the on-board part of SkyStitch on every frame (ORB features
+// real time or as fast as it can), or any video with its own KLV, an SRT file or a live MAVLink port
+// (live/node_frames.h), runs the on-board part of SkyStitch on every frame (ORB features
 // and the inter-frame flow, station/uav_node.h), and sends H.264 video plus a KLV data stream in
 // MPEG-TS: per frame an ST 0601 packet (time, attitude, position, field of view) and skystitch's
 // private packet (features, flow), klv/. The target is a udp:// address or a file.
@@ -13,6 +14,7 @@
 #include <cstdint>
 #include <string>
 
+#include "skystitch/live/node_frames.h"
 #include "skystitch/station/uav_node.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
@@ -54,16 +56,6 @@ struct UavStreamSummary {
   bool cancelled = false;
 };
 
-// What a node plays: any video FFmpeg opens (a file, an RTSP or UDP stream), its telemetry CSV
-// (rows matched to frames by index, docs/FORMATS.md) and the camera's calibration.
-struct UavSource {
-  std::string id;           // sent as the ST 0601 mission id
-  std::string video;
-  std::string telemetry;
-  std::string calibration;
-  double ground_alt_m = 0.0;  // ellipsoidal height of the ground: ST 0601's true altitude is this + AGL
-  double fps = 20.0;          // the video's frame rate (the link's time base)
-};
 // One UAV of a recorded scene. Errors name the scene file and list its UAVs.
 Result<UavSource> scene_uav_source(const std::string& scene_dir, const std::string& uav_id);
 

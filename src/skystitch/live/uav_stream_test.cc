@@ -270,10 +270,11 @@ TEST(UavLink, ThirdPartyMisbPicturesBecomeTelemetryOnlyPackets) {
     const char* file;
     double lat, lon;  // where its sensor is
   };
-  // EG 0104 from a real Predator flight over Fort A.P. Hill, Virginia (H.264 and MPEG-2). The shared
-  // ST 0601 file (h264_klv.ts) carries its metadata apart from the pictures' time stamps, which
-  // the reader cannot pair: such a stream is not covered yet.
-  for (const Case& c : {Case{"aphill_short.ts", 38.1, -77.3}, Case{"aphill_klv_10s.ts", 38.1, -77.3}}) {
+  // EG 0104 from a real Predator flight over Fort A.P. Hill, Virginia (H.264 and MPEG-2), and the
+  // shared ST 0601 file, whose metadata comes without time stamps (asynchronous): each unit takes
+  // the picture that follows it.
+  for (const Case& c : {Case{"aphill_short.ts", 38.1, -77.3}, Case{"aphill_klv_10s.ts", 38.1, -77.3},
+                        Case{"h264_klv.ts", 60.18, 128.43}}) {
     auto reader = VideoReader::open(dir + c.file);
     ASSERT_TRUE(reader.ok()) << reader.status().message();
     cv::Mat image;

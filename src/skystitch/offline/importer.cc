@@ -116,25 +116,16 @@ Result<CameraCalibration> klv_rows(const std::string& path, VideoFrames& v, cons
 Status srt_rows(const SrtTrack& track, const VideoFrames& v, const ImportOptions& o,
                 std::vector<TelemetrySample>* rows, ImportSummary* summary) {
   const int64_t offset = std::llround(o.time_offset_s * 1e6);
-  std::optional<int64_t> t0;
-  for (const SrtRecord& r : track.records)
-    if (r.clock_us) {
-      t0 = *r.clock_us - r.video_us;
-      break;
-    }
+  const std::optional<int64_t> t0 = track.clock_at_video_start();
   if (!t0) warn(summary, o.srt_path + ": no clock in the SRT; capture times count from the UNIX epoch");
   bool attitude_missing = false;
   for (int64_t video_us : v.video_us) {
     TelemetrySample row = invalid_row();
-    row.t_us = t0.value_or(0) + video_us + offset;
     if (const auto r = track.at(video_us + offset)) {
-      row.lat_deg = r->lat_deg.value_or(kNaN);
-      row.lon_deg = r->lon_deg.value_or(kNaN);
-      row.alt_agl_m = r->height_m.value_or(kNaN);
-      if (r->airframe) row.attitude = {r->airframe->roll_deg, r->airframe->pitch_deg, r->airframe->yaw_deg};
-      else attitude_missing = true;
-      if (r->gimbal) row.gimbal = {GimbalMode::kAbsolute, r->gimbal->roll_deg, r->gimbal->pitch_deg, r->gimbal->yaw_deg};
+      row = telemetry_from_srt(*r);
+      attitude_missing |= !r->airframe;
     }
+    row.t_us = t0.value_or(0) + video_us + offset;
     summary->frames_without_telemetry += !row.is_finite();
     rows->push_back(row);
   }

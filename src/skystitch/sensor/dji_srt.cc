@@ -365,4 +365,22 @@ Result<SrtTrack> read_dji_srt(const std::string& path) {
   return parse_dji_srt(text.str(), path);
 }
 
+std::optional<int64_t> SrtTrack::clock_at_video_start() const {
+  for (const SrtRecord& r : records)
+    if (r.clock_us) return *r.clock_us - r.video_us;
+  return std::nullopt;
+}
+
+TelemetrySample telemetry_from_srt(const SrtRecord& r) {
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+  TelemetrySample row;
+  row.lat_deg = r.lat_deg.value_or(kNaN);
+  row.lon_deg = r.lon_deg.value_or(kNaN);
+  row.alt_agl_m = r.height_m.value_or(kNaN);
+  row.attitude = r.airframe ? Attitude{r.airframe->roll_deg, r.airframe->pitch_deg, r.airframe->yaw_deg}
+                            : Attitude{kNaN, kNaN, kNaN};
+  if (r.gimbal) row.gimbal = {GimbalMode::kAbsolute, r.gimbal->roll_deg, r.gimbal->pitch_deg, r.gimbal->yaw_deg};
+  return row;
+}
+
 }  // namespace skystitch

@@ -19,6 +19,7 @@
 #include <string_view>
 #include <vector>
 
+#include "skystitch/sensor/telemetry.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -56,7 +57,13 @@ struct SrtTrack {
   // way round); positions only where both neighbours have them. Nullopt before the first record or
   // more than one record interval after the last.
   std::optional<SrtRecord> at(int64_t video_us) const;
+  // The aircraft's clock at video time 0, from the first record with a date line; nullopt: none has.
+  std::optional<int64_t> clock_at_video_start() const;
 };
+
+// A telemetry row of a record: position, height above the take-off point, the airframe attitude and
+// the gimbal (absolute) where given; NaN where the record has none. Time and frame are left 0.
+TelemetrySample telemetry_from_srt(const SrtRecord& record);
 
 // Reads a DJI SRT file. Fails, naming the file, when it cannot be read or holds no record with a
 // time; unreadable subtitles are dropped, counted and warned about, never guessed.
