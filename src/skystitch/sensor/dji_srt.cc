@@ -54,14 +54,11 @@ std::optional<int64_t> parse_clock(const std::string& body) {
       R"((\d{4})[-./](\d{1,2})[-./](\d{1,2})\s+(\d{1,2}):(\d{2}):(\d{2})(?:[,.](\d{1,3})(?:,(\d{1,3}))?)?)");
   std::smatch m;
   if (!std::regex_search(body, m, re)) return std::nullopt;
-  using namespace std::chrono;
-  const year_month_day date{year{std::stoi(m[1].str())}, month{static_cast<unsigned>(std::stoi(m[2].str()))},
-                            day{static_cast<unsigned>(std::stoi(m[3].str()))}};
-  const int hh = std::stoi(m[4].str()), mm = std::stoi(m[5].str()), ss = std::stoi(m[6].str());
-  if (!date.ok() || hh > 23 || mm > 59 || ss > 60) return std::nullopt;
-  const int64_t days = sys_days(date).time_since_epoch().count();
-  int64_t us = ((days * 24 + hh) * 60 + mm) * 60 + ss;
-  us *= 1000000;
+  const std::optional<int64_t> clock =
+      unix_us_from_civil(std::stoi(m[1].str()), std::stoi(m[2].str()), std::stoi(m[3].str()), std::stoi(m[4].str()),
+                         std::stoi(m[5].str()), std::stoi(m[6].str()));
+  if (!clock) return std::nullopt;
+  int64_t us = *clock;
   if (m[7].matched) us += std::stoll(m[7].str()) * 1000;
   if (m[8].matched) us += std::stoll(m[8].str());
   return us;

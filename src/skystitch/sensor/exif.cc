@@ -75,11 +75,9 @@ std::optional<int64_t> capture_time(const Exiv2::ExifData& exif) {
   if (!text) return std::nullopt;
   int y, mo, d, h, mi, s;
   if (std::sscanf(text->c_str(), "%d:%d:%d %d:%d:%d", &y, &mo, &d, &h, &mi, &s) != 6) return std::nullopt;
-  using namespace std::chrono;
-  const year_month_day date{year{y}, month{static_cast<unsigned>(mo)}, day{static_cast<unsigned>(d)}};
-  if (!date.ok() || h > 23 || mi > 59 || s > 60) return std::nullopt;
-  int64_t us = ((sys_days(date).time_since_epoch().count() * 24 + h) * 60 + mi) * 60 + s;
-  us *= 1000000;
+  const std::optional<int64_t> clock = unix_us_from_civil(y, mo, d, h, mi, s);
+  if (!clock) return std::nullopt;
+  int64_t us = *clock;
   if (const auto sub = exif_text(exif, "Exif.Photo.SubSecTimeOriginal")) {
     double fraction = 0.0;
     if (std::sscanf(("0." + *sub).c_str(), "%lf", &fraction) == 1) us += std::llround(fraction * 1e6);

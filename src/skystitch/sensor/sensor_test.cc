@@ -24,6 +24,17 @@ class SensorFiles : public ::testing::Test {
   const fs::path& dir_ = tmp_.path();
 };
 
+// The clock of SRT date lines and EXIF capture times: a civil date and time read as UTC.
+TEST(Telemetry, CivilDatesBecomeUnixTimes) {
+  EXPECT_EQ(unix_us_from_civil(2016, 6, 23, 16, 31, 59), 1466699519LL * 1000000);
+  EXPECT_EQ(unix_us_from_civil(2024, 2, 29, 0, 0, 0), 1709164800LL * 1000000);  // a leap day
+  EXPECT_EQ(unix_us_from_civil(1970, 1, 1, 0, 0, 0), 0);
+  EXPECT_FALSE(unix_us_from_civil(2023, 2, 29, 0, 0, 0).has_value());
+  EXPECT_FALSE(unix_us_from_civil(2023, 13, 1, 0, 0, 0).has_value());
+  EXPECT_FALSE(unix_us_from_civil(2023, 1, 1, 24, 0, 0).has_value());
+  EXPECT_FALSE(unix_us_from_civil(2023, 1, 1, 12, -1, 0).has_value());
+}
+
 TEST_F(SensorFiles, TelemetryRoundTripKeepsSubMillimetrePrecision) {
   std::vector<TelemetrySample> in;
   for (int i = 0; i < 5; ++i) {

@@ -1,6 +1,7 @@
 #include "skystitch/sensor/telemetry.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <fstream>
 #include <limits>
@@ -97,6 +98,14 @@ Eigen::Matrix3d camera_orientation(const TelemetrySample& t, const Eigen::Matrix
     case GimbalMode::kNone: break;
   }
   return enu_from_camera(t.attitude, body_from_camera);
+}
+
+std::optional<int64_t> unix_us_from_civil(int y, int mo, int d, int h, int mi, int s) {
+  using namespace std::chrono;
+  if (mo < 1 || mo > 12 || d < 1 || d > 31) return std::nullopt;
+  const year_month_day date{year{y}, month{static_cast<unsigned>(mo)}, day{static_cast<unsigned>(d)}};
+  if (!date.ok() || h < 0 || h > 23 || mi < 0 || mi > 59 || s < 0 || s > 60) return std::nullopt;
+  return (((sys_days(date).time_since_epoch().count() * 24 + h) * 60 + mi) * 60 + s) * int64_t{1000000};
 }
 
 bool TelemetrySample::is_finite() const {

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <limits>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -52,6 +53,10 @@ struct TelemetrySample {
 // `body_from_camera` without a gimbal; the attitude composed with the gimbal's relative angles; or the
 // gimbal's absolute angles alone (geometry/rotation.h, pointing_from_camera()).
 Eigen::Matrix3d camera_orientation(const TelemetrySample& sample, const Eigen::Matrix3d& body_from_camera);
+
+// A calendar date and time of day read as UTC, in microseconds since 1970; nullopt when it is not a
+// valid date or time (a leap second, 60, is allowed). Telemetry files write their clocks this way.
+std::optional<int64_t> unix_us_from_civil(int year, int month, int day, int hour, int minute, int second);
 
 // The header a telemetry CSV is written with (version 2: two lines), and version 1's one line.
 extern const char* const kTelemetryCsvHeader;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 #include <Eigen/Dense>
@@ -35,6 +36,35 @@ SimulateRunOptions quiet_run() {
   SimulateRunOptions run;
   run.progress = false;
   return run;
+}
+
+// A telemetry-only scene (no video) of `o` in `dir`.
+Result<SimulateReport> simulate_telemetry(const SimulatorOptions& o, const TempDir& dir) {
+  SimulateRunOptions run = quiet_run();
+  run.write_video = false;
+  return simulate_scene(o, dir.path().string(), run);
+}
+
+// Calls each(uav, row, telemetry, truth, enu, reference) for every row of every UAV of the scene in
+// `dir`; false (after a test failure) when it does not read.
+template <class Each>
+bool for_each_row(const TempDir& dir, Each each) {
+  auto scene = read_scene(dir.path().string());
+  if (!scene.ok()) {
+    ADD_FAILURE() << scene.status().message();
+    return false;
+  }
+  const LocalEnu enu(scene->reference);
+  for (size_t u = 0; u < scene->uavs.size(); ++u) {
+    auto tel = read_telemetry_csv(SceneInfo::resolve(dir.path().string(), scene->uavs[u].telemetry));
+    auto truth = read_truth_csv(dir.file("truth/" + scene->uavs[u].id + ".csv"));
+    if (!tel.ok() || !truth.ok() || tel->size() != truth->size()) {
+      ADD_FAILURE() << scene->uavs[u].id << ": telemetry and truth do not read or do not match";
+      return false;
+    }
+    for (size_t i = 0; i < tel->size(); ++i) each(u, i, (*tel)[i], (*truth)[i], enu, scene->reference);
+  }
+  return true;
 }
 
 std::string slurp(const std::string& path) {
@@ -198,35 +228,23 @@ TEST(Simulator, WhiteTelemetryErrorsAreIndependentPerFrame) {
   o.errors.altitude_white_m = 0.3;
   o.errors.attitude_white_deg = 0.5;
   o.errors.yaw_white_deg = 0.7;
-  SimulateRunOptions run = quiet_run();
-  run.write_video = false;
-  ASSERT_TRUE(simulate_scene(o, dir.path().string(), run).ok());
-  auto scene = read_scene(dir.path().string());
-  ASSERT_TRUE(scene.ok());
-  const LocalEnu enu(scene->reference);
+  ASSERT_TRUE(simulate_telemetry(o, dir).ok());
   double sq[4] = {}, dsq[4] = {};
   int n = 0, dn = 0;
   double last[4] = {};
-  for (const SceneUav& uav : scene->uavs) {
-    auto tel = read_telemetry_csv(SceneInfo::resolve(dir.path().string(), uav.telemetry));
-    auto truth = read_truth_csv(dir.file("truth/" + uav.id + ".csv"));
-    ASSERT_TRUE(tel.ok() && truth.ok());
-    for (size_t i = 0; i < tel->size(); ++i) {
-      const TelemetrySample& s = (*tel)[i];
-      const TruthSample& t = (*truth)[i];
-      const Eigen::Vector3d reported = enu.enu_from_geodetic({s.lat_deg, s.lon_deg, scene->reference.alt_m});
-      const double e[4] = {reported.x() - t.position.x(), s.alt_agl_m - t.position.z(),
-                           s.attitude.roll_deg - t.attitude.roll_deg,
-                           wrap_degrees(s.attitude.yaw_deg - t.attitude.yaw_deg)};
-      for (int c = 0; c < 4; ++c) {
-        sq[c] += e[c] * e[c];
-        if (i > 0) dsq[c] += (e[c] - last[c]) * (e[c] - last[c]);
-        last[c] = e[c];
-      }
-      ++n;
-      dn += i > 0;
+  ASSERT_TRUE(for_each_row(dir, [&](size_t, size_t i, const TelemetrySample& s, const TruthSample& t,
+                                    const LocalEnu& enu, const Geodetic& ref) {
+    const Eigen::Vector3d reported = enu.enu_from_geodetic({s.lat_deg, s.lon_deg, ref.alt_m});
+    const double e[4] = {reported.x() - t.position.x(), s.alt_agl_m - t.position.z(),
+                         s.attitude.roll_deg - t.attitude.roll_deg, wrap_degrees(s.attitude.yaw_deg - t.attitude.yaw_deg)};
+    for (int c = 0; c < 4; ++c) {
+      sq[c] += e[c] * e[c];
+      if (i > 0) dsq[c] += (e[c] - last[c]) * (e[c] - last[c]);
+      last[c] = e[c];
     }
-  }
+    ++n;
+    dn += i > 0;
+  }));
   const double sigma[4] = {1.5, 0.3, 0.5, 0.7};
   for (int c = 0; c < 4; ++c) {
     EXPECT_NEAR(std::sqrt(sq[c] / n), sigma[c], 0.08 * sigma[c]) << c;
@@ -251,13 +269,6 @@ TEST(Simulator, TelemetryErrorsHaveTheConfiguredStatistics) {
   o.errors.attitude_noise_deg = 0.5;
   o.errors.yaw_noise_deg = 1.5;
   o.errors.time_offset_ms = 25.0;
-  SimulateRunOptions run = quiet_run();
-  run.write_video = false;
-  ASSERT_TRUE(simulate_scene(o, dir.path().string(), run).ok());
-  auto scene = read_scene(dir.path().string());
-  ASSERT_TRUE(scene.ok());
-  ASSERT_EQ(scene->uavs.size(), 64u);
-  const LocalEnu enu(scene->reference);
   struct Acc {
     double sum = 0, sum_sq = 0;
     int n = 0;
@@ -265,34 +276,31 @@ TEST(Simulator, TelemetryErrorsHaveTheConfiguredStatistics) {
     double rms() const { return std::sqrt(sum_sq / n); }
     double mean() const { return sum / n; }
   } gps_e, gps_n, alt, roll_err, pitch_err, yaw_err, roll, pitch, yaw_wander, wander_e;
+  ASSERT_TRUE(simulate_telemetry(o, dir).ok());
   auto truth_json = read_scene_truth(dir.path().string());
   ASSERT_TRUE(truth_json.ok());
-  for (size_t u = 0; u < scene->uavs.size(); ++u) {
-    auto tel = read_telemetry_csv(SceneInfo::resolve(dir.path().string(), scene->uavs[u].telemetry));
-    auto truth = read_truth_csv(dir.file("truth/" + scene->uavs[u].id + ".csv"));
-    ASSERT_TRUE(tel.ok() && truth.ok());
-    ASSERT_EQ(tel->size(), truth->size());
+  std::set<size_t> uavs;
+  ASSERT_TRUE(for_each_row(dir, [&](size_t u, size_t i, const TelemetrySample& s, const TruthSample& t,
+                                    const LocalEnu& enu, const Geodetic& ref) {
+    uavs.insert(u);
     const double slot_e = (*truth_json)["uavs"][u]["slot_enu_m"][0];
     const int64_t offset = (*truth_json)["uavs"][u]["time_offset_us"];
     EXPECT_LE(std::abs(offset), 25000);
-    for (size_t i = 0; i < tel->size(); ++i) {
-      const TelemetrySample& s = (*tel)[i];
-      const TruthSample& t = (*truth)[i];
-      ASSERT_EQ(s.t_us, t.t_us);
-      EXPECT_EQ(s.t_us, o.start_time_us + static_cast<int64_t>(i) * 200000 + offset);
-      const Eigen::Vector3d reported = enu.enu_from_geodetic({s.lat_deg, s.lon_deg, scene->reference.alt_m + s.alt_agl_m});
-      gps_e.add(reported.x() - t.position.x());
-      gps_n.add(reported.y() - t.position.y());
-      alt.add(s.alt_agl_m - t.position.z());
-      roll_err.add(s.attitude.roll_deg - t.attitude.roll_deg);
-      pitch_err.add(s.attitude.pitch_deg - t.attitude.pitch_deg);
-      yaw_err.add(wrap_degrees(s.attitude.yaw_deg - t.attitude.yaw_deg));
-      roll.add(t.attitude.roll_deg);
-      pitch.add(t.attitude.pitch_deg);
-      yaw_wander.add(wrap_degrees(t.attitude.yaw_deg));
-      wander_e.add(t.position.x() - slot_e);
-    }
-  }
+    ASSERT_EQ(s.t_us, t.t_us);
+    EXPECT_EQ(s.t_us, o.start_time_us + static_cast<int64_t>(i) * 200000 + offset);
+    const Eigen::Vector3d reported = enu.enu_from_geodetic({s.lat_deg, s.lon_deg, ref.alt_m + s.alt_agl_m});
+    gps_e.add(reported.x() - t.position.x());
+    gps_n.add(reported.y() - t.position.y());
+    alt.add(s.alt_agl_m - t.position.z());
+    roll_err.add(s.attitude.roll_deg - t.attitude.roll_deg);
+    pitch_err.add(s.attitude.pitch_deg - t.attitude.pitch_deg);
+    yaw_err.add(wrap_degrees(s.attitude.yaw_deg - t.attitude.yaw_deg));
+    roll.add(t.attitude.roll_deg);
+    pitch.add(t.attitude.pitch_deg);
+    yaw_wander.add(wrap_degrees(t.attitude.yaw_deg));
+    wander_e.add(t.position.x() - slot_e);
+  }));
+  EXPECT_EQ(uavs.size(), 64u);
   auto expect_stat = [](const Acc& a, double sigma, const char* name) {
     std::printf("%-22s rms %.4f (configured %.4f), mean %+.4f\n", name, a.rms(), sigma, a.mean());
     EXPECT_NEAR(a.rms(), sigma, 0.12 * sigma) << name;
