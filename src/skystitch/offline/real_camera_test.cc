@@ -194,9 +194,11 @@ TEST(LensScene, ABarrelLensIsCorrectedOnTheNode) {
 // degrees off what its images show), imported as 18 sources and stitched: the reversed strip is
 // flagged, with its size, and nothing else; every photo is placed through pairs. The bounds
 // on this survey (centres within 3 m of EXIF, footprint areas within 5 %) are not met yet (see the
-// printed figures): its pairs disagree with each other (an uncalibrated wide lens, trees), and the
-// joint solve trades the footprints' size against them. The bounds below hold what was reached
-// (before: centres 26 m off, areas 6 % of their telemetry footprint).
+// printed figures): its pairs disagree with each other in scale (trees 15-20 m tall under a camera
+// 40 m up; a lens search over k1 in [-0.14, 0] found none better than 0), and the joint solve trades
+// the footprints' size against them (held at the priors' scale, --scale-sigma 0.002, the areas stay
+// within 4 % and the centres within 4.1 m, but that is not the default). The bounds below hold what
+// was reached (before: centres 26 m off, areas 6 % of their telemetry footprint).
 TEST(Brighton, TheReversedStripIsFlaggedAndEveryPhotoIsPlacedThroughPairs) {
   const std::string images = testing::shared_data_dir() + "/brighton_beach/images";
   if (!fs::exists(images)) GTEST_SKIP() << images << " is absent (../shared/data not beside the checkout)";
@@ -257,7 +259,7 @@ TEST(Brighton, TheReversedStripIsFlaggedAndEveryPhotoIsPlacedThroughPairs) {
   ASSERT_GE(seams.size(), 20u);
   std::printf("[ brighton ] seam residual over %zu pairs: median %.2f px, max %.2f px (full resolution)\n", seams.size(),
               median(seams), *std::max_element(seams.begin(), seams.end()));
-  EXPECT_LT(median(seams), 10.0);  // measured 5.1 px; the bound, 1.5 px, is not met yet
+  EXPECT_LT(median(seams), 10.0);  // measured 4.0 px; the bound, 1.5 px, is not met yet
   std::printf(
       "[ brighton ] flagged %d; centre from EXIF: median %.1f m, max %.1f m; footprint area / telemetry's: "
       "min %.2f median %.2f max %.2f; align rms %.2f px (panorama)\n",

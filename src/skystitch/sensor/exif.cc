@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <limits>
 #include <mutex>
+#include <utility>
 
 #include <exiv2/exiv2.hpp>
 
@@ -146,10 +147,25 @@ Result<PhotoMetadata> read_photo_metadata(const std::string& path, std::string* 
   return p;
 }
 
+std::optional<double> sensor_width_mm(const std::string& model) {
+  // Published sensor sizes: 1/2.3" (6.17 x 4.55 mm) and 1" (13.2 x 8.8 mm).
+  static const std::pair<const char*, double> kModels[] = {
+      {"FC300S", 6.17}, {"FC300X", 6.17}, {"FC300C", 6.17}, {"FC330", 6.17},    {"FC220", 6.17},
+      {"FC6310", 13.2}, {"FC6310S", 13.2}, {"FC6310R", 13.2}, {"FC6510", 13.2}, {"FC6520", 13.2},
+      {"L1D-20c", 13.2}, {"FC3411", 13.2}};
+  for (const auto& [name, width] : kModels)
+    if (model == name) return width;
+  return std::nullopt;
+}
+
 std::optional<CameraIntrinsics> intrinsics_from_photo(const PhotoMetadata& photo) {
   double f_px = kNaN;
+  const std::optional<double> sensor_mm = sensor_width_mm(photo.model);
   if (photo.focal_mm && photo.focal_plane_px_per_mm) {
     f_px = *photo.focal_mm * *photo.focal_plane_px_per_mm;
+  } else if (photo.focal_mm && sensor_mm) {
+    // The image spans the sensor's width (these cameras' 16:9 and 3:2 modes crop its height).
+    f_px = *photo.focal_mm * photo.width / *sensor_mm;
   } else if (photo.focal_35mm_mm) {
     // The 35 mm equivalent keeps the diagonal field of view of a 36 x 24 mm frame.
     f_px = *photo.focal_35mm_mm * std::hypot(photo.width, photo.height) / std::hypot(36.0, 24.0);

@@ -36,9 +36,15 @@ struct PhotoMetadata {
 // in `warnings` when given.
 Result<PhotoMetadata> read_photo_metadata(const std::string& path, std::string* warnings = nullptr);
 
+// The width of a camera model's sensor (mm) where it is known here (DJI's 1/2.3" and 1" cameras by
+// their EXIF model names); nullopt for any other.
+std::optional<double> sensor_width_mm(const std::string& model);
+
 // The camera's intrinsics from the photo: focal length over the focal plane resolution where the
-// file gives it, else from the 35 mm equivalent (over the 43.27 mm diagonal of a 36 x 24 frame);
-// nullopt when the file gives neither.
+// file gives it, else focal length over the model's sensor width (sensor_width_mm()), else from the
+// 35 mm equivalent (over the 43.27 mm diagonal of a 36 x 24 frame, which is wrong for a photo
+// cropped from its sensor: a DJI FC300S writes 20 mm for its 16:9 photos, 10 % short of the focal
+// length its 3.61 mm and 6.17 mm sensor give); nullopt when the file gives none of them.
 std::optional<CameraIntrinsics> intrinsics_from_photo(const PhotoMetadata& photo);
 
 // A telemetry row of the photo: position, height above ground (the relative altitude, else none),

@@ -73,17 +73,28 @@ TEST(Exif, BrightonSurveyAgreesWithExiftool) {
   }
 }
 
-// The survey's camera: 20 mm equivalent on 4000 x 2250 gives 94.5 degrees diagonally.
-TEST(Exif, IntrinsicsFromTheThirtyFiveMillimetreEquivalent) {
+// The survey's camera, an FC300S: 3.61 mm over its 6.17 mm wide sensor across 4000 px. Its 35 mm
+// equivalent (20 mm, over the 16:9 photo's diagonal: 94.5 degrees) would make f 10 % shorter; the
+// survey's own images agree with the sensor's (pairs' shifts against their GPS baselines: median
+// ratio 1.12 with the 35 mm focal length, 1.02 with the sensor's).
+TEST(Exif, IntrinsicsFromTheFocalLengthAndTheModelsSensor) {
   const std::string path = brighton() + "/images/DJI_0018.JPG";
   if (!fs::exists(path)) GTEST_SKIP() << path << " is absent (../shared/data not beside the checkout)";
   auto p = read_photo_metadata(path);
   ASSERT_TRUE(p.ok());
+  EXPECT_EQ(p->model, "FC300S");
   auto k = intrinsics_from_photo(*p);
   ASSERT_TRUE(k.has_value());
   const double f = k->camera_matrix(0, 0);
-  EXPECT_NEAR(f, 20.0 * std::hypot(4000.0, 2250.0) / std::hypot(36.0, 24.0), 1e-9);
-  const double diagonal_fov = 2.0 * std::atan(0.5 * std::hypot(4000.0, 2250.0) / f) * 180.0 / M_PI;
+  EXPECT_NEAR(f, 3.61 * 4000.0 / 6.17, 1e-6);
+  // A model this reader does not know: the 35 mm equivalent.
+  PhotoMetadata unknown = *p;
+  unknown.model = "XYZ-1";
+  auto k35 = intrinsics_from_photo(unknown);
+  ASSERT_TRUE(k35.has_value());
+  const double f35 = k35->camera_matrix(0, 0);
+  EXPECT_NEAR(f35, 20.0 * std::hypot(4000.0, 2250.0) / std::hypot(36.0, 24.0), 1e-9);
+  const double diagonal_fov = 2.0 * std::atan(0.5 * std::hypot(4000.0, 2250.0) / f35) * 180.0 / M_PI;
   EXPECT_NEAR(diagonal_fov, 94.5, 0.5);
   const TelemetrySample t = telemetry_from_photo(*p, 3);
   EXPECT_EQ(t.frame, 3);
