@@ -166,6 +166,93 @@ TEST(Align, JointLeastSquaresCentresTheFormationOnThePriors) {
   EXPECT_LT(r.pair_rms_px, 0.01);
 }
 
+// Pairs that all see an elevated plane (a canopy half way up to the camera): each footprint would
+// shrink to 0.5 about its centre. The priors say the altitude gives full size; held to
+// max_scale_error, the sources keep it; without the hold the pairs shrink the survey.
+TEST(Align, TheScaleStaysTiedToTheAltitudeWhenThePairsSayOtherwise) {
+  const auto truth = grid_truth(2, 4, 7);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.0, 8, &priors, &pairs);
+  const Eigen::Vector2d c(kW / 2.0, kH / 2.0);
+  std::vector<Eigen::Matrix3d> canopy;
+  for (const Eigen::Matrix3d& t : truth) {
+    const Eigen::Vector2d at = apply_homography(t, c);
+    Eigen::Matrix3d shrink = Eigen::Matrix3d::Identity();
+    shrink(0, 0) = shrink(1, 1) = 0.5;
+    shrink(0, 2) = 0.5 * at.x(), shrink(1, 2) = 0.5 * at.y();
+    canopy.push_back(shrink * t);
+  }
+  for (PairConstraint& p : pairs) p.b_from_a = canopy[p.b].inverse() * canopy[p.a];
+  for (SourcePrior& p : priors) p.sigma_px = 20.0;
+  AlignOptions free;
+  free.max_scale_error = 0.0;
+  const AlignReport shrunk = align_sources(priors, pairs, free);
+  const AlignReport held = align_sources(priors, pairs, AlignOptions{});
+  double free_max = 0, held_worst = 0, held_mean = 0;
+  for (size_t s = 0; s < truth.size(); ++s) {
+    free_max = std::max(free_max, scale_against_prior(shrunk.pano_from_cam[s], priors[s]));
+    const double h = scale_against_prior(held.pano_from_cam[s], priors[s]);
+    held_worst = std::max(held_worst, std::abs(h - 1.0));
+    held_mean += h / static_cast<double>(truth.size());
+  }
+  std::printf("[ align ] canopy pairs: scale free at most %.3f, held within %.4f of the priors (%d sources held)\n",
+              free_max, held_worst, held.scale_held);
+  EXPECT_LT(free_max, 0.95);
+  EXPECT_EQ(shrunk.scale_held, 0);
+  EXPECT_LE(std::abs(held_mean - 1.0), AlignOptions{}.max_scale_error);
+  EXPECT_LT(held_worst, 2 * AlignOptions{}.max_scale_error);
+  EXPECT_GT(held.scale_held, 0);
+  // Pairs that agree with the priors' scale hold nothing.
+  std::vector<PairConstraint> exact;
+  std::vector<SourcePrior> exact_priors;
+  make_problem(truth, 0.05, 9, &exact_priors, &exact);
+  EXPECT_EQ(align_sources(exact_priors, exact, AlignOptions{}).scale_held, 0);
+}
+
+// A flagged source (its yaw reversed, its GPS fine) has no prior but its centre: the formation
+// follows that centre as it follows the other sources' priors.
+TEST(Align, AFlaggedSourceKeepsItsGpsCentre) {
+  const auto truth = grid_truth(1, 3, 10);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.0, 11, &priors, &pairs);
+  const Eigen::Vector2d c(kW / 2.0, kH / 2.0);
+  for (size_t s = 0; s < truth.size(); ++s) {
+    priors[s].pano_from_cam = truth[s];
+    priors[s].sigma_px = 10.0;
+  }
+  priors[1].valid = false;
+  priors[1].start_only = true;
+  const AlignReport without = align_sources(priors, pairs, AlignOptions{});
+  priors[1].centre_valid = true;
+  priors[1].centre = apply_homography(truth[1], c) + Eigen::Vector2d(30.0, 0.0);
+  const AlignReport with = align_sources(priors, pairs, AlignOptions{});
+  const double moved_without = (apply_homography(without.pano_from_cam[1], c) - apply_homography(truth[1], c)).x();
+  const double moved_with = (apply_homography(with.pano_from_cam[1], c) - apply_homography(truth[1], c)).x();
+  EXPECT_LT(std::abs(moved_without), 0.5);
+  EXPECT_NEAR(moved_with, 10.0, 1.0);  // a third of the way: three equal centre terms, exact pairs
+}
+
+// One pair 40 px off among exact ones: it is weighed down and the others stay exact, instead of its
+// error being spread over the formation.
+TEST(Align, APairThatDisagreesWithTheRestLosesItsWeight) {
+  const auto truth = grid_truth(2, 4, 12);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.0, 13, &priors, &pairs);
+  ASSERT_GT(pairs.size(), 8u);
+  Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+  shift(0, 2) = 40.0;
+  pairs[3].b_from_a = shift * pairs[3].b_from_a;
+  const AlignReport r = align_sources(priors, pairs, AlignOptions{});
+  std::vector<PairConstraint> good = pairs;
+  good.erase(good.begin() + 3);
+  const double worst_good = worst_relative(truth, r.pano_from_cam, good);
+  std::printf("[ align ] one pair 40 px off: the others at most %.3f px off the truth\n", worst_good);
+  EXPECT_LT(worst_good, 1.0);
+}
+
 TEST(Align, SourcesWithoutPairsKeepTheirPriorOrGoMissing) {
   const auto truth = grid_truth(1, 3, 6);
   std::vector<SourcePrior> priors;

@@ -37,8 +37,15 @@ struct AlignOptions {
   double pair_sigma_px = 0.3;     // how far an accepted pair's homography may be off in its overlap
   int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
   double temporal_sigma_px = 0.1; // how far (pano px) a temporal prior may misplace a footprint point
+  // Joint least squares: the scale stays tied to the altitude. Where the placed sources' mean size
+  // is off their priors' by more than this share (linear; 0.02: 0.8 m of altitude at 40 m), their
+  // priors' shapes are held harder, round by round, until it is within (pairs that disagree with
+  // each other in scale, trees under a low camera, would otherwise shrink a survey). Sources with a
+  // temporal prior are left to the filter. 0: off.
+  double max_scale_error = 0.02;
   OptionProblems check() const {
     return OptionProblems()
+        .at_least("max_scale_error", max_scale_error, 0.0)
         .above("prior_sigma_px", prior_sigma_px, 0.0)
         .above("prior_shape_sigma", prior_shape_sigma, 0.0)
         .above("pair_sigma_px", pair_sigma_px, 0.0)
@@ -55,6 +62,8 @@ struct SourcePrior {
   double sigma_px = 0.0;        // 1 sigma of the prior's position (pano px); 0: AlignOptions::prior_sigma_px
   bool start_only = false;      // !valid, but pano_from_cam is a placement to start the joint solve from
                                 //   (a flagged source where its pairs put it: telemetry_consistency.h)
+  bool centre_valid = false;    // !valid, but its image centre belongs at `centre` (a flagged source whose
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();  // yaw is wrong and GPS right), held by sigma_px
   bool temporal_valid = false;  // the previous alignment advanced by the flow (fused temporal stage)
   Eigen::Matrix3d temporal_pano_from_cam = Eigen::Matrix3d::Identity();
 };
@@ -87,7 +96,12 @@ struct AlignReport {
   double pair_rms_px = 0.0;  // panorama-space disagreement of the pairs at their sample points
   int steps = 0;             // Gauss-Newton steps taken (joint least squares)
   int loops_closed = 0;      // loop-closing corrections applied (loop closing)
+  int scale_held = 0;        // sources whose shape was held to keep the mean scale (joint least squares)
 };
+
+// A placement's footprint size against its prior's: the square root of their areas' ratio (1: the
+// size the telemetry gives).
+double scale_against_prior(const Eigen::Matrix3d& pano_from_cam, const SourcePrior& prior);
 
 AlignReport align_sources(const std::vector<SourcePrior>& priors, const std::vector<PairConstraint>& pairs,
                           const AlignOptions& options);

@@ -106,6 +106,11 @@ void add_estimation_options(CLI::App* sub, GroundStationOptions& g) {
                 "(fraction)")
       ->check(Range(0.0001, 1.0))
       ->capture_default_str();
+  r->add_option("--max-scale-error", g.align.max_scale_error,
+                "Joint alignment: the sources' mean footprint size held within this share of their altitude's; 0 = "
+                "free (fraction)")
+      ->check(Range(0.0, 1.0))
+      ->capture_default_str();
   r->add_option("--yaw-sigma", g.consistency.rotation_sigma_deg,
                 "Expected error of a prior's rotation (compass or gimbal yaw) (deg)")
       ->check(Range(0.01, 180.0))

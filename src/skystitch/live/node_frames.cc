@@ -39,7 +39,8 @@ class RecordingFrames : public NodeFrames {
   int64_t damaged_frames() const override { return reader_->damaged_frames(); }
   int64_t frame_count() const override { return static_cast<int64_t>(uav_.telemetry.size()); }
   std::optional<int64_t> span_us() const override {
-    return uav_.telemetry.back().t_us - uav_.telemetry.front().t_us + static_cast<int64_t>(std::llround(1e6 / src_.fps));
+    return uav_.telemetry.back().t_us - uav_.telemetry.front().t_us +
+           static_cast<int64_t>(std::llround(1e6 / src_.fps));
   }
   std::optional<int64_t> start_us() const override { return uav_.telemetry.front().t_us; }
 
@@ -97,7 +98,8 @@ Status StreamFrames::open() {
     if (!c.ok()) return c.status();
     file_camera_ = *c;
   } else if (kind_ != NodeTelemetry::kKlv && !(src_.hfov_deg > 0)) {
-    return Status::error(src_.video + ": nothing gives the camera: give --calibration camera.yaml or --hfov DEG");
+    return Status::error(src_.video +
+                         ": nothing gives the camera: give --calibration camera.yaml or --hfov DEG");
   }
   if (kind_ == NodeTelemetry::kSrt) {
     auto t = read_dji_srt(src_.srt);
@@ -120,7 +122,8 @@ Status StreamFrames::open_video() {
   if (!reader.ok()) return reader.status();
   reader_ = std::move(*reader);
   if (kind_ == NodeTelemetry::kKlv && !reader_->has_klv_stream())
-    return Status::error(src_.video + ": has no KLV data stream: give its telemetry (--telemetry, --srt or --mavlink)");
+    return Status::error(src_.video +
+                         ": has no KLV data stream: give its telemetry (--telemetry, --srt or --mavlink)");
   fps_ = reader_->fps() > 0 ? reader_->fps() : src_.fps;
   return Status();
 }
@@ -132,7 +135,8 @@ Status StreamFrames::restart() {
 
 Result<CameraCalibration> StreamFrames::camera() const {
   if (camera_) return *camera_;
-  return Status::error(src_.video + ": no camera yet: its KLV gave no fields of view; give --calibration camera.yaml "
+  return Status::error(src_.video +
+                       ": no camera yet: its KLV gave no fields of view; give --calibration camera.yaml "
                        "or --hfov DEG");
 }
 
@@ -144,9 +148,10 @@ void StreamFrames::take_camera(int width, int height) {
       const double f = 0.5 * width / std::tan(0.5 * track_.hfov_deg().back() * M_PI / 180.0);
       if (std::abs(f / camera_->intrinsics.camera_matrix(0, 0) - 1.0) > 0.05) {
         zoom_warned_ = true;
-        spdlog::warn("uav {}: the camera zoomed (horizontal field of view now {:.3f} deg); the node keeps the camera "
-                     "of its first frames",
-                     src_.id, track_.hfov_deg().back());
+        spdlog::warn(
+            "uav {}: the camera zoomed (horizontal field of view now {:.3f} deg); the node keeps the camera "
+            "of its first frames",
+            src_.id, track_.hfov_deg().back());
       }
     }
     return;
@@ -167,12 +172,15 @@ void StreamFrames::take_camera(int width, int height) {
   CameraCalibration c;
   c.intrinsics = intrinsics_from_fov(width, height, hfov, vfov);
   camera_ = c;
-  spdlog::info("uav {}: the camera from its {} field of view: {:.3f} x {:.3f} deg over {}x{} (f = {:.1f} px), "
-               "principal point at the centre, no lens distortion",
-               src_.id, src_.hfov_deg > 0 ? "given" : "KLV's", hfov, vfov, width, height, c.intrinsics.camera_matrix(0, 0));
+  spdlog::info(
+      "uav {}: the camera from its {} field of view: {:.3f} x {:.3f} deg over {}x{} (f = {:.1f} px), "
+      "principal point at the centre, no lens distortion",
+      src_.id, src_.hfov_deg > 0 ? "given" : "KLV's", hfov, vfov, width, height,
+      c.intrinsics.camera_matrix(0, 0));
 }
 
-TelemetrySample StreamFrames::klv_row(int64_t index, int64_t video_us, const std::vector<std::vector<uint8_t>>& units) {
+TelemetrySample StreamFrames::klv_row(int64_t index, int64_t video_us,
+                                      const std::vector<std::vector<uint8_t>>& units) {
   constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   TelemetrySample row;
   row.lat_deg = kNaN;
@@ -237,9 +245,11 @@ bool StreamFrames::complete(RecordedFrame* f, int64_t wall_us) {
   const auto t = mavlink_->at(wall_us - std::llround(src_.time_offset_s * 1e6));
   if (!t || !t->is_finite()) {
     if (without_++ == 0)
-      spdlog::warn("uav {}: no usable MAVLink telemetry for a frame yet ({} datagrams on port {}): such frames are not "
-                   "sent (counted)",
-                   src_.id, mavlink_->datagrams(), mavlink_->port());
+      spdlog::warn(
+          "uav {}: no usable MAVLink telemetry for a frame yet ({} datagrams on port {}): such frames are "
+          "not "
+          "sent (counted)",
+          src_.id, mavlink_->datagrams(), mavlink_->port());
     return false;
   }
   const int64_t frame = f->frame;
@@ -251,7 +261,8 @@ bool StreamFrames::complete(RecordedFrame* f, int64_t wall_us) {
 
 }  // namespace
 
-Result<std::unique_ptr<NodeFrames>> NodeFrames::open(const UavSource& source, const VideoReaderOptions& options) {
+Result<std::unique_ptr<NodeFrames>> NodeFrames::open(const UavSource& source,
+                                                     const VideoReaderOptions& options) {
   if (source.kind() == NodeTelemetry::kCsv) {
     auto r = std::make_unique<RecordingFrames>(source);
     if (Status s = r->open(options); !s) return s;

@@ -32,14 +32,14 @@ inline constexpr EnumName<NodeTelemetry> kNodeTelemetryNames[] = {{NodeTelemetry
 
 // What a node plays: any video FFmpeg opens (a file, an RTSP or UDP stream) and its telemetry.
 struct UavSource {
-  std::string id;           // sent as the ST 0601 mission id
+  std::string id;  // sent as the ST 0601 mission id
   std::string video;
-  std::string telemetry;    // telemetry CSV (docs/FORMATS.md), rows matched to frames by index
-  std::string srt;          // or a DJI SRT file
-  std::string mavlink;      // or udp://HOST:PORT a vehicle sends MAVLink to
-                            // (none of the three: the video's own KLV stream)
-  std::string calibration;  // camera.yaml; without one: the KLV fields of view, or hfov_deg
-  double hfov_deg = 0.0;    // without a calibration: the camera's horizontal field of view
+  std::string telemetry;       // telemetry CSV (docs/FORMATS.md), rows matched to frames by index
+  std::string srt;             // or a DJI SRT file
+  std::string mavlink;         // or udp://HOST:PORT a vehicle sends MAVLink to
+                               // (none of the three: the video's own KLV stream)
+  std::string calibration;     // camera.yaml; without one: the KLV fields of view, or hfov_deg
+  double hfov_deg = 0.0;       // without a calibration: the camera's horizontal field of view
   double time_offset_s = 0.0;  // SRT: added to the video time; MAVLink: the video's delay (subtracted)
   double ground_alt_m = 0.0;   // ellipsoidal height of the ground (KLV: the stream's own where it gives one)
   double fps = 20.0;           // the video's frame rate where its container gives none
@@ -69,8 +69,8 @@ class NodeFrames {
   virtual double fps() const = 0;
   virtual int64_t without_telemetry() const = 0;
   virtual int64_t damaged_frames() const = 0;
-  virtual int64_t frame_count() const = 0;            // frames of one playback, 0: unknown (a live stream)
-  virtual std::optional<int64_t> span_us() const = 0;  // one playback's length in capture time, if known
+  virtual int64_t frame_count() const = 0;              // frames of one playback, 0: unknown (a live stream)
+  virtual std::optional<int64_t> span_us() const = 0;   // one playback's length in capture time, if known
   virtual std::optional<int64_t> start_us() const = 0;  // the capture time playback starts at, if known
 };
 

@@ -2,21 +2,21 @@
 // a video plus live MAVLink over UDP. What it sends decodes back to the telemetry of the source.
 #include "skystitch/live/node_frames.h"
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
-#include <cstdio>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <thread>
 
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <opencv2/imgproc.hpp>
 
 #include "skystitch/io/video.h"
@@ -75,7 +75,8 @@ std::string write_clip(const testing::TempDir& dir, int frames) {
   cv::Mat texture(480, 640, CV_8UC3);
   rng.fill(texture, cv::RNG::UNIFORM, 0, 255);
   cv::GaussianBlur(texture, texture, {0, 0}, 2.0);
-  for (int k = 0; k < frames; ++k) EXPECT_TRUE((*writer)->write(texture(cv::Rect(2 * k, k, 320, 240)).clone()).ok());
+  for (int k = 0; k < frames; ++k)
+    EXPECT_TRUE((*writer)->write(texture(cv::Rect(2 * k, k, 320, 240)).clone()).ok());
   EXPECT_TRUE((*writer)->close().ok());
   return path;
 }
@@ -119,7 +120,8 @@ TEST(NodeFrames, AKlvVideoIsSentWithItsOwnMetadata) {
     EXPECT_EQ(t.gimbal.pitch_deg, expected[k].gimbal.pitch_deg) << k;
     EXPECT_EQ(t.gimbal.yaw_deg, expected[k].gimbal.yaw_deg) << k;
     EXPECT_NEAR(got.reports[k].hfov_deg, 0.8, 0.01) << k;  // ST 0601 carries the camera it took
-    if (k > 0) EXPECT_NEAR(static_cast<double>(got.packets[k].t_us - got.packets[k - 1].t_us), 1e6 / 29.97, 1500.0);
+    if (k > 0)
+      EXPECT_NEAR(static_cast<double>(got.packets[k].t_us - got.packets[k - 1].t_us), 1e6 / 29.97, 1500.0);
     auto f = deserialize_features(got.packets[k].features);
     ASSERT_TRUE(f.ok());
     EXPECT_GT(f->size(), 200u);
@@ -221,7 +223,8 @@ TEST(NodeFrames, AVideoWithLiveMavlinkOverUdpTakesTheTelemetryAtEachFramesTime) 
     to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     uint8_t seq = 0;
     while (!stop.load()) {
-      const auto bytes = vehicle_frames(static_cast<uint32_t>((wall_clock_us() - boot_wall_us) / 1000), seq++);
+      const auto bytes =
+          vehicle_frames(static_cast<uint32_t>((wall_clock_us() - boot_wall_us) / 1000), seq++);
       sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
@@ -252,9 +255,11 @@ TEST(NodeFrames, AVideoWithLiveMavlinkOverUdpTakesTheTelemetryAtEachFramesTime) 
     EXPECT_LT(off, 10.0) << p.frame;
     worst_yaw = std::max(worst_yaw, off);
   }
-  std::printf("[ mavlink ] %lld frames sent, %lld without telemetry; yaw at most %.2f deg (%.0f ms) off the vehicle's\n",
-              static_cast<long long>(summary->sent), static_cast<long long>(summary->without_telemetry), worst_yaw,
-              worst_yaw / 20.0 * 1000.0);
+  std::printf(
+      "[ mavlink ] %lld frames sent, %lld without telemetry; yaw at most %.2f deg (%.0f ms) off the "
+      "vehicle's\n",
+      static_cast<long long>(summary->sent), static_cast<long long>(summary->without_telemetry), worst_yaw,
+      worst_yaw / 20.0 * 1000.0);
 }
 
 }  // namespace

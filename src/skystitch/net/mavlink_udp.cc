@@ -1,9 +1,5 @@
 #include "skystitch/net/mavlink_udp.h"
 
-#include <arpa/inet.h>
-#include <netdb.h>
-#include <netinet/in.h>
-#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -11,6 +7,11 @@
 #include <cstring>
 #include <regex>
 #include <vector>
+
+#include <arpa/inet.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <poll.h>
 
 #include "skystitch/util/timer.h"
 
@@ -20,7 +21,8 @@ Result<std::unique_ptr<MavlinkUdpListener>> MavlinkUdpListener::open(const std::
   static const std::regex form(R"(udp://([^:/]*):([0-9]{1,5}))");
   std::smatch m;
   if (!std::regex_match(url, m, form))
-    return Status::error("--mavlink " + url + ": expected udp://HOST:PORT (HOST 0.0.0.0 for every interface)");
+    return Status::error("--mavlink " + url +
+                         ": expected udp://HOST:PORT (HOST 0.0.0.0 for every interface)");
   const std::string host = m[1].str().empty() ? "0.0.0.0" : m[1].str();
   const int port = std::stoi(m[2].str());
   if (port > 65535) return Status::error("--mavlink " + url + ": port " + m[2].str() + " is not a UDP port");

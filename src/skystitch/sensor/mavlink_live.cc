@@ -12,7 +12,9 @@ namespace {
 constexpr int64_t kClockJumpUs = 2'000'000;
 
 template <class T>
-concept HasBootTime = requires(T m) { m.boot_ms; };
+concept HasBootTime = requires(T m) {
+  m.boot_ms;
+};
 
 }  // namespace
 
@@ -25,8 +27,8 @@ int64_t LiveTelemetry::place(uint8_t sysid, uint32_t boot_ms, int64_t receive_us
     it->second = offset;  // a less-delayed message
   } else if (offset - it->second > kClockJumpUs) {
     if (clock_resets_++ == 0)
-      spdlog::warn("MAVLink: system {}'s boot clock jumped {:.1f} s (a reboot?): its times are re-anchored", sysid,
-                   (offset - it->second) / 1e6);
+      spdlog::warn("MAVLink: system {}'s boot clock jumped {:.1f} s (a reboot?): its times are re-anchored",
+                   sysid, (offset - it->second) / 1e6);
     it->second = offset;
   }
   return static_cast<int64_t>(boot_ms) * 1000 + it->second;
@@ -80,9 +82,9 @@ void LiveTelemetry::trim(int64_t now_us) {
 }
 
 size_t LiveTelemetry::kept_messages() const {
-  return log_.heartbeats.size() + log_.gps_raw.size() + log_.attitudes.size() + log_.attitude_quaternions.size() +
-         log_.positions.size() + log_.distances.size() + log_.captures.size() + log_.mounts.size() +
-         log_.gimbals.size();
+  return log_.heartbeats.size() + log_.gps_raw.size() + log_.attitudes.size() +
+         log_.attitude_quaternions.size() + log_.positions.size() + log_.distances.size() +
+         log_.captures.size() + log_.mounts.size() + log_.gimbals.size();
 }
 
 std::optional<TelemetrySample> LiveTelemetry::at(int64_t t_us, int64_t max_gap_us) const {

@@ -26,7 +26,7 @@ class LiveTelemetry {
   std::optional<TelemetrySample> at(int64_t t_us, int64_t max_gap_us = 500000) const;
   const Stats& stats() const { return incoming_.stats; }
   int64_t clock_resets() const { return clock_resets_; }  // senders re-anchored (reboots)
-  size_t kept_messages() const;                            // in the history
+  size_t kept_messages() const;                           // in the history
 
  private:
   template <class T>
@@ -37,7 +37,7 @@ class LiveTelemetry {
   int64_t history_us_;
   Log incoming_;  // the parser's output before it is placed on the node's clock; keeps the counts
   StreamParser parser_{&incoming_};
-  Log log_;       // placed, without SYSTEM_TIME: Log::unix_us() returns the placed times
+  Log log_;  // placed, without SYSTEM_TIME: Log::unix_us() returns the placed times
   std::map<uint8_t, int64_t> offset_us_;  // per sender: node time - boot time
   int64_t clock_resets_ = 0;
   int64_t newest_us_ = 0;

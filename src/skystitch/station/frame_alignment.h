@@ -89,6 +89,7 @@ struct FrameAlignment {
   std::vector<PairResult> pairs;
   std::map<std::string, double> timings_ms;
   int loops_closed = 0;
+  int scale_held = 0;    // sources whose footprint size the alignment held to their altitude (max_scale_error)
   double align_rms_px = 0.0;
   EstimateSteps steps;
 };

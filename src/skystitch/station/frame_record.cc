@@ -103,7 +103,8 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
   j["temporal"] = {{"mode", temporal_mode_name(to.mode)}, {"fusion", fusion_method_name(to.fusion)}};
   j["align"] = {{"method", align_method_name(station.options().align.method)},
                 {"rms_px", a.align_rms_px},
-                {"loops_closed", a.loops_closed}};
+                {"loops_closed", a.loops_closed},
+                {"scale_held", a.scale_held}};
   nlohmann::json t = nlohmann::json::object();
   for (const auto& [k, v] : a.timings_ms) t[k] = v;
   j["timings_ms"] = t;

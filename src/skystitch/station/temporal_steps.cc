@@ -22,6 +22,12 @@ void GroundStation::align(Work& w) const {
     if (r.telemetry.flagged) {
       priors[s].pano_from_cam = r.telemetry.placed_pano_from_cam;
       priors[s].start_only = true;
+      // A flag for the rotation or the scale alone (a reversed compass): the GPS still places the centre.
+      const double sigma = r.prior_sigma_px > 0 ? r.prior_sigma_px : options_.prior_sigma_m / canvas_.gsd_m;
+      if (r.prior_valid && r.telemetry.position_px <= options_.consistency.max_sigmas * sigma) {
+        priors[s].centre_valid = true;
+        priors[s].centre = apply_homography(r.prior_pano_from_cam, {0.5 * (p->image.cols - 1), 0.5 * (p->image.rows - 1)});
+      }
     }
     if (joint_filter && w.prediction[s]) {
       priors[s].temporal_valid = true;
@@ -36,6 +42,7 @@ void GroundStation::align(Work& w) const {
     w.out.sources[s].pano_from_cam = ar.pano_from_cam[s];
   }
   w.out.loops_closed = ar.loops_closed;
+  w.out.scale_held = ar.scale_held;
   w.out.align_rms_px = ar.pair_rms_px;
   // Each measured pair against the mosaic: its own homography's points of a in b against where the
   // final placements put them, RMS over its overlap samples, pixels of b (the seam misalignment).
