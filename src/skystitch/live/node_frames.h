@@ -60,7 +60,7 @@ class NodeFrames {
   virtual bool next(RecordedFrame* frame) = 0;
   // Once the frame is due (its capture time `wall_us` on the wall clock): a live port's telemetry
   // for it; false when there is none (counted). Other sources: true, unchanged.
-  virtual bool complete(RecordedFrame* frame, int64_t wall_us) { return true; }
+  virtual bool complete(RecordedFrame* /*frame*/, int64_t /*wall_us*/) { return true; }
   virtual Status restart() = 0;
   // The camera: known at once with a calibration or a field of view; from a KLV stream's fields of
   // view once a frame has come. An error says what to give.

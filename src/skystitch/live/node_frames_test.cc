@@ -120,8 +120,9 @@ TEST(NodeFrames, AKlvVideoIsSentWithItsOwnMetadata) {
     EXPECT_EQ(t.gimbal.pitch_deg, expected[k].gimbal.pitch_deg) << k;
     EXPECT_EQ(t.gimbal.yaw_deg, expected[k].gimbal.yaw_deg) << k;
     EXPECT_NEAR(got.reports[k].hfov_deg, 0.8, 0.01) << k;  // ST 0601 carries the camera it took
-    if (k > 0)
+    if (k > 0) {
       EXPECT_NEAR(static_cast<double>(got.packets[k].t_us - got.packets[k - 1].t_us), 1e6 / 29.97, 1500.0);
+    }
     auto f = deserialize_features(got.packets[k].features);
     ASSERT_TRUE(f.ok());
     EXPECT_GT(f->size(), 200u);

@@ -106,7 +106,9 @@ TEST(UavLink, GimbalAccuracyAndRangeTravelInTheHeader) {
       EXPECT_TRUE(std::isnan(t.h_acc_m));
     }
     EXPECT_EQ(std::isnan(t.range_m), mode != GimbalMode::kAbsolute);
-    if (mode == GimbalMode::kAbsolute) EXPECT_EQ(t.range_m, 41.5);
+    if (mode == GimbalMode::kAbsolute) {
+      EXPECT_EQ(t.range_m, 41.5);
+    }
   }
   // An unknown gimbal mode is a damaged header, refused whole.
   klv::UavSet h;
