@@ -1,6 +1,10 @@
 // The command line: every option documented with its unit and default, bad input refused with a
 // clear message and a non-zero exit, and a real run of the binary.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
@@ -134,6 +138,19 @@ TEST(Cli, GroundAndSwarmRefuseBadInputWithAClearMessage) {
     EXPECT_NE(r.output.find(c.expected), std::string::npos) << c.args << "\n" << r.output;
     EXPECT_EQ(r.output.find("terminate called"), std::string::npos) << r.output;
   }
+  // A MAVLink port another program listens on is refused, not shared.
+  const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in a{};
+  a.sin_family = AF_INET;
+  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a), 0);
+  socklen_t len = sizeof a;
+  getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len);
+  const CommandResult taken = run_binary("uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") +
+                                         " --hfov 60 --mavlink udp://127.0.0.1:" + std::to_string(ntohs(a.sin_port)));
+  close(fd);
+  EXPECT_NE(taken.exit_code, 0);
+  EXPECT_NE(taken.output.find("Address already in use"), std::string::npos) << taken.output;
 }
 
 TEST(Cli, HelpListsEveryOption) {

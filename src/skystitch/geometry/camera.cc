@@ -41,6 +41,11 @@ CameraIntrinsics intrinsics_from_diagonal_fov(int width, int height, double diag
   return c;
 }
 
+double vertical_fov_deg(int width, int height, double hfov_deg) {
+  constexpr double kRad = std::numbers::pi / 180.0;
+  return 2.0 * std::atan(std::tan(0.5 * hfov_deg * kRad) * height / width) / kRad;
+}
+
 CameraIntrinsics intrinsics_from_fov(int width, int height, double hfov_deg, double vfov_deg) {
   CameraIntrinsics c;
   c.width = width;

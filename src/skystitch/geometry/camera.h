@@ -27,6 +27,9 @@ CameraIntrinsics intrinsics_from_diagonal_fov(int width, int height, double diag
 // fx = (width / 2) / tan(hfov / 2), fy likewise, the principal point at the image centre.
 CameraIntrinsics intrinsics_from_fov(int width, int height, double hfov_deg, double vfov_deg);
 
+// The vertical field of view of square pixels whose `width` spans `hfov_deg`.
+double vertical_fov_deg(int width, int height, double hfov_deg);
+
 // Where a camera is and how it is turned, in world (ENU) coordinates.
 struct CameraPose {
   Eigen::Vector3d position = Eigen::Vector3d::Zero();          // camera centre, ENU metres

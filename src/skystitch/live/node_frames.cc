@@ -162,7 +162,7 @@ void StreamFrames::take_camera(int width, int height) {
   }
   double hfov = src_.hfov_deg, vfov = 0.0;
   if (hfov > 0) {
-    vfov = 2.0 * std::atan(std::tan(0.5 * hfov * M_PI / 180.0) * height / width) * 180.0 / M_PI;
+    vfov = vertical_fov_deg(width, height, hfov);
   } else if (!track_.hfov_deg().empty()) {
     hfov = track_.hfov_deg().back();
     vfov = track_.vfov_deg().back();
@@ -246,8 +246,7 @@ bool StreamFrames::complete(RecordedFrame* f, int64_t wall_us) {
   if (!t || !t->is_finite()) {
     if (without_++ == 0)
       spdlog::warn(
-          "uav {}: no usable MAVLink telemetry for a frame yet ({} datagrams on port {}): such frames are "
-          "not "
+          "uav {}: no usable MAVLink telemetry for a frame yet ({} datagrams on port {}): such frames are not "
           "sent (counted)",
           src_.id, mavlink_->datagrams(), mavlink_->port());
     return false;

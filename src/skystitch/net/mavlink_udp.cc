@@ -39,10 +39,12 @@ Result<std::unique_ptr<MavlinkUdpListener>> MavlinkUdpListener::open(const std::
   std::unique_ptr<MavlinkUdpListener> l(new MavlinkUdpListener());
   l->fd_ = socket(AF_INET, SOCK_DGRAM, 0);
   if (l->fd_ < 0) return Status::error("--mavlink " + url + ": socket: " + std::strerror(errno));
-  const int yes = 1;
-  setsockopt(l->fd_, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
   sockaddr_in bind_addr = addr;
-  if (multicast) bind_addr.sin_addr.s_addr = htonl(INADDR_ANY);
+  if (multicast) {  // several listeners may share a group; a unicast port in use is an error
+    const int yes = 1;
+    setsockopt(l->fd_, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
+    bind_addr.sin_addr.s_addr = htonl(INADDR_ANY);
+  }
   if (bind(l->fd_, reinterpret_cast<const sockaddr*>(&bind_addr), sizeof bind_addr) != 0)
     return Status::error("--mavlink " + url + ": cannot listen: " + std::strerror(errno));
   if (multicast) {

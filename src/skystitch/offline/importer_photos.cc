@@ -80,8 +80,7 @@ Result<CameraCalibration> camera_for(const ImportOptions& o, int width, int heig
     return *file;
   }
   if (o.hfov_deg > 0.0) {
-    const double vfov = 2.0 * std::atan(std::tan(0.5 * o.hfov_deg * M_PI / 180.0) * height / width) * 180.0 / M_PI;
-    c.intrinsics = intrinsics_from_fov(width, height, o.hfov_deg, vfov);
+    c.intrinsics = intrinsics_from_fov(width, height, o.hfov_deg, vertical_fov_deg(width, height, o.hfov_deg));
     return c;
   }
   if (fallback != nullptr && fallback->check()) {
