@@ -253,6 +253,44 @@ TEST(Align, APairThatDisagreesWithTheRestLosesItsWeight) {
   EXPECT_LT(worst_good, 1.0);
 }
 
+// Pairs given as correspondences (points_b), as the station gives them for photos: a fifth of
+// every pair's points lie off the plane (trees: 25 px off where the plane puts them, in one
+// direction per pair), the rest exact. Weighed point by point, the off-plane points lose their pull
+// and the placements keep the plane; a fit of every point alike would carry a fifth of the offset
+// (5 px) into each pair.
+TEST(Align, CorrespondencesOffThePlaneLoseTheirPullPointByPoint) {
+  const auto truth = grid_truth(2, 4, 21);
+  std::vector<SourcePrior> priors;
+  std::vector<PairConstraint> pairs;
+  make_problem(truth, 0.0, 22, &priors, &pairs);
+  ASSERT_GT(pairs.size(), 8u);
+  std::mt19937_64 rng(23);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<PairConstraint> exact_pairs;
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    PairConstraint& p = pairs[k];
+    const Eigen::Matrix3d b_from_a = p.b_from_a;
+    p.points_a.clear();
+    const double angle = 2.0 * k;  // each pair's trees lean their own way
+    const Eigen::Vector2d lean(25 * std::cos(angle), 25 * std::sin(angle));
+    for (int q = 0; p.points_a.size() < 60 && q < 5000; ++q) {
+      const Eigen::Vector2d x(u(rng) * kW, u(rng) * kH);
+      const Eigen::Vector2d y = apply_homography(b_from_a, x);
+      if (y.x() < 0 || y.y() < 0 || y.x() >= kW || y.y() >= kH) continue;
+      p.points_a.push_back(x);
+      p.points_b.push_back(p.points_a.size() % 5 == 0 ? Eigen::Vector2d(y + lean) : y);
+    }
+    ASSERT_EQ(p.points_a.size(), 60u);
+    PairConstraint e = p;
+    e.points_b.clear();
+    exact_pairs.push_back(e);  // for worst_relative: the plane's points
+  }
+  const AlignReport r = align_sources(priors, pairs, AlignOptions{});
+  const double worst = worst_relative(truth, r.pano_from_cam, exact_pairs);
+  std::printf("[ align ] a fifth of each pair's points 25 px off the plane: placements at most %.3f px off\n", worst);
+  EXPECT_LT(worst, 1.0);
+}
+
 TEST(Align, SourcesWithoutPairsKeepTheirPriorOrGoMissing) {
   const auto truth = grid_truth(1, 3, 6);
   std::vector<SourcePrior> priors;

@@ -153,15 +153,19 @@ Eigen::Matrix3d fractional_correction(const Eigen::Matrix3d& correction, double 
   return out;
 }
 
+Eigen::Vector2d pair_partner(const PairConstraint& c, size_t k) {
+  return c.points_b.empty() ? apply_homography(c.b_from_a, c.points_a[k]) : c.points_b[k];
+}
+
 double pair_disagreement_px(const std::vector<Eigen::Matrix3d>& pano, const std::vector<SourceState>& state,
                             const std::vector<PairConstraint>& pairs) {
   double sum = 0;
   size_t n = 0;
   for (const PairConstraint& p : pairs) {
     if (state[p.a] == SourceState::kMissing || state[p.b] == SourceState::kMissing) continue;
-    for (const Eigen::Vector2d& x : p.points_a) {
-      const Eigen::Vector2d via_a = apply_homography(pano[p.a], x);
-      const Eigen::Vector2d via_b = apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
+    for (size_t k = 0; k < p.points_a.size(); ++k) {
+      const Eigen::Vector2d via_a = apply_homography(pano[p.a], p.points_a[k]);
+      const Eigen::Vector2d via_b = apply_homography(pano[p.b], pair_partner(p, k));
       sum += (via_a - via_b).squaredNorm();
       ++n;
     }

@@ -38,11 +38,11 @@ struct AlignOptions {
   int gauss_newton_steps = 10;    // joint least squares only (Levenberg-Marquardt steps)
   double temporal_sigma_px = 0.1; // how far (pano px) a temporal prior may misplace a footprint point
   // Joint least squares: the scale stays tied to the altitude. Where the placed sources' mean size
-  // is off their priors' by more than this share (linear; 0.02: 0.8 m of altitude at 40 m), their
-  // priors' shapes are held harder, round by round, until it is within (pairs that disagree with
-  // each other in scale, trees under a low camera, would otherwise shrink a survey). Sources with a
-  // temporal prior are left to the filter. 0: off.
-  double max_scale_error = 0.02;
+  // is off their priors' by more than this share (linear; 0.01: 0.4 m of altitude at 40 m, what a
+  // barometric relative altitude holds), one residual pulls the mean back within it, harder round
+  // by round (pairs that disagree with each other in scale, trees under a low camera, would
+  // otherwise shrink a survey). Sources with a temporal prior are left to the filter. 0: off.
+  double max_scale_error = 0.01;
   OptionProblems check() const {
     return OptionProblems()
         .at_least("max_scale_error", max_scale_error, 0.0)
@@ -77,7 +77,14 @@ struct PairConstraint {
   bool predicted = false;  // predicted from the last good pair and the flows (eq. 10), not measured
   double sigma_px = 0.0;   // its measured residual, panorama px; above AlignOptions::pair_sigma_px it
                            //   replaces it (joint least squares)
+  // Where each of points_a was measured in b (pixels of b) when points_a are the pair's own
+  // correspondences (GroundStationOptions::align_points); empty: points_a are overlap samples
+  // whose partners are b_from_a(points_a).
+  std::vector<Eigen::Vector2d> points_b{};
 };
+
+// Point k of a pair in b: its measured partner, or where the pair's homography puts points_a[k].
+Eigen::Vector2d pair_partner(const PairConstraint& c, size_t k);
 
 // kStitched: placed through at least one measured pair. kPredicted: placed by pairs predicted from
 // flow or by its own flow-advanced alignment only. kExtrapolated: no frame for this instant; its

@@ -37,7 +37,7 @@ struct PriorTerm {
   double weight = 0.0;
 };
 
-std::vector<PriorTerm> prior_terms(const SourcePrior& p, const AlignOptions& o, double hold = 1.0) {
+std::vector<PriorTerm> prior_terms(const SourcePrior& p, const AlignOptions& o) {
   const std::vector<Eigen::Vector2d> pts = prior_points(p);
   const Eigen::Vector2d centre = pts.back();
   const Eigen::Vector2d pc = apply_homography(p.pano_from_cam, centre);
@@ -48,7 +48,7 @@ std::vector<PriorTerm> prior_terms(const SourcePrior& p, const AlignOptions& o, 
   std::vector<PriorTerm> terms{
       {centre, centre, false, 1.0 / (p.sigma_px > 0 ? p.sigma_px : o.prior_sigma_px)}};
   for (size_t k = 0; k + 1 < pts.size(); ++k)
-    terms.push_back({pts[k], centre, true, hold / (o.prior_shape_sigma * radius)});
+    terms.push_back({pts[k], centre, true, 1.0 / (o.prior_shape_sigma * radius)});
   return terms;
 }
 
@@ -74,24 +74,32 @@ class JointProblem {
       if (state[s] != SourceState::kMissing) var_[s] = nv_++;
   }
   int variables() const { return nv_; }
-  // Multiplies the weight of each source's shape prior (1: as AlignOptions says).
-  void set_hold(std::vector<double> hold) { hold_ = std::move(hold); }
+  // Pulls the mean footprint scale of the `held` sources (linear, against their priors) to `target`
+  // with one residual of that weight (hold_scales); weight 0: off.
+  void set_scale_hold(std::vector<char> held, double target, double weight) {
+    held_ = std::move(held);
+    scale_target_ = target;
+    scale_weight_ = weight;
+  }
 
   double cost(const std::vector<Eigen::Matrix3d>& pano) const {
     double c = 0;
     for (const PairConstraint& p : pairs_) {
       if (var_[p.a] < 0 || var_[p.b] < 0) continue;
       const double w2 = p.weight * pair_w2(p);
-      for (const Eigen::Vector2d& x : p.points_a) {
-        const Eigen::Vector2d d =
-            apply_homography(pano[p.a], x) - apply_homography(pano[p.b], apply_homography(p.b_from_a, x));
-        c += w2 * d.squaredNorm();
+      for (size_t k = 0; k < p.points_a.size(); ++k) {
+        const Eigen::Vector2d d = apply_homography(pano[p.a], p.points_a[k]) - apply_homography(pano[p.b], pair_partner(p, k));
+        c += w2 * point_weight(p, k) * d.squaredNorm();
       }
+    }
+    if (scale_weight_ > 0) {
+      const double r = scale_weight_ * (mean_scale(pano, nullptr) - scale_target_);
+      c += r * r;
     }
     for (size_t s = 0; s < priors_.size(); ++s) {
       if (var_[s] < 0) continue;
       if (priors_[s].valid)
-        for (const PriorTerm& t : prior_terms(priors_[s], o_, hold(s)))
+        for (const PriorTerm& t : prior_terms(priors_[s], o_))
           c += t.weight * t.weight * prior_residual(pano[s], priors_[s], t).squaredNorm();
       if (!priors_[s].valid && priors_[s].centre_valid)
         c += centre_w2(priors_[s]) *
@@ -112,6 +120,53 @@ class JointProblem {
     add_pairs(pano, jtj, jtr);
     add_temporal_priors(pano, jtj, jtr);
     add_telemetry_priors(pano, jtj, jtr);
+    if (scale_weight_ > 0) {
+      Eigen::VectorXd row = Eigen::VectorXd::Zero(8 * nv_);
+      const double r = scale_weight_ * (mean_scale(pano, &row) - scale_target_);
+      row *= scale_weight_;
+      *jtj += row * row.transpose();
+      *jtr += row * r;
+    }
+  }
+
+  // The held sources' mean linear scale against their priors (the square root of the footprint
+  // quadrilateral's area ratio); `gradient` (8 per variable, optional) gets its derivative added.
+  double mean_scale(const std::vector<Eigen::Matrix3d>& pano, Eigen::VectorXd* gradient) const {
+    double sum = 0;
+    int count = 0;
+    for (size_t s = 0; s < priors_.size(); ++s)
+      count += s < held_.size() && held_[s] && var_[s] >= 0;
+    if (count == 0) return scale_target_;
+    for (size_t s = 0; s < priors_.size(); ++s) {
+      if (s >= held_.size() || !held_[s] || var_[s] < 0) continue;
+      const std::vector<Eigen::Vector2d> pts = prior_points(priors_[s]);
+      Eigen::Vector2d c[4], c0[4];
+      Eigen::Matrix<double, 2, 8> jc[4];
+      for (int k = 0; k < 4; ++k) {
+        jc[k] = jacobian(pano[s], pts[k], &c[k]);
+        c0[k] = apply_homography(priors_[s].pano_from_cam, pts[k]);
+      }
+      double area = 0, area0 = 0;
+      for (int k = 0; k < 4; ++k) {
+        const int n = (k + 1) % 4;
+        area += 0.5 * (c[k].x() * c[n].y() - c[n].x() * c[k].y());
+        area0 += 0.5 * (c0[k].x() * c0[n].y() - c0[n].x() * c0[k].y());
+      }
+      if (area0 == 0 || area / area0 <= 0) continue;
+      const double scale = std::sqrt(area / area0);
+      sum += scale;
+      if (gradient == nullptr) continue;
+      // d area / d corner k = 0.5 (y[k+1] - y[k-1], x[k-1] - x[k+1]); d scale / d area = scale / (2 area).
+      Eigen::Matrix<double, 1, 8> d = Eigen::Matrix<double, 1, 8>::Zero();
+      for (int k = 0; k < 4; ++k) {
+        const Eigen::Vector2d& next = c[(k + 1) % 4];
+        const Eigen::Vector2d& prev = c[(k + 3) % 4];
+        const Eigen::RowVector2d da(0.5 * (next.y() - prev.y()), 0.5 * (prev.x() - next.x()));
+        d += da * jc[k];
+      }
+      gradient->segment<8>(8 * var_[s]) += (scale / (2 * area) / count) * d.transpose();
+    }
+    return sum / count;
   }
 
   // `delta` applied to every placed source's 8 parameters.
@@ -139,29 +194,51 @@ class JointProblem {
   double pair_sigma_inv(const PairConstraint& p) const {
     return p.sigma_px > o_.pair_sigma_px ? 1.0 / p.sigma_px : wp_;
   }
+  double point_weight(const PairConstraint& p, size_t q) const {
+    const size_t k = static_cast<size_t>(&p - pairs_.data());
+    return k < robust_points_.size() && q < robust_points_[k].size() ? robust_points_[k][q] : 1.0;
+  }
 
  public:
-  // A pair that disagrees with the solution beyond 3 of its sigmas (RMS over its samples) weighs
-  // as a Cauchy loss would have it: (3 sigma / residual)^2; the rest keep their weight.
-  // False when no pair is beyond (the weights then stay as they were).
+  // A pair of overlap samples that disagrees with the solution beyond 3 of its sigmas (RMS over its
+  // samples) weighs as a Cauchy loss would have it: (3 sigma / residual)^2; the rest keep their
+  // weight. A pair of correspondences is weighed point by point instead, each as a Cauchy loss of
+  // scale 1.5 sigma would have it (1 / (1 + (r / 1.5 sigma)^2)): a point on a tree, far off the
+  // ground's plane, loses its pull and the rest of its pair keeps it. False when nothing changed
+  // (the weights then stay as they were).
   bool reweigh_pairs(const std::vector<Eigen::Matrix3d>& pano) {
     std::vector<double> robust(pairs_.size(), 1.0);
+    std::vector<std::vector<double>> points(pairs_.size());
     bool any = false;
     for (size_t k = 0; k < pairs_.size(); ++k) {
       const PairConstraint& p = pairs_[k];
       if (var_[p.a] < 0 || var_[p.b] < 0 || p.points_a.empty()) continue;
+      const double sigma = 1.0 / pair_sigma_inv(p);
+      std::vector<double> r(p.points_a.size());
       double sum = 0;
-      for (const Eigen::Vector2d& x : p.points_a)
-        sum += (apply_homography(pano[p.a], x) - apply_homography(pano[p.b], apply_homography(p.b_from_a, x)))
-                   .squaredNorm();
-      const double rms = std::sqrt(sum / static_cast<double>(p.points_a.size()));
-      const double limit = 3.0 / pair_sigma_inv(p);
-      if (rms > limit) {
-        robust[k] = (limit / rms) * (limit / rms);
+      for (size_t q = 0; q < r.size(); ++q) {
+        r[q] = (apply_homography(pano[p.a], p.points_a[q]) - apply_homography(pano[p.b], pair_partner(p, q))).norm();
+        sum += r[q] * r[q];
+      }
+      if (!p.points_b.empty()) {
+        points[k].resize(r.size());
+        for (size_t q = 0; q < r.size(); ++q) {
+          const double before = point_weight(p, q);
+          points[k][q] = 1.0 / (1.0 + (r[q] / (1.5 * sigma)) * (r[q] / (1.5 * sigma)));
+          any = any || std::abs(points[k][q] - before) > 0.05;
+        }
+        continue;
+      }
+      const double rms = std::sqrt(sum / static_cast<double>(r.size()));
+      if (rms > 3.0 * sigma) {
+        robust[k] = (3.0 * sigma / rms) * (3.0 * sigma / rms);
         any = true;
       }
     }
-    if (any) robust_ = std::move(robust);
+    if (any) {
+      robust_ = std::move(robust);
+      robust_points_ = std::move(points);
+    }
     return any;
   }
 
@@ -170,11 +247,11 @@ class JointProblem {
     for (const PairConstraint& p : pairs_) {
       const int va = var_[p.a], vb = var_[p.b];
       if (va < 0 || vb < 0) continue;
-      const double w2 = p.weight * pair_w2(p);
-      for (const Eigen::Vector2d& x : p.points_a) {
+      for (size_t k = 0; k < p.points_a.size(); ++k) {
+        const double w2 = p.weight * pair_w2(p) * point_weight(p, k);
         Eigen::Vector2d ua, ub;
-        const Eigen::Matrix<double, 2, 8> ja = jacobian(pano[p.a], x, &ua);
-        const Eigen::Matrix<double, 2, 8> jb = -jacobian(pano[p.b], apply_homography(p.b_from_a, x), &ub);
+        const Eigen::Matrix<double, 2, 8> ja = jacobian(pano[p.a], p.points_a[k], &ua);
+        const Eigen::Matrix<double, 2, 8> jb = -jacobian(pano[p.b], pair_partner(p, k), &ub);
         const Eigen::Vector2d res = ua - ub;
         jtj->block<8, 8>(8 * va, 8 * va) += w2 * ja.transpose() * ja;
         jtj->block<8, 8>(8 * vb, 8 * vb) += w2 * jb.transpose() * jb;
@@ -218,7 +295,7 @@ class JointProblem {
         jtr->segment<8>(8 * v) += w2 * j.transpose() * (u - priors_[s].centre);
       }
       if (v < 0 || !priors_[s].valid) continue;
-      for (const PriorTerm& t : prior_terms(priors_[s], o_, hold(s))) {
+      for (const PriorTerm& t : prior_terms(priors_[s], o_)) {
         Eigen::Vector2d u, uc;
         Eigen::Matrix<double, 2, 8> j = jacobian(pano[s], t.point, &u);
         if (t.relative) j -= jacobian(pano[s], t.centre, &uc);
@@ -233,13 +310,14 @@ class JointProblem {
   const std::vector<SourcePrior>& priors_;
   const std::vector<PairConstraint>& pairs_;
   const AlignOptions& o_;
-  double hold(size_t s) const { return hold_.empty() ? 1.0 : hold_[s]; }
 
   std::vector<int> var_;
   int nv_ = 0;
   double wp_, wt_;
-  std::vector<double> hold_;
+  std::vector<char> held_;
+  double scale_target_ = 1.0, scale_weight_ = 0.0;
   std::vector<double> robust_;  // per pair: its weight's share left by reweigh_pairs()
+  std::vector<std::vector<double>> robust_points_;  // per pair of correspondences, per point: the same
 };
 
 // Levenberg-Marquardt from the spanning-tree chain: the common (gauge) motion of the formation is
@@ -281,32 +359,36 @@ void solve_jointly(const JointProblem& problem, const AlignOptions& o, AlignRepo
 }
 
 // The scale tied to the altitude: where the sources' mean size is off their priors' by more than
-// max_scale_error, every source's shape prior is held 4 times harder and the solve runs on, until
-// it is within (at most 8 rounds). The mean, not each source: one frame's altitude noise scatters
-// the priors' sizes about the truth, and exact pairs must not be bent to follow that scatter.
+// max_scale_error, one residual pulls that mean to the edge of the allowed band, ten times harder
+// each round, and the solve runs on until it is within (at most 5 rounds). The mean, not each
+// source: one frame's altitude noise scatters the priors' sizes about the truth, and exact pairs
+// must not be bent to follow that scatter; nor are the footprints' shapes stiffened (an earlier
+// version held every shape prior harder, and that bent pairs over non-flat ground).
 void hold_scales(const std::vector<SourcePrior>& priors, const AlignOptions& o, JointProblem& problem,
                  AlignReport* r) {
   if (o.max_scale_error <= 0) return;
   const size_t n = priors.size();
-  std::vector<double> hold(n, 1.0);
+  // A source the temporal filter carries keeps its scale from frame to frame (its flow), tied to
+  // the altitude slowly through its prior: one frame's altitude noise must not jerk it.
+  std::vector<char> held(n, 0);
+  for (size_t s = 0; s < n; ++s)
+    held[s] = r->state[s] != SourceState::kMissing && priors[s].valid && !priors[s].temporal_valid;
   int steps = r->steps;
-  for (int round = 0; round < 8; ++round) {
+  double weight = 100.0;
+  for (int round = 0; round < 5; ++round) {
     double sum = 0;
     int count = 0;
     for (size_t s = 0; s < n; ++s) {
-      // A source the temporal filter carries keeps its scale from frame to frame (its flow), tied to
-      // the altitude slowly through its prior: one frame's altitude noise must not jerk it.
-      if (r->state[s] == SourceState::kMissing || !priors[s].valid || priors[s].temporal_valid) continue;
+      if (!held[s]) continue;
       sum += scale_against_prior(r->pano_from_cam[s], priors[s]);
       ++count;
     }
-    if (count == 0 || std::abs(sum / count - 1.0) <= o.max_scale_error) break;
-    for (size_t s = 0; s < n; ++s)
-      if (r->state[s] != SourceState::kMissing && priors[s].valid && !priors[s].temporal_valid) {
-        r->scale_held += hold[s] == 1.0;
-        hold[s] *= 4.0;
-      }
-    problem.set_hold(hold);
+    const double off = count > 0 ? sum / count - 1.0 : 0.0;
+    if (count == 0 || std::abs(off) <= o.max_scale_error) break;
+    if (round == 0) r->scale_held = count;
+    weight *= 10.0;
+    // The target a little inside the band, so that the held mean ends within it.
+    problem.set_scale_hold(held, 1.0 + std::copysign(0.9 * o.max_scale_error, off), weight);
     solve_jointly(problem, o, r);
     steps += r->steps;
   }

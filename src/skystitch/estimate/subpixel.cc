@@ -212,6 +212,8 @@ bool refine_round(const cv::Mat& gray_i, const cv::Mat& gray_j, const std::vecto
   for (size_t k = 0; k < src.size(); ++k) res[k] = (apply_homography(*h, src[k]) - dst[k]).norm();
   report->used = static_cast<int>(src.size());
   report->median_residual_px = median(res);
+  report->points_i = std::move(src);
+  report->points_j = std::move(dst);
   return true;
 }
 

@@ -40,6 +40,8 @@ struct SubpixelReport {
   double median_residual_px = 0.0;  // of the used points under the refined homography
   double median_shift_px = 0.0;     // how far the input homography was off at the points, first round
   Eigen::Matrix3d cam_j_from_cam_i = Eigen::Matrix3d::Identity();
+  // The used points as measured: in image i and where they were tracked to in image j (pixels).
+  std::vector<Eigen::Vector2d> points_i, points_j;
   std::string reason;               // why it failed
 };
 

@@ -97,6 +97,10 @@ void add_estimation_options(CLI::App* sub, GroundStationOptions& g) {
       ->capture_default_str();
   add_enum_option(r, "--align", g.align.method, kAlignMethodNames,
                   "joint-ls (joint least squares) or loop-closing (SkyStitch) (name)");
+  add_enum_option(r, "--align-points", g.align_points, kAlignPointsNames,
+                  "Joint alignment fits: matches (each pair's correspondences, point by point: smaller seams over "
+                  "ground that is not flat), samples (its homography over its overlap, steady from frame to frame), "
+                  "or auto (matches unless the sources' flow carries the frame set: photos, a video's first) (name)");
   r->add_option("--prior-sigma", g.prior_sigma_m,
                 "Expected horizontal error of a telemetry prior, where its row states none (h_acc_m) (m)")
       ->check(Range(0.001, 10000.0))

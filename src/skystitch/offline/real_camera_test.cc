@@ -193,13 +193,14 @@ TEST(LensScene, ABarrelLensIsCorrectedOnTheNode) {
 // The shared Brighton survey (18 real DJI photos, 3 strips; the second strip's EXIF yaw is 180
 // degrees off what its images show), imported as 18 sources and stitched: the reversed strip is
 // flagged, with its size, and nothing else (its GPS centres still hold it); every photo is placed
-// through pairs, and the footprints keep the size their altitude gives (the alignment holds the
-// mean scale to max_scale_error: 17 of 18 areas within the issue's 5 %, the last 5.4 % small).
-// Not met yet (see the printed figures): the issue's 3 m between each centre and its EXIF position
-// (the strips' GPS positions disagree with the images by a few metres; the photos end 0.5-3.4 m
-// off), and its 1.5 px seam residual (trees 15-20 m tall under a camera 40 m up: no homography
-// fits a pair's matches much better than 1.5 px, and pairs disagree with each other by more).
-// Before this issue: centres 26 m off, areas 6 % of their telemetry footprint.
+// through pairs; the footprints keep the size their altitude gives (the mean scale held to
+// max_scale_error); the seams are measured at the pairs' own matched points in the final mosaic.
+// Not met yet (see the printed figures): the issue's 1.5 px at the matched features (measured
+// 1.84 px: no homography fits a pair's points better than ~1.3 px here, trees and dunes under a
+// camera 40 m up, and 8-parameter placements cannot fit every pair's plane at once), and its 3 m
+// between each centre and its EXIF position (the strips' GPS positions disagree with the images
+// by about 2.5 m, opposite for the first two strips; the photos end 0.5-3.1 m off). Before this
+// issue: centres 26 m off, areas 6 % of their telemetry footprint.
 TEST(Brighton, TheReversedStripIsFlaggedAndEveryPhotoIsPlacedThroughPairs) {
   const std::string images = testing::shared_data_dir() + "/brighton_beach/images";
   if (!fs::exists(images)) GTEST_SKIP() << images << " is absent (../shared/data not beside the checkout)";
@@ -258,21 +259,30 @@ TEST(Brighton, TheReversedStripIsFlaggedAndEveryPhotoIsPlacedThroughPairs) {
   for (const auto& p : j["pairs"])
     if (p.contains("seam_residual_px")) seams.push_back(p["seam_residual_px"].get<double>());
   ASSERT_GE(seams.size(), 20u);
-  std::printf("[ brighton ] seam residual over %zu pairs: median %.2f px, max %.2f px (full resolution)\n", seams.size(),
-              median(seams), *std::max_element(seams.begin(), seams.end()));
-  EXPECT_LT(median(seams), 4.5);  // measured 3.1-3.3 px; the issue's bound, 1.5 px, is not met yet
+  ASSERT_TRUE(j["align"].contains("match_residual_px"));
+  const double at_matches = j["align"]["match_residual_px"].get<double>();
+  std::printf(
+      "[ brighton ] matched features against the mosaic: median %.2f px over %d points; pair homographies against "
+      "it: median %.2f px, max %.2f px over %zu pairs (full resolution)\n",
+      at_matches, j["align"]["match_points"].get<int>(), median(seams), *std::max_element(seams.begin(), seams.end()),
+      seams.size());
+  // Measured 1.84 px (fitting homography samples instead: 2.79 px; before this session's work,
+  // 3.9 px); the issue's 1.5 px is not met yet.
+  EXPECT_LT(at_matches, 2.2);
+  EXPECT_GE(j["align"]["match_points"].get<int>(), 800);
+  EXPECT_LT(median(seams), 2.5);  // measured 1.90 px (samples: 3.79)
   std::printf(
       "[ brighton ] flagged %d; centre from EXIF: median %.1f m, max %.1f m; footprint area / telemetry's: "
       "min %.2f median %.2f max %.2f; align rms %.2f px (panorama)\n",
       flagged, median(centre_m), *std::max_element(centre_m.begin(), centre_m.end()),
       *std::min_element(area_ratio.begin(), area_ratio.end()), median(area_ratio),
       *std::max_element(area_ratio.begin(), area_ratio.end()), j["align"]["rms_px"].get<double>());
-  EXPECT_LT(*std::max_element(centre_m.begin(), centre_m.end()), 4.0);  // measured 3.4 m; the issue's 3 m not met
+  EXPECT_LT(*std::max_element(centre_m.begin(), centre_m.end()), 3.6);  // measured 3.1 m; the issue's 3 m not met
   EXPECT_LT(median(centre_m), 3.0);
-  EXPECT_GT(*std::min_element(area_ratio.begin(), area_ratio.end()), 0.93);  // measured 0.946; the issue's 5 %
+  // The issue's 5 %, every footprint (measured 0.966-0.998: the mean held to 1 % linear).
+  EXPECT_GT(*std::min_element(area_ratio.begin(), area_ratio.end()), 0.95);
   EXPECT_LT(*std::max_element(area_ratio.begin(), area_ratio.end()), 1.05);
-  EXPECT_GE(std::count_if(area_ratio.begin(), area_ratio.end(), [](double a) { return std::abs(a - 1) <= 0.05; }), 17);
-  EXPECT_GT(j["align"]["scale_held"].get<int>(), 0);  // the pairs alone would shrink the survey (to 0.5)
+  EXPECT_GT(j["align"]["scale_held"].get<int>(), 0);  // the pairs alone shrink it (areas 0.95-0.98)
 }
 
 // A photo without GPS (its EXIF stripped, as a re-saved photo loses it) among five of the same

@@ -36,6 +36,9 @@ struct GroundStation::Work {
   };
   std::vector<Matches> matches;  // per candidate pair
   std::vector<RansacReport<Eigen::Matrix3d>> ransac;
+  // Per candidate pair: the correspondences that measured it (full-image pixels): the sub-pixel
+  // stage's re-measured points where it refined the pair, else RANSAC's inliers.
+  std::vector<Matches> measured;
   bool refine_now = false;  // the sub-pixel stage runs on this frame set
   std::vector<PairConstraint> constraints;
   bool fused() const { return filter != nullptr && filter->options().fused(); }

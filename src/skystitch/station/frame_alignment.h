@@ -37,6 +37,9 @@ struct PairResult {
   int64_t comparisons = 0;         // descriptor distances the matcher computed
   double seam_residual_px = -1.0;  // accepted: its homography against the final mosaic over its overlap, RMS,
                                    //   px of b (-1: not placed)
+  double match_residual_px = -1.0; // accepted: its correspondences against the final mosaic (a's point
+                                   //   carried into b by the placements, against where it was measured),
+                                   //   median, px of b (-1: not placed)
   double telemetry_sigmas = 0.0;   // kContradictsTelemetry: how far its placement is from the priors' (sigmas)
   Eigen::Matrix3d b_from_a = Eigen::Matrix3d::Identity();  // cam_b_from_cam_a as estimated
   Eigen::Matrix3d b_from_a_prior = Eigen::Matrix3d::Identity();
@@ -91,6 +94,10 @@ struct FrameAlignment {
   int loops_closed = 0;
   int scale_held = 0;    // sources whose footprint size the alignment held to their altitude (max_scale_error)
   double align_rms_px = 0.0;
+  // The accepted pairs' correspondences against the final mosaic, all pairs together: median, px of
+  // each pair's b (the seams' misalignment at the matched features); -1: none placed.
+  double match_residual_px = -1.0;
+  int match_points = 0;
   EstimateSteps steps;
 };
 

@@ -64,6 +64,7 @@ nlohmann::json pairs_json(const FrameAlignment& a, const GroundStation& station)
     if (p.prior_residual_px >= 0) o["prior_residual_px"] = p.prior_residual_px;
     if (p.rejection == PairRejection::kContradictsTelemetry) o["telemetry_sigmas"] = p.telemetry_sigmas;
     if (p.seam_residual_px >= 0) o["seam_residual_px"] = p.seam_residual_px;
+    if (p.match_residual_px >= 0) o["match_residual_px"] = p.match_residual_px;
     if (!p.refine_note.empty()) o["refine_note"] = p.refine_note;
     o["cam_b_from_cam_a"] = p.inliers > 0 || p.predicted ? matrix_json(p.b_from_a) : nlohmann::json(nullptr);
     pairs.push_back(o);
@@ -104,7 +105,9 @@ nlohmann::json frame_record(const FrameAlignment& a, const GroundStation& statio
   j["align"] = {{"method", align_method_name(station.options().align.method)},
                 {"rms_px", a.align_rms_px},
                 {"loops_closed", a.loops_closed},
-                {"scale_held", a.scale_held}};
+                {"scale_held", a.scale_held},
+                {"match_points", a.match_points}};
+  if (a.match_residual_px >= 0) j["align"]["match_residual_px"] = a.match_residual_px;
   nlohmann::json t = nlohmann::json::object();
   for (const auto& [k, v] : a.timings_ms) t[k] = v;
   j["timings_ms"] = t;

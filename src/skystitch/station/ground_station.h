@@ -51,6 +51,17 @@ enum class MatcherKind { kSearchRegion, kBruteForce };
 inline constexpr EnumName<MatcherKind> kMatcherKindNames[] = {{MatcherKind::kSearchRegion, "search"},
                                                               {MatcherKind::kBruteForce, "brute"}};
 
+// What the joint alignment fits of each accepted pair. kSamples: its homography at 25 samples of
+// the overlap, the same every frame set (a video's placements stay steady). kMatches: its own
+// correspondences (the sub-pixel stage's re-measured points, else RANSAC's inliers), weighed point by
+// point: over ground that is not flat (trees, dunes) each pair's homography is only its best plane,
+// the planes of neighbouring pairs disagree, and the mosaic that fits the matched points themselves
+// has the smaller seams (docs/STITCHING.md, section 8). kAuto: kMatches for a frame set no source's
+// flow carries into (photos, a video's first frame set), else kSamples.
+enum class AlignPoints { kAuto, kSamples, kMatches };
+inline constexpr EnumName<AlignPoints> kAlignPointsNames[] = {
+    {AlignPoints::kAuto, "auto"}, {AlignPoints::kSamples, "samples"}, {AlignPoints::kMatches, "matches"}};
+
 struct GroundStationOptions {
   double min_pair_overlap = 0.1;     // predicted footprint overlap that makes a candidate pair (share of the
                                      //   smaller), measured on footprints grown by prior_sigma_m on every side
@@ -64,6 +75,7 @@ struct GroundStationOptions {
   SubpixelOptions subpixel;
   PairCheckOptions checks;
   AlignOptions align;
+  AlignPoints align_points = AlignPoints::kAuto;
   double prior_sigma_m = 2.0;        // expected horizontal error of a telemetry prior; weights the priors
                                      //   (a sample's own h_acc_m, where it states one, replaces it)
   bool check_telemetry = true;       // telemetry and images check each other (check_telemetry step)

@@ -39,8 +39,10 @@ std::vector<Eigen::Vector2d> overlap_samples(const Eigen::Matrix3d& b_from_a, in
 }
 
 // The alignment constraint of a pair (measured or predicted) between packets pa and pb.
+// `measured`: the pair's correspondences, to fit instead of the samples (null: samples); the pair
+// then weighs in all as much as its samples would (each point by their count over its own).
 PairConstraint constraint_of(const PairResult& pr, const FramePacket& pa, const FramePacket& pb, double weight,
-                             bool predicted) {
+                             bool predicted, const GroundStation::Work::Matches* measured = nullptr) {
   PairConstraint c;
   c.a = pr.a;
   c.b = pr.b;
@@ -48,6 +50,12 @@ PairConstraint constraint_of(const PairResult& pr, const FramePacket& pa, const 
   c.points_a = overlap_samples(pr.b_from_a, pa.image.cols, pa.image.rows, pb.image.cols, pb.image.rows);
   c.weight = weight;
   c.predicted = predicted;
+  constexpr size_t kMinMeasured = 8;
+  if (measured != nullptr && measured->src.size() >= kMinMeasured && c.points_a.size() >= 3) {
+    c.weight *= static_cast<double>(c.points_a.size()) / static_cast<double>(measured->src.size());
+    c.points_a = measured->src;
+    c.points_b = measured->dst;
+  }
   return c;
 }
 
@@ -261,6 +269,16 @@ void store_matches(const MatchReport& m, const FeatureSet& fa, const FeatureSet&
 }  // namespace
 
 void GroundStation::refine_pairs(Work& w) const {
+  // What measured each pair so far: RANSAC's inliers (the sub-pixel stage replaces them).
+  w.measured.assign(w.candidates.size(), {});
+  for (size_t k = 0; k < w.candidates.size(); ++k) {
+    if (w.out.pairs[k].rejection != PairRejection::kNone || w.ransac[k].inlier_mask.size() != w.matches[k].src.size()) continue;
+    for (size_t q = 0; q < w.matches[k].src.size(); ++q) {
+      if (!w.ransac[k].inlier_mask[q]) continue;
+      w.measured[k].src.push_back(w.matches[k].src[q]);
+      w.measured[k].dst.push_back(w.matches[k].dst[q]);
+    }
+  }
   if (!w.refine_now) return;
   parallel_for(pool_, w.candidates.size(), [&](size_t k) {
     PairResult& pr = w.out.pairs[k];
@@ -278,8 +296,19 @@ void GroundStation::refine_pairs(Work& w) const {
     std::sort(order.begin(), order.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
     std::vector<Eigen::Vector2d> pts;
     for (const auto& e : order) pts.push_back(e.second);
-    const SubpixelReport sr = refine_subpixel(w.gray[pr.a], w.gray[pr.b], rr.model, pts, options_.subpixel);
+    // Features detected on a shrunk copy put RANSAC's model a few full-image pixels off: the tracker
+    // then starts as many pyramid levels up as the copy was smaller and accepts shifts that much
+    // larger (a 4000 px photo detected at 1000 px: two levels, 16 px).
+    SubpixelOptions so = options_.subpixel;
+    const double shrink = std::max(fa.detect_scale, w.features[pr.b].detect_scale);
+    if (shrink > 1.0) {
+      so.pyramid_levels = std::max(so.pyramid_levels, static_cast<int>(std::ceil(std::log2(shrink) - 1e-9)));
+      so.max_shift_px *= shrink;
+    }
+    const SubpixelReport sr = refine_subpixel(w.gray[pr.a], w.gray[pr.b], rr.model, pts, so);
     if (sr.success) {
+      w.measured[k].src = sr.points_i;
+      w.measured[k].dst = sr.points_j;
       pr.b_from_a = sr.cam_j_from_cam_i;
       pr.refined = true;
       pr.refined_points = sr.used;
@@ -292,7 +321,11 @@ void GroundStation::refine_pairs(Work& w) const {
 }
 
 void GroundStation::check_pairs(Work& w) const {
-  for (PairResult& pr : w.out.pairs) {
+  const bool carried = std::any_of(w.prediction.begin(), w.prediction.end(), [](const auto& p) { return p.has_value(); });
+  const bool on_matches = options_.align_points == AlignPoints::kMatches ||
+                          (options_.align_points == AlignPoints::kAuto && !carried);
+  for (size_t k = 0; k < w.out.pairs.size(); ++k) {
+    PairResult& pr = w.out.pairs[k];
     if (pr.rejection != PairRejection::kNone) continue;
     const Eigen::Matrix3d& ka = sources_[pr.a].calibration.intrinsics.camera_matrix;
     const Eigen::Matrix3d& kb = sources_[pr.b].calibration.intrinsics.camera_matrix;
@@ -308,7 +341,8 @@ void GroundStation::check_pairs(Work& w) const {
     ++w.out.steps.accepted;
     const FramePacket& pa = *w.set.packets[pr.a];
     const FramePacket& pb = *w.set.packets[pr.b];
-    PairConstraint c = constraint_of(pr, pa, pb, std::min(1.0, pr.inliers / 100.0), false);
+    PairConstraint c = constraint_of(pr, pa, pb, std::min(1.0, pr.inliers / 100.0), false,
+                                     on_matches ? &w.measured[k] : nullptr);
     // Its residual (pixels of b) in panorama pixels, at b's prior scale.
     const SourceResult& rb = w.out.sources[pr.b];
     if (rb.prior_valid)

@@ -6,6 +6,7 @@
 
 #include "skystitch/geometry/homography.h"
 #include "skystitch/station/estimate_work.h"
+#include "skystitch/util/statistics.h"
 
 namespace skystitch {
 
@@ -44,11 +45,22 @@ void GroundStation::align(Work& w) const {
   w.out.loops_closed = ar.loops_closed;
   w.out.scale_held = ar.scale_held;
   w.out.align_rms_px = ar.pair_rms_px;
-  // Each measured pair against the mosaic: its own homography's points of a in b against where the
-  // final placements put them, RMS over its overlap samples, pixels of b (the seam misalignment).
-  for (PairResult& pr : w.out.pairs) {
+  // Each measured pair against the mosaic, pixels of b: its correspondences (a's point carried into
+  // b by the final placements against where it was measured: the seams' misalignment at the matched
+  // features), median; and its own homography against the placements over its constraint's points,
+  // RMS (how far the mosaic bent the pair).
+  std::vector<double> all_matches;
+  for (size_t k = 0; k < w.out.pairs.size(); ++k) {
+    PairResult& pr = w.out.pairs[k];
     if (!pr.accepted || ar.state[pr.a] == SourceState::kMissing || ar.state[pr.b] == SourceState::kMissing) continue;
     const Eigen::Matrix3d mosaic_b_from_a = normalize_homography(ar.pano_from_cam[pr.b].inverse() * ar.pano_from_cam[pr.a]);
+    if (k < w.measured.size() && !w.measured[k].src.empty()) {
+      const Work::Matches& m = w.measured[k];
+      std::vector<double> r(m.src.size());
+      for (size_t q = 0; q < r.size(); ++q) r[q] = (apply_homography(mosaic_b_from_a, m.src[q]) - m.dst[q]).norm();
+      all_matches.insert(all_matches.end(), r.begin(), r.end());
+      pr.match_residual_px = median(r);
+    }
     for (const PairConstraint& c : w.constraints) {
       if (c.a != pr.a || c.b != pr.b || c.predicted || c.points_a.empty()) continue;
       double sum = 0;
@@ -57,6 +69,8 @@ void GroundStation::align(Work& w) const {
       pr.seam_residual_px = std::sqrt(sum / static_cast<double>(c.points_a.size()));
     }
   }
+  w.out.match_points = static_cast<int>(all_matches.size());
+  if (!all_matches.empty()) w.out.match_residual_px = median(std::move(all_matches));
 }
 
 void GroundStation::advance_temporal(Work& w) const {
