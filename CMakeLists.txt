@@ -57,7 +57,7 @@ endif()
 set(SKYSTITCH_INSTALL_DATA_DIR "${CMAKE_INSTALL_FULL_DATADIR}/skystitch")
 
 # Modules, top to bottom: each uses only those above it (docs/ARCHITECTURE.md).
-foreach(module util geo geometry klv sensor feature match estimate track align compose io sim eval station offline
+foreach(module util geo geometry klv sensor feature match estimate track align compose map io sim eval station offline
                net live exe)
   add_subdirectory(src/skystitch/${module})
 endforeach()
