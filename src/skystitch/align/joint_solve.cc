@@ -88,7 +88,8 @@ class JointProblem {
       if (var_[p.a] < 0 || var_[p.b] < 0) continue;
       const double w2 = p.weight * pair_w2(p);
       for (size_t k = 0; k < p.points_a.size(); ++k) {
-        const Eigen::Vector2d d = apply_homography(pano[p.a], p.points_a[k]) - apply_homography(pano[p.b], pair_partner(p, k));
+        const Eigen::Vector2d d =
+            apply_homography(pano[p.a], p.points_a[k]) - apply_homography(pano[p.b], pair_partner(p, k));
         c += w2 * point_weight(p, k) * d.squaredNorm();
       }
     }
@@ -217,7 +218,8 @@ class JointProblem {
       std::vector<double> r(p.points_a.size());
       double sum = 0;
       for (size_t q = 0; q < r.size(); ++q) {
-        r[q] = (apply_homography(pano[p.a], p.points_a[q]) - apply_homography(pano[p.b], pair_partner(p, q))).norm();
+        r[q] =
+            (apply_homography(pano[p.a], p.points_a[q]) - apply_homography(pano[p.b], pair_partner(p, q))).norm();
         sum += r[q] * r[q];
       }
       if (!p.points_b.empty()) {

@@ -272,7 +272,8 @@ void GroundStation::refine_pairs(Work& w) const {
   // What measured each pair so far: RANSAC's inliers (the sub-pixel stage replaces them).
   w.measured.assign(w.candidates.size(), {});
   for (size_t k = 0; k < w.candidates.size(); ++k) {
-    if (w.out.pairs[k].rejection != PairRejection::kNone || w.ransac[k].inlier_mask.size() != w.matches[k].src.size()) continue;
+    const bool masked = w.ransac[k].inlier_mask.size() == w.matches[k].src.size();
+    if (w.out.pairs[k].rejection != PairRejection::kNone || !masked) continue;
     for (size_t q = 0; q < w.matches[k].src.size(); ++q) {
       if (!w.ransac[k].inlier_mask[q]) continue;
       w.measured[k].src.push_back(w.matches[k].src[q]);
@@ -321,7 +322,8 @@ void GroundStation::refine_pairs(Work& w) const {
 }
 
 void GroundStation::check_pairs(Work& w) const {
-  const bool carried = std::any_of(w.prediction.begin(), w.prediction.end(), [](const auto& p) { return p.has_value(); });
+  const bool carried =
+      std::any_of(w.prediction.begin(), w.prediction.end(), [](const auto& p) { return p.has_value(); });
   const bool on_matches = options_.align_points == AlignPoints::kMatches ||
                           (options_.align_points == AlignPoints::kAuto && !carried);
   for (size_t k = 0; k < w.out.pairs.size(); ++k) {
@@ -342,7 +344,7 @@ void GroundStation::check_pairs(Work& w) const {
     const FramePacket& pa = *w.set.packets[pr.a];
     const FramePacket& pb = *w.set.packets[pr.b];
     PairConstraint c = constraint_of(pr, pa, pb, std::min(1.0, pr.inliers / 100.0), false,
-                                     on_matches ? &w.measured[k] : nullptr);
+                                     on_matches && k < w.measured.size() ? &w.measured[k] : nullptr);
     // Its residual (pixels of b) in panorama pixels, at b's prior scale.
     const SourceResult& rb = w.out.sources[pr.b];
     if (rb.prior_valid)
