@@ -4,10 +4,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <utility>
 
 #include <Eigen/Dense>
 
 #include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/polygon.h"
 
 namespace skystitch {
 namespace align_detail {
@@ -24,6 +26,14 @@ Eigen::Matrix<double, 2, 8> jacobian(const Eigen::Matrix3d& h, const Eigen::Vect
   Eigen::Matrix<double, 2, 8> j;
   j << x * w, y * w, w, 0, 0, 0, -u * x * w, -u * y * w, 0, 0, 0, x * w, y * w, w, -v * x * w, -v * y * w;
   return j;
+}
+
+// The footprint's four corners (the first four prior points) through h, without the horizon
+// check of transform_polygon: the area's sign then says whether h folds them.
+Polygon footprint_quad(const Eigen::Matrix3d& h, const std::vector<Eigen::Vector2d>& pts) {
+  Polygon q;
+  for (int k = 0; k < 4; ++k) q.push_back(apply_homography(h, pts[k]));
+  return q;
 }
 
 // A prior's constraint on one source: its image centre where the prior puts it (weight
@@ -131,43 +141,35 @@ class JointProblem {
   }
 
   // The held sources' mean linear scale against their priors (the square root of the footprint
-  // quadrilateral's area ratio); `gradient` (8 per variable, optional) gets its derivative added.
+  // quadrilateral's area ratio; a source whose footprint folds is left out of the mean);
+  // `gradient` (8 per variable, optional) gets its derivative added.
   double mean_scale(const std::vector<Eigen::Matrix3d>& pano, Eigen::VectorXd* gradient) const {
+    std::vector<std::pair<int, Eigen::Matrix<double, 1, 8>>> rows;  // variable, d scale / d parameters
     double sum = 0;
-    int count = 0;
-    for (size_t s = 0; s < priors_.size(); ++s)
-      count += s < held_.size() && held_[s] && var_[s] >= 0;
-    if (count == 0) return scale_target_;
     for (size_t s = 0; s < priors_.size(); ++s) {
       if (s >= held_.size() || !held_[s] || var_[s] < 0) continue;
       const std::vector<Eigen::Vector2d> pts = prior_points(priors_[s]);
-      Eigen::Vector2d c[4], c0[4];
+      Polygon c(4);
       Eigen::Matrix<double, 2, 8> jc[4];
-      for (int k = 0; k < 4; ++k) {
-        jc[k] = jacobian(pano[s], pts[k], &c[k]);
-        c0[k] = apply_homography(priors_[s].pano_from_cam, pts[k]);
-      }
-      double area = 0, area0 = 0;
-      for (int k = 0; k < 4; ++k) {
-        const int n = (k + 1) % 4;
-        area += 0.5 * (c[k].x() * c[n].y() - c[n].x() * c[k].y());
-        area0 += 0.5 * (c0[k].x() * c0[n].y() - c0[n].x() * c0[k].y());
-      }
+      for (int k = 0; k < 4; ++k) jc[k] = jacobian(pano[s], pts[k], &c[k]);
+      const double area = signed_area(c), area0 = signed_area(footprint_quad(priors_[s].pano_from_cam, pts));
       if (area0 == 0 || area / area0 <= 0) continue;
       const double scale = std::sqrt(area / area0);
       sum += scale;
-      if (gradient == nullptr) continue;
       // d area / d corner k = 0.5 (y[k+1] - y[k-1], x[k-1] - x[k+1]); d scale / d area = scale / (2 area).
       Eigen::Matrix<double, 1, 8> d = Eigen::Matrix<double, 1, 8>::Zero();
       for (int k = 0; k < 4; ++k) {
         const Eigen::Vector2d& next = c[(k + 1) % 4];
         const Eigen::Vector2d& prev = c[(k + 3) % 4];
-        const Eigen::RowVector2d da(0.5 * (next.y() - prev.y()), 0.5 * (prev.x() - next.x()));
-        d += da * jc[k];
+        d += Eigen::RowVector2d(0.5 * (next.y() - prev.y()), 0.5 * (prev.x() - next.x())) * jc[k];
       }
-      gradient->segment<8>(8 * var_[s]) += (scale / (2 * area) / count) * d.transpose();
+      rows.emplace_back(var_[s], (scale / (2 * area)) * d);
     }
-    return sum / count;
+    if (rows.empty()) return scale_target_;
+    const double n = static_cast<double>(rows.size());
+    if (gradient != nullptr)
+      for (const auto& [v, d] : rows) gradient->segment<8>(8 * v) += d.transpose() / n;
+    return sum / n;
   }
 
   // `delta` applied to every placed source's 8 parameters.
@@ -185,8 +187,8 @@ class JointProblem {
   // A pair is trusted to its own measured residual where that is worse than pair_sigma_px: pairs
   // that disagree with each other (lens distortion, parallax over trees) then weigh less against
   // the priors. They still pull: shrinking the whole formation shrinks every pair's disagreement in
-  // panorama pixels (the Brighton survey would end at 0.5-0.8 of its telemetry's footprint area),
-  // which hold_scales() stops.
+  // panorama pixels (the Brighton survey would end at 0.84-0.92 of its telemetry's footprint area
+  // on homography samples, 0.95-0.98 on its correspondences), which hold_scales() stops.
   double pair_w2(const PairConstraint& p) const {
     const double w = pair_sigma_inv(p);
     const size_t k = static_cast<size_t>(&p - pairs_.data());
@@ -218,8 +220,9 @@ class JointProblem {
       std::vector<double> r(p.points_a.size());
       double sum = 0;
       for (size_t q = 0; q < r.size(); ++q) {
-        r[q] =
-            (apply_homography(pano[p.a], p.points_a[q]) - apply_homography(pano[p.b], pair_partner(p, q))).norm();
+        const Eigen::Vector2d d =
+            apply_homography(pano[p.a], p.points_a[q]) - apply_homography(pano[p.b], pair_partner(p, q));
+        r[q] = d.norm();
         sum += r[q] * r[q];
       }
       if (!p.points_b.empty()) {
@@ -426,16 +429,9 @@ void solve_joint(const std::vector<SourcePrior>& priors, const std::vector<PairC
 }  // namespace align_detail
 
 double scale_against_prior(const Eigen::Matrix3d& pano, const SourcePrior& prior) {
-  auto area = [&](const Eigen::Matrix3d& h) {
-    const std::vector<Eigen::Vector2d> pts = align_detail::prior_points(prior);
-    double a = 0;
-    for (size_t k = 0; k < 4; ++k) {
-      const Eigen::Vector2d p = apply_homography(h, pts[k]), q = apply_homography(h, pts[(k + 1) % 4]);
-      a += p.x() * q.y() - q.x() * p.y();
-    }
-    return std::abs(a) / 2;
-  };
-  const double placed = area(pano), telemetry = area(prior.pano_from_cam);
+  const std::vector<Eigen::Vector2d> pts = align_detail::prior_points(prior);
+  const double placed = polygon_area(align_detail::footprint_quad(pano, pts));
+  const double telemetry = polygon_area(align_detail::footprint_quad(prior.pano_from_cam, pts));
   return telemetry > 0 ? std::sqrt(placed / telemetry) : 1.0;
 }
 

@@ -143,11 +143,11 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
     return Status::error("map blend: the placement is not finite or is singular");
   const double w = frame.cols, h = frame.rows;
   const Eigen::Vector2d corners[4] = {{-0.5, -0.5}, {w - 0.5, -0.5}, {w - 0.5, h - 0.5}, {-0.5, h - 0.5}};
+  const double z0 = (map_from_cam * Eigen::Vector3d(corners[0].x(), corners[0].y(), 1.0)).z();
   Polygon quad;
   for (const Eigen::Vector2d& c : corners) {
     const Eigen::Vector3d q = map_from_cam * Eigen::Vector3d(c.x(), c.y(), 1.0);
-    const Eigen::Vector3d q0 = map_from_cam * Eigen::Vector3d(corners[0].x(), corners[0].y(), 1.0);
-    if (q.z() * q0.z() <= 0)
+    if (q.z() * z0 <= 0)
       return Status::error("map blend: the placement folds the frame (it reaches the horizon)");
     quad.emplace_back(q.x() / q.z(), q.y() / q.z());
   }
@@ -158,7 +158,9 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
     return Status::error("map blend: the footprint spans more than " + std::to_string(kMaxFootprintPx) +
                          " map px");
   const int side = options_.tile_px;
-  const cv::Mat feather = feather_weight(frame.cols, frame.rows, options_.feather_px);
+  // A video's frames share one size: its weight is made once.
+  if (feather_.size() != frame.size()) feather_ = feather_weight(frame.cols, frame.rows, options_.feather_px);
+  const cv::Mat& feather = feather_;
   int touched = 0;
   Status result;
   for (int64_t ty = floor_div(static_cast<int64_t>(std::floor(v0)), side); ty * side <= v1; ++ty) {

@@ -98,6 +98,7 @@ class TileMap {
   std::map<TileKey, Tile> tiles_;
   std::list<TileKey> lru_;  // resident tiles, most recently used first
   TileMapStats stats_;
+  cv::Mat feather_;  // the last frame size's blend weight (feather_weight in tile_map.cc)
 };
 
 }  // namespace skystitch
