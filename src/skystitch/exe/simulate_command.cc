@@ -17,8 +17,11 @@ using CLI::Range;
 constexpr EnumName<bool> kTerrainNames[] = {{false, "texture"}, {true, "uniform"}};
 
 void add_formation_options(CLI::App* sub, FormationOptions& f) {
-  auto* grid = sub->add_option_group("Formation", "Hover grid (default) or --path for one UAV on a line");
-  auto* path = grid->add_flag("--path", f.path, "One UAV flying a straight line instead of a hover grid (flag)");
+  auto* grid =
+      sub->add_option_group("Formation", "Hover grid (default), or --path for UAVs flying a flight plan "
+                                         "(--path-shape)");
+  auto* path = grid->add_flag("--path", f.path,
+                               "UAVs flying a flight plan (--path-shape), not hovering in a grid (flag)");
   grid->add_option("--rows", f.rows, "Grid rows, front to back (count)")
       ->check(Range(1, 16))
       ->capture_default_str()
@@ -38,6 +41,24 @@ void add_formation_options(CLI::App* sub, FormationOptions& f) {
   grid->add_option("--speed", f.speed_mps, "Path mode: ground speed (m/s)")->check(Range(0.0, 100.0))->capture_default_str();
   grid->add_option("--path-heading", f.path_heading_deg, "Path mode: direction of flight, clockwise from north (deg)")
       ->capture_default_str();
+  add_enum_option(grid, "--path-shape", f.path_shape, kPathShapeNames,
+                  "Path mode: 'line', 'lawnmower' (parallel legs, one UAV) or 'cross' (two UAVs crossing) "
+                  "(name)")
+      ->needs(path);
+  grid->add_option("--strips", f.strips, "Lawnmower: parallel legs sharing the distance flown (count)")
+      ->check(Range(1, 100))
+      ->capture_default_str()
+      ->needs(path);
+  grid->add_option("--strip-spacing", f.strip_spacing_m,
+                   "Lawnmower: distance between legs, 0: 60 % side overlap of the footprint (m)")
+      ->check(Range(0.0, 10000.0))
+      ->capture_default_str()
+      ->needs(path);
+  grid->add_option("--cross-separation", f.cross_separation_m,
+                   "Cross: the second UAV flies this much higher (m)")
+      ->check(Range(0.0, 1000.0))
+      ->capture_default_str()
+      ->needs(path);
 }
 
 void add_camera_and_ground_options(CLI::App* sub, SimulatorOptions& o) {
@@ -72,6 +93,9 @@ void add_camera_and_ground_options(CLI::App* sub, SimulatorOptions& o) {
       ->capture_default_str();
   add_enum_option(ground, "--terrain", o.ground.uniform, kTerrainNames,
                   "'texture', or 'uniform' for textureless ground of its mean colour (name)");
+  add_enum_option(ground, "--ground-tiling", o.ground.tiling, kGroundTilingNames,
+                  "Beyond the texture: 'none' (fill colour), 'mirror' (mirrored again and again), 'auto' "
+                  "(mirror when the flight leaves the texture) (name)");
   ground->add_option("--objects", o.ground.objects, "Moving objects, 2 m x 1 m textured patches (count)")
       ->check(Range(0, 100))
       ->capture_default_str();

@@ -28,14 +28,17 @@ double lod_at(const Eigen::Matrix3d& h, double x, double y) {
 
 }  // namespace
 
-MipTexture MipTexture::from_bgr(const cv::Mat& bgr, int transparent_border) {
+MipTexture MipTexture::from_bgr(const cv::Mat& bgr, int transparent_border, bool mirror) {
   CV_Assert(bgr.type() == CV_8UC3);
   MipTexture t;
   cv::Mat bgra;
   cv::cvtColor(bgr, bgra, cv::COLOR_BGR2BGRA);  // alpha 255
-  t.border = std::max(0, transparent_border);
+  t.border = std::max(0, std::min({transparent_border, bgr.cols, bgr.rows}));
+  t.mirror = mirror;
   if (t.border > 0) {
-    cv::copyMakeBorder(bgra, bgra, t.border, t.border, t.border, t.border, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+    // BORDER_REFLECT repeats the edge pixel: the mirror about the image's outer pixel edge.
+    cv::copyMakeBorder(bgra, bgra, t.border, t.border, t.border, t.border,
+                       mirror ? cv::BORDER_REFLECT : cv::BORDER_CONSTANT, cv::Scalar::all(0));
   }
   t.levels.push_back(bgra);
   while (std::min(t.levels.back().cols, t.levels.back().rows) > 8) {
@@ -58,6 +61,17 @@ Workspace& workspace() {
   return w;
 }
 
+// A padded level-0 coordinate of a mirrored texture folded into its image: the image of `size`
+// pixels (edges at border - 0.5 and border + size - 0.5) mirrored about its edges repeats every
+// 2 * size pixels.
+double fold(double padded, int border, int size) {
+  const double period = 2.0 * size;
+  double t = std::fmod(padded - border + 0.5, period);
+  if (t < 0) t += period;
+  if (t > size) t = period - t;
+  return t - 0.5 + border;
+}
+
 // One trilinear lookup per pixel of `roi` through h (image pixels -> padded level-0 texels); the mip
 // level is log2 of the texel-per-pixel scale plus lod_bias.
 void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::Rect& roi, double lod_bias,
@@ -76,6 +90,8 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
     }
   }
   const bool single_level = max_lod <= 0.0;
+  const cv::Size image_size(texture.levels[0].cols - 2 * texture.border,
+                            texture.levels[0].rows - 2 * texture.border);
   cv::Mat& map_x = ws.map_x;
   cv::Mat& map_y = ws.map_y;
   cv::Mat& lod = ws.lod;
@@ -102,8 +118,8 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
       const double inv_w = 1.0 / w;
       const double u = (h(0, 0) * x + h(0, 1) * y + h(0, 2)) * inv_w;
       const double v = (h(1, 0) * x + h(1, 1) * y + h(1, 2)) * inv_w;
-      mx[c] = static_cast<float>(u);
-      my[c] = static_cast<float>(v);
+      mx[c] = static_cast<float>(texture.mirror ? fold(u, texture.border, image_size.width) : u);
+      my[c] = static_cast<float>(texture.mirror ? fold(v, texture.border, image_size.height) : v);
       if (ml) {
         const double dux = (h(0, 0) - u * h(2, 0)) * inv_w, dvx = (h(1, 0) - v * h(2, 0)) * inv_w;
         const double duy = (h(0, 1) - u * h(2, 1)) * inv_w, dvy = (h(1, 1) - v * h(2, 1)) * inv_w;
@@ -179,7 +195,7 @@ void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_i
   sums.convertTo(*out, CV_8UC4, 1.0 / (n * n));
 }
 
-Result<GroundTexture> GroundTexture::load(const GroundOptions& options) {
+Result<GroundTexture> GroundTexture::load(const GroundOptions& options, const Eigen::Vector4d* coverage) {
   GroundTexture g;
   cv::Mat image;
   std::error_code ec;
@@ -194,8 +210,14 @@ Result<GroundTexture> GroundTexture::load(const GroundOptions& options) {
   if (image.cols < 16 || image.rows < 16) return Status::error(options.texture_path + ": texture is smaller than 16x16");
   if (options.uniform) image.setTo(cv::mean(image));
   g.bgr_ = image;
-  g.mip_ = MipTexture::from_bgr(image, 32);
   g.gsd_m_ = options.texture_gsd_m;
+  bool mirror = options.tiling == GroundTiling::kMirror;
+  if (options.tiling == GroundTiling::kAuto && coverage) {
+    const Eigen::Vector4d e = g.extent_enu();
+    const Eigen::Vector4d& c = *coverage;
+    mirror = c[0] < e[0] || c[1] < e[1] || c[2] > e[2] || c[3] > e[3];
+  }
+  g.mip_ = MipTexture::from_bgr(image, 32, mirror);
   return g;
 }
 
@@ -209,6 +231,7 @@ Eigen::Matrix3d GroundTexture::tex_from_ground() const {
 }
 
 Eigen::Vector4d GroundTexture::extent_enu() const {
+  if (mip_.mirror) return {-1e9, -1e9, 1e9, 1e9};
   const double half_w = 0.5 * bgr_.cols * gsd_m_, half_h = 0.5 * bgr_.rows * gsd_m_;
   return {-half_w, -half_h, half_w, half_h};
 }

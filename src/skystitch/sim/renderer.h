@@ -24,11 +24,15 @@ constexpr std::array<int, 3> kFillBgr = {0, 0, 0};
 // so level-l pixel i sits at padded level-0 coordinate i * 2^l). Every level is CV_8UC4 with
 // premultiplied alpha: 255 inside the image, 0 in a transparent border of `border` pixels around it,
 // so that coverage falls off smoothly at the texture's edge on every level.
+// A mirrored texture (`mirror`) repeats without end: lookups fold their coordinates into the image
+// (period two widths and two heights), and its border holds the mirrored image, opaque, so that
+// filtering across a fold reads what lies beyond it.
 struct MipTexture {
   std::vector<cv::Mat> levels;
-  int border = 0;  // transparent pixels around the image on level 0
+  int border = 0;  // transparent (mirrored, when `mirror`) pixels around the image on level 0
+  bool mirror = false;
 
-  static MipTexture from_bgr(const cv::Mat& bgr, int transparent_border);
+  static MipTexture from_bgr(const cv::Mat& bgr, int transparent_border, bool mirror = false);
 };
 
 // Samples a mipmapped texture into `out` (CV_8UC4, premultiplied, size of `roi`) for the image pixels
@@ -44,15 +48,19 @@ void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_i
 class GroundTexture {
  public:
   // Loads options.texture_path; with options.uniform the texture becomes its mean colour.
-  static Result<GroundTexture> load(const GroundOptions& options);
+  // `coverage` (e_min, n_min, e_max, n_max of the ground the cameras see) decides GroundTiling::kAuto:
+  // mirrored when it leaves the texture; without it kAuto is kNone.
+  static Result<GroundTexture> load(const GroundOptions& options, const Eigen::Vector4d* coverage = nullptr);
 
   const MipTexture& mip() const { return mip_; }
   const cv::Mat& bgr() const { return bgr_; }
   double gsd_m() const { return gsd_m_; }
   // Level-0 texture pixels from ground (E, N) metres.
   Eigen::Matrix3d tex_from_ground() const;
-  // (e_min, n_min, e_max, n_max): the ground the texture covers (outer pixel edges).
+  // (e_min, n_min, e_max, n_max): the ground the texture covers (outer pixel edges); a mirrored
+  // texture covers everything (+-1e9 m).
   Eigen::Vector4d extent_enu() const;
+  bool mirrored() const { return mip_.mirror; }
 
  private:
   cv::Mat bgr_;

@@ -47,7 +47,50 @@ Eigen::Vector2d right_of(double heading_deg) {
   return {std::cos(heading_deg * kDegToRad), -std::sin(heading_deg * kDegToRad)};
 }
 
+// UAV `uav`'s plan in path mode, centred on the reference.
+FlightPlan flight_plan(const SimulatorOptions& o, const Eigen::Vector2d& footprint, int uav) {
+  const FormationOptions& f = o.formation;
+  const double distance = f.speed_mps * o.seconds;
+  FlightPlan plan;
+  plan.altitude_m = f.altitude_m;
+  double heading = f.path_heading_deg;
+  if (f.path_shape == PathShape::kCross && uav == 1) {
+    heading += 90.0;
+    plan.altitude_m += f.cross_separation_m;
+  }
+  const Eigen::Vector2d fwd = forward_of(heading), right = right_of(heading);
+  if (f.path_shape != PathShape::kLawnmower) {
+    plan.waypoints = {-0.5 * distance * fwd, 0.5 * distance * fwd};
+    return plan;
+  }
+  // Legs alternate in direction, left to right; the transits between them are part of the distance.
+  const double spacing = lawnmower_spacing_m(f, footprint);
+  const double leg = (distance - (f.strips - 1) * spacing) / f.strips;
+  for (int k = 0; k < f.strips; ++k) {
+    const Eigen::Vector2d side = (k - 0.5 * (f.strips - 1)) * spacing * right;
+    const double dir = k % 2 == 0 ? 1.0 : -1.0;
+    plan.waypoints.push_back(side - dir * 0.5 * leg * fwd);
+    plan.waypoints.push_back(side + dir * 0.5 * leg * fwd);
+  }
+  return plan;
+}
+
+// The length of each lawnmower leg (positive for any other shape).
+double lawnmower_leg_m(const SimulatorOptions& o) {
+  const FormationOptions& f = o.formation;
+  if (!f.path || f.path_shape != PathShape::kLawnmower) return 1.0;
+  const CameraIntrinsics k =
+      intrinsics_from_diagonal_fov(o.camera.width, o.camera.height, o.camera.diagonal_fov_deg);
+  const Eigen::Vector2d footprint(k.width / k.camera_matrix(0, 0) * f.altitude_m,
+                                  k.height / k.camera_matrix(0, 0) * f.altitude_m);
+  return (f.speed_mps * o.seconds - (f.strips - 1) * lawnmower_spacing_m(f, footprint)) / f.strips;
+}
+
 }  // namespace
+
+double lawnmower_spacing_m(const FormationOptions& f, const Eigen::Vector2d& footprint) {
+  return f.strip_spacing_m > 0 ? f.strip_spacing_m : 0.4 * footprint.x();
+}
 
 OptionProblems FormationOptions::check() const {
   return OptionProblems()
@@ -57,7 +100,56 @@ OptionProblems FormationOptions::check() const {
       .in_range("altitude_m", altitude_m, 1.0, 2000.0)
       .require(std::isfinite(heading_deg), "heading_deg", heading_deg, "must be finite")
       .in_range("speed_mps", speed_mps, 0.0, 100.0)
-      .require(std::isfinite(path_heading_deg), "path_heading_deg", path_heading_deg, "must be finite");
+      .require(std::isfinite(path_heading_deg), "path_heading_deg", path_heading_deg, "must be finite")
+      .in_range("strips", strips, 1, 100)
+      .in_range("strip_spacing_m", strip_spacing_m, 0.0, 10000.0)
+      .in_range("cross_separation_m", cross_separation_m, 0.0, 1000.0);
+}
+
+double FlightPlan::length_m() const {
+  double length = 0.0;
+  for (size_t k = 1; k < waypoints.size(); ++k) length += (waypoints[k] - waypoints[k - 1]).norm();
+  return length;
+}
+
+Eigen::Vector2d FlightPlan::point_at(double s) const {
+  if (waypoints.empty()) return Eigen::Vector2d::Zero();
+  for (size_t k = 1; k < waypoints.size(); ++k) {
+    const Eigen::Vector2d leg = waypoints[k] - waypoints[k - 1];
+    const double n = leg.norm();
+    if (s <= n || k + 1 == waypoints.size())
+      return waypoints[k - 1] + leg * (n > 0 ? std::clamp(s, 0.0, n) / n : 0.0);
+    s -= n;
+  }
+  return waypoints.back();
+}
+
+double FlightPlan::heading_at(double s) const {
+  if (waypoints.size() < 2) return 0.0;
+  auto heading_of = [&](size_t k) {  // of the leg ending at waypoint k
+    const Eigen::Vector2d leg = waypoints[k] - waypoints[k - 1];
+    return std::atan2(leg.x(), leg.y()) / kDegToRad;
+  };
+  double start = 0.0;
+  for (size_t k = 1; k < waypoints.size(); ++k) {
+    const double n = (waypoints[k] - waypoints[k - 1]).norm();
+    const double into = s - start;
+    if (into <= n || k + 1 == waypoints.size()) {
+      double h = heading_of(k);
+      // Within turn_m of a corner the heading turns halfway towards the other leg's (the other
+      // half on the other side), so it is continuous along the plan.
+      if (k + 1 < waypoints.size() && n - into < turn_m) {
+        const double share = 0.5 * (1.0 - (n - into) / turn_m);
+        h += share * wrap_degrees(heading_of(k + 1) - h);
+      } else if (k > 1 && into < turn_m) {
+        const double share = 0.5 * (1.0 - into / turn_m);
+        h += share * wrap_degrees(heading_of(k - 1) - h);
+      }
+      return wrap_degrees(h);
+    }
+    start += n;
+  }
+  return heading_of(waypoints.size() - 1);
 }
 
 OptionProblems CameraSimOptions::check() const {
@@ -125,6 +217,8 @@ OptionProblems SimulatorOptions::check() const {
       .in_range("reference.lon_deg", reference.lon_deg, -180.0, 180.0)
       .require(std::isfinite(reference.alt_m), "reference.alt_m", reference.alt_m, "must be finite")
       .nested("formation", formation.check())
+      .require(lawnmower_leg_m(*this) > 0.0, "formation.strips", formation.strips,
+               "leave no distance for the legs: fly longer (seconds x speed) or space the strips closer")
       .nested("camera", camera.check())
       .nested("motion", motion.check(formation.altitude_m))
       .nested("errors", errors.check())
@@ -146,6 +240,11 @@ std::vector<FailureBurst> SimulatorOptions::failure_bursts() const {
     out.push_back(b);
   }
   return out;
+}
+
+int SimulatorOptions::uav_count() const {
+  if (!formation.path) return formation.rows * formation.cols;
+  return formation.path_shape == PathShape::kCross ? 2 : 1;
 }
 
 int SimulatorOptions::frame_count() const { return std::max(1, static_cast<int>(std::lround(seconds * fps))); }
@@ -171,6 +270,7 @@ Scenario::Scenario(const SimulatorOptions& options)
     const uint64_t id = static_cast<uint64_t>(k);
     if (f.path) {
       u.slot = Eigen::Vector2d::Zero();
+      u.plan = flight_plan(options, footprint, k);
     } else {
       // Row 0 is the front row, column 0 the left column; the grid is centred on the reference.
       const int row = k / f.cols, col = k % f.cols;
@@ -228,9 +328,9 @@ Eigen::Vector4d Scenario::nominal_coverage_enu() const {
     box[3] = std::max(box[3], c.y() + half_diag);
   };
   if (f.path) {
-    const double half_length = 0.5 * f.speed_mps * options_.seconds;
-    include(-half_length * forward_of(f.path_heading_deg));
-    include(half_length * forward_of(f.path_heading_deg));
+    for (const UavModel& u : uavs_) {
+      for (const Eigen::Vector2d& w : u.plan.waypoints) include(w);
+    }
   } else {
     for (const UavModel& u : uavs_) include(u.slot);
   }
@@ -255,14 +355,16 @@ UavFrame Scenario::sample(int uav, int64_t frame) const {
   const double t = seconds_since_start(out.t_us);
 
   double heading = f.heading_deg;
+  double altitude = f.altitude_m;
   Eigen::Vector2d ground = u.slot;
   if (f.path) {
-    heading = f.path_heading_deg;
-    const double along = f.speed_mps * (t - 0.5 * options_.seconds);
-    ground = along * forward_of(heading) + u.lateral(t) * right_of(heading);
+    const double along = f.speed_mps * t;
+    heading = u.plan.heading_at(along);
+    altitude = u.plan.altitude_m;
+    ground = u.plan.point_at(along) + u.lateral(t) * right_of(heading);
   }
   ground += Eigen::Vector2d(u.east(t), u.north(t));
-  out.position = Eigen::Vector3d(ground.x(), ground.y(), f.altitude_m + u.up(t));
+  out.position = Eigen::Vector3d(ground.x(), ground.y(), altitude + u.up(t));
   out.attitude = {u.roll(t), u.pitch(t), wrap_degrees(heading + u.yaw(t))};
   out.pose.position = out.position;
   out.pose.enu_from_cam = enu_from_camera(out.attitude, body_from_camera_);

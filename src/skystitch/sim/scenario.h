@@ -24,8 +24,15 @@
 
 namespace skystitch {
 
+// Path mode's flight plans: one straight line; a lawnmower survey of `strips` parallel legs joined by
+// short transits; two UAVs on straight lines crossing at the reference (the second at path_heading +
+// 90 degrees and cross_separation_m higher, as flights crossing are separated in altitude).
+enum class PathShape { kLine, kLawnmower, kCross };
+inline constexpr EnumName<PathShape> kPathShapeNames[] = {
+    {PathShape::kLine, "line"}, {PathShape::kLawnmower, "lawnmower"}, {PathShape::kCross, "cross"}};
+
 struct FormationOptions {
-  bool path = false;              // false: a rows x cols hover grid; true: one UAV flying a straight line
+  bool path = false;              // false: a rows x cols hover grid; true: UAVs flying the path_shape
   int rows = 2;                   // grid rows (front to back)
   int cols = 6;                   // grid columns (left to right)
   double overlap = 0.8;           // share of a footprint's width (height) that horizontal (vertical) neighbours share
@@ -33,7 +40,24 @@ struct FormationOptions {
   double heading_deg = 0.0;       // grid mode: heading of every UAV and of the grid's front
   double speed_mps = 3.0;         // path mode: ground speed
   double path_heading_deg = 90.0; // path mode: direction of flight, clockwise from north
+  PathShape path_shape = PathShape::kLine;
+  int strips = 3;                 // lawnmower: parallel legs (sharing the distance flown, speed x seconds)
+  double strip_spacing_m = 0.0;   // lawnmower: between legs; 0: 60 % side overlap of the nominal footprint
+  double cross_separation_m = 3.0;  // cross: the second UAV flies this much higher
   OptionProblems check() const;
+};
+
+// A path mode flight plan: the polyline a UAV follows at constant ground speed (ENU metres), with
+// its heading turning smoothly over turn_m before and after each corner.
+struct FlightPlan {
+  std::vector<Eigen::Vector2d> waypoints;
+  double altitude_m = 0.0;
+  double turn_m = 2.0;
+  double length_m() const;
+  // Where the UAV is `s` metres along the plan (clamped to its ends) and its heading there (deg,
+  // clockwise from north).
+  Eigen::Vector2d point_at(double s) const;
+  double heading_at(double s) const;
 };
 
 struct CameraSimOptions {
@@ -82,11 +106,19 @@ struct PhotometricOptions {
   OptionProblems check() const;
 };
 
+// Beyond the texture's extent: the fill colour (kNone), or the texture mirrored about its edges
+// again and again (kMirror: an unbounded ground for long paths, repeating every two texture
+// widths); kAuto mirrors when the formation's nominal coverage leaves the texture.
+enum class GroundTiling { kAuto, kNone, kMirror };
+inline constexpr EnumName<GroundTiling> kGroundTilingNames[] = {
+    {GroundTiling::kAuto, "auto"}, {GroundTiling::kNone, "none"}, {GroundTiling::kMirror, "mirror"}};
+
 // The ground and what moves on it.
 struct GroundOptions {
   std::string texture_path;       // image used as the ground texture, centred on the reference, north up
   double texture_gsd_m = 0.017;   // ground size of one texture pixel (the bundled photo: 1.7 cm)
   bool uniform = false;           // textureless ground: the texture's mean colour everywhere in its extent
+  GroundTiling tiling = GroundTiling::kAuto;
   int objects = 0;                // moving objects (flat textured patches, 2 m x 1 m)
   double object_speed_mps = 1.5;  // mean speed of the moving objects
   OptionProblems check() const;
@@ -127,10 +159,13 @@ struct SimulatorOptions {
 
   OptionProblems check() const;
   int frame_count() const;
-  int uav_count() const { return formation.path ? 1 : formation.rows * formation.cols; }
+  int uav_count() const;
   // The provoked failure bursts, drawn from the seed (the same options give the same bursts).
   std::vector<FailureBurst> failure_bursts() const;
 };
+
+// The lawnmower's distance between legs for a nominal footprint (width across track, height along it; m).
+double lawnmower_spacing_m(const FormationOptions& f, const Eigen::Vector2d& footprint);
 
 // The truth and the telemetry of one UAV at one frame.
 struct UavFrame {
@@ -156,6 +191,8 @@ class Scenario {
   int uav_count() const { return static_cast<int>(uavs_.size()); }
   std::string uav_id(int uav) const;
 
+  // Path mode: UAV `uav`'s flight plan (empty waypoints in grid mode).
+  const FlightPlan& plan(int uav) const { return uavs_[static_cast<size_t>(uav)].plan; }
   // Where UAV `uav` is meant to be (grid slot or path centre), ENU metres.
   Eigen::Vector2d slot(int uav) const { return uavs_[static_cast<size_t>(uav)].slot; }
   int64_t time_offset_us(int uav) const { return uavs_[static_cast<size_t>(uav)].time_offset_us; }
@@ -176,6 +213,7 @@ class Scenario {
  private:
   struct UavModel {
     Eigen::Vector2d slot;
+    FlightPlan plan;  // path mode
     int64_t time_offset_us = 0;
     std::array<double, 3> gain_bgr{1, 1, 1};
     SmoothNoise roll, pitch, yaw, east, north, up, lateral;     // true motion

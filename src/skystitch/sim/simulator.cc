@@ -56,7 +56,10 @@ nlohmann::json options_json(const SimulatorOptions& o) {
       {"seconds", o.seconds}, {"fps", o.fps}, {"seed", o.seed}, {"start_time_us", o.start_time_us},
       {"formation", {{"mode", f.path ? "path" : "grid"}, {"rows", f.rows}, {"cols", f.cols}, {"overlap", f.overlap},
                      {"altitude_m", f.altitude_m}, {"heading_deg", f.heading_deg}, {"speed_mps", f.speed_mps},
-                     {"path_heading_deg", f.path_heading_deg}}},
+                     {"path_heading_deg", f.path_heading_deg},
+                     {"path_shape", enum_name(kPathShapeNames, f.path_shape)},
+                     {"strips", f.strips}, {"strip_spacing_m", f.strip_spacing_m},
+                     {"cross_separation_m", f.cross_separation_m}}},
       {"camera", {{"width", o.camera.width}, {"height", o.camera.height}, {"diagonal_fov_deg", o.camera.diagonal_fov_deg},
                   {"supersample", o.camera.supersample}, {"k1", o.camera.k1}, {"k2", o.camera.k2}}},
       {"motion", {{"wind_deg", m.wind_deg}, {"wind_tau_s", m.wind_tau_s}, {"yaw_wander_deg", m.yaw_wander_deg},
@@ -70,7 +73,9 @@ nlohmann::json options_json(const SimulatorOptions& o) {
       {"photometric", {{"exposure_spread", p.exposure_spread}, {"white_balance_spread", p.white_balance_spread},
                        {"noise_sigma", p.noise_sigma}}},
       {"ground", {{"texture", g.texture_path}, {"texture_gsd_m", g.texture_gsd_m},
-                  {"terrain", g.uniform ? "uniform" : "texture"}, {"objects", g.objects},
+                  {"terrain", g.uniform ? "uniform" : "texture"},
+                  {"tiling", enum_name(kGroundTilingNames, g.tiling)},
+                  {"objects", g.objects},
                   {"object_speed_mps", g.object_speed_mps}}},
       {"failures", {{"bursts", o.failures.bursts}, {"burst_frames", o.failures.burst_frames},
                     {"kind", enum_name(kFailureKindNames, o.failures.kind)},
@@ -304,11 +309,17 @@ Result<SimulateReport> simulate_scene(const SimulatorOptions& options, const std
   if (std::abs(video.fps - options.fps) > 1e-9) return Status::error("--fps must be a whole number for H.264 output");
   video.gop = std::max(1, video.fps);
   if (Status s = video.check().status("simulate: video encoder"); !s) return s;
-  auto ground = GroundTexture::load(options.ground);
+  const Scenario scenario(options);
+  const Eigen::Vector4d coverage = scenario.nominal_coverage_enu();
+  auto ground = GroundTexture::load(options.ground, &coverage);
   if (!ground.ok()) return ground.status();
+  if (ground->mirrored() && options.ground.tiling == GroundTiling::kAuto) {
+    spdlog::info("the flight covers E {:.0f}..{:.0f} m, N {:.0f}..{:.0f} m, beyond the texture: it is "
+                 "mirrored about its edges (--ground-tiling)",
+                 coverage[0], coverage[2], coverage[1], coverage[3]);
+  }
   if (Status s = prepare_output_dir(out_dir, run.overwrite); !s) return s;
   fs::create_directories(fs::path(out_dir) / "truth");
-  const Scenario scenario(options);
   const std::vector<MovingObject> objects = make_moving_objects(scenario, *ground);
   warn_if_beyond_texture(scenario, *ground);
   CameraCalibration calibration;
