@@ -12,6 +12,7 @@ PACKAGES=(
   libcli11-dev libspdlog-dev nlohmann-json3-dev libcpp-httplib-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   universal-ctags jq chromium libexiv2-dev
+  libgdal-dev gdal-bin libceres-dev
 )
 
 missing=()

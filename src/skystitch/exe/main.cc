@@ -9,6 +9,7 @@
 #include "skystitch/exe/bench_command.h"
 #include "skystitch/exe/ground_command.h"
 #include "skystitch/exe/import_command.h"
+#include "skystitch/exe/map_command.h"
 #include "skystitch/exe/simulate_command.h"
 #include "skystitch/exe/stitch_command.h"
 #include "skystitch/exe/uav_command.h"
@@ -36,6 +37,8 @@ int main(int argc, char** argv) {
   CLI::App* simulate_cmd = skystitch::add_simulate_command(app, simulate);
   skystitch::StitchCommandArgs stitch;
   CLI::App* stitch_cmd = skystitch::add_stitch_command(app, stitch);
+  skystitch::MapCommandArgs map;
+  CLI::App* map_cmd = skystitch::add_map_command(app, map);
   skystitch::EvalCommandArgs eval;
   CLI::App* eval_cmd = skystitch::add_eval_command(app, eval);
   skystitch::UavCommandArgs uav;
@@ -60,6 +63,7 @@ int main(int argc, char** argv) {
   }
   if (simulate_cmd->parsed()) return skystitch::run_simulate_command(simulate);
   if (stitch_cmd->parsed()) return skystitch::run_stitch_command(stitch);
+  if (map_cmd->parsed()) return skystitch::run_map_command(map);
   if (eval_cmd->parsed()) return skystitch::run_eval_command(eval);
   if (uav_cmd->parsed()) return skystitch::run_uav_command(uav);
   if (ground_cmd->parsed()) return skystitch::run_ground_command(ground);

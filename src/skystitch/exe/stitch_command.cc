@@ -1,11 +1,13 @@
 #include "skystitch/exe/stitch_command.h"
 
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 #include <spdlog/spdlog.h>
 
 #include "skystitch/exe/cancel_on_signal.h"
+#include "skystitch/eval/map_eval.h"
 #include "skystitch/exe/cli_options.h"
 
 namespace skystitch {
@@ -278,7 +280,10 @@ CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
       "Measure a stitched output against the simulator's truth: pair alignment errors, success rate, "
       "and the same for the telemetry priors alone. Prints a table and writes JSON.");
   sub->add_option("SCENE_DIR", a.scene_dir, "Simulated scene directory (with truth/) (path)")->required();
-  sub->add_option("OUT_DIR", a.out_dir, "Output directory of `skystitch stitch` (path)")->required();
+  sub->add_option("OUT_DIR", a.out_dir,
+                  "Output directory of `skystitch stitch`, or of `skystitch map` (its map.json: the map is "
+                  "measured) (path)")
+      ->required();
   sub->add_option("--json", a.json_path, "Where to write the JSON report (path)")
       ->default_str("OUT_DIR/eval.json");
   sub->add_option("--success-px", a.options.success_px,
@@ -293,6 +298,10 @@ CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
 
 int run_eval_command(EvalCommandArgs& a) {
   if (const OptionProblems p = a.options.check(); !p) return report_option_problems("eval", p);
+  // The output of `skystitch map`: the map against the truth.
+  if (std::filesystem::exists(std::filesystem::path(a.out_dir) / "map.json") &&
+      !std::filesystem::exists(std::filesystem::path(a.out_dir) / "frames.jsonl"))
+    return print_map_eval(a.scene_dir, a.out_dir);
   return print_eval(a.scene_dir, a.out_dir, a.json_path, a.options);
 }
 

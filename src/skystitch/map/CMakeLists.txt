@@ -1,6 +1,7 @@
 skystitch_add_module(NAME map
-  SOURCES tile_map.cc
-  PUBLIC_LIBS skystitch_util opencv_core Eigen3::Eigen
-  PRIVATE_LIBS skystitch_geometry opencv_imgproc)
+  SOURCES tile_map.cc pose_graph.cc mapper.cc mapper_pairs.cc map_export.cc
+  PUBLIC_LIBS skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_feature
+    skystitch_match skystitch_estimate opencv_core Eigen3::Eigen
+  PRIVATE_LIBS opencv_imgproc opencv_imgcodecs Ceres::ceres GDAL::GDAL spdlog::spdlog)
 
 skystitch_add_test(NAME map_test SOURCES tile_map_test.cc LIBS skystitch_map skystitch_geometry opencv_imgproc)

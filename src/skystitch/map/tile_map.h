@@ -66,7 +66,8 @@ class TileMap {
   // Blends a BGR frame (CV_8UC3) placed by map_from_cam (frame pixels to map pixels). An error (and
   // nothing changed) for an empty or non-BGR frame, a non-finite or singular placement, a footprint
   // that the placement folds (a camera seeing the horizon) or one larger than max_footprint_px on a
-  // side; an error from the spill directory is returned as well (the frame is then partly blended).
+  // side (these refusals begin "map blend: "); an error from the memory bound or the spill directory
+  // is returned as well (the frame is then partly blended).
   // `tiles_touched` (optional): how many tiles it blended into.
   Status blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, int* tiles_touched = nullptr);
 

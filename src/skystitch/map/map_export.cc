@@ -1,0 +1,171 @@
+#include "skystitch/map/map_export.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <mutex>
+
+#include <gdal_priv.h>
+#include <gdal_utils.h>
+#include <ogr_spatialref.h>
+#include <opencv2/imgproc.hpp>
+
+#include "skystitch/geo/utm.h"
+
+namespace skystitch {
+
+namespace {
+
+void register_gdal() {
+  static std::once_flag once;
+  std::call_once(once, [] {
+    GDALAllRegister();
+    CPLSetConfigOption("CPL_LOG", "/dev/null");  // errors come back through CPLGetLastErrorMsg
+    CPLSetErrorHandler(CPLQuietErrorHandler);
+  });
+}
+
+std::string gdal_error(const std::string& what) {
+  const char* m = CPLGetLastErrorMsg();
+  return what + (m && *m ? std::string(": ") + m : std::string());
+}
+
+struct DatasetCloser {
+  void operator()(GDALDatasetH d) const {
+    if (d) GDALClose(d);
+  }
+};
+using Dataset = std::unique_ptr<void, DatasetCloser>;
+
+struct OptionsDeleter {
+  void operator()(GDALWarpAppOptions* o) const { GDALWarpAppOptionsFree(o); }
+};
+
+std::string local_tm_wkt(const Geodetic& reference) {
+  OGRSpatialReference srs;
+  char buf[256];
+  std::snprintf(buf, sizeof(buf),
+                "+proj=tmerc +lat_0=%.10f +lon_0=%.10f +k=1 +x_0=0 +y_0=0 +datum=WGS84 +units=m +no_defs",
+                reference.lat_deg, reference.lon_deg);
+  srs.importFromProj4(buf);
+  char* wkt = nullptr;
+  srs.exportToWkt(&wkt);
+  std::string out = wkt ? wkt : "";
+  CPLFree(wkt);
+  return out;
+}
+
+// The map piece as an in-memory RGBA dataset in the local transverse Mercator system.
+Result<Dataset> memory_dataset(const cv::Mat& colour, const cv::Mat& weight, const MapGeoref& g) {
+  GDALDriverH mem = GDALGetDriverByName("MEM");
+  if (!mem) return Status::error("GDAL has no MEM driver");
+  Dataset ds(GDALCreate(mem, "", colour.cols, colour.rows, 4, GDT_Byte, nullptr));
+  if (!ds) return Status::error(gdal_error("cannot create an in-memory raster"));
+  double gt[6] = {g.e_m, g.gsd_m, 0.0, g.n_m, 0.0, -g.gsd_m};
+  GDALSetGeoTransform(ds.get(), gt);
+  GDALSetProjection(ds.get(), local_tm_wkt(g.reference).c_str());
+  std::vector<cv::Mat> bgr;
+  cv::split(colour, bgr);
+  cv::Mat alpha = weight > 0;
+  const cv::Mat planes[4] = {bgr[2], bgr[1], bgr[0], alpha};
+  const GDALColorInterp interp[4] = {GCI_RedBand, GCI_GreenBand, GCI_BlueBand, GCI_AlphaBand};  // as planes
+  for (int b = 0; b < 4; ++b) {
+    GDALRasterBandH band = GDALGetRasterBand(ds.get(), b + 1);
+    GDALSetRasterColorInterpretation(band, interp[b]);
+    cv::Mat plane = planes[b].isContinuous() ? planes[b] : planes[b].clone();
+    if (GDALRasterIO(band, GF_Write, 0, 0, plane.cols, plane.rows, plane.data, plane.cols, plane.rows,
+                     GDT_Byte, 0, 0) != CE_None)
+      return Status::error(gdal_error("cannot fill the in-memory raster"));
+  }
+  return ds;
+}
+
+}  // namespace
+
+int utm_epsg(const Geodetic& point) { return (point.lat_deg >= 0 ? 32600 : 32700) + utm_zone(point.lon_deg); }
+
+Status write_geotiff(const std::string& path, const cv::Mat& colour, const cv::Mat& weight,
+                     const MapGeoref& georef, MapCrs crs, int* epsg) {
+  if (colour.empty() || colour.type() != CV_8UC3 || weight.type() != CV_8UC1 ||
+      weight.size() != colour.size())
+    return Status::error(path + ": the map to write is empty or not BGR with a weight of its size");
+  if (!(georef.gsd_m > 0)) return Status::error(path + ": the map's ground sample distance must be positive");
+  register_gdal();
+  auto src = memory_dataset(colour, weight, georef);
+  if (!src.ok()) return Status::error(path + ": " + src.status().message());
+  const int code = crs == MapCrs::kUtm ? utm_epsg(georef.reference) : 4326;
+  const std::string target = "EPSG:" + std::to_string(code);
+  // Bilinear, the source's alpha band carried as the output's.
+  const char* args[] = {"-t_srs", target.c_str(), "-r", "bilinear", "-of", "MEM", nullptr};
+  std::unique_ptr<GDALWarpAppOptions, OptionsDeleter> wo(
+      GDALWarpAppOptionsNew(const_cast<char**>(args), nullptr));
+  if (!wo) return Status::error(gdal_error(path + ": bad warp options"));
+  GDALDatasetH in = src->get();
+  int usage_error = 0;
+  Dataset warped(GDALWarp("", nullptr, 1, &in, wo.get(), &usage_error));
+  if (!warped) return Status::error(gdal_error(path + ": cannot warp the map into " + target));
+  const GDALColorInterp interp[4] = {GCI_RedBand, GCI_GreenBand, GCI_BlueBand, GCI_AlphaBand};
+  for (int b = 0; b < std::min(4, GDALGetRasterCount(warped.get())); ++b)
+    GDALSetRasterColorInterpretation(GDALGetRasterBand(warped.get(), b + 1), interp[b]);
+  GDALDriverH cog = GDALGetDriverByName("COG");
+  if (!cog) return Status::error(path + ": GDAL has no COG driver");
+  const char* create[] = {"COMPRESS=DEFLATE", "BLOCKSIZE=512", "OVERVIEWS=AUTO", nullptr};
+  Dataset out(
+      GDALCreateCopy(cog, path.c_str(), warped.get(), FALSE, const_cast<char**>(create), nullptr, nullptr));
+  if (!out) return Status::error(gdal_error(path + ": cannot write the GeoTIFF"));
+  if (epsg) *epsg = code;
+  return Status();
+}
+
+Result<GeotiffInfo> read_geotiff_info(const std::string& path) {
+  register_gdal();
+  Dataset ds(GDALOpen(path.c_str(), GA_ReadOnly));
+  if (!ds) return Status::error(gdal_error(path + ": GDAL cannot open it"));
+  GeotiffInfo info;
+  info.width = GDALGetRasterXSize(ds.get());
+  info.height = GDALGetRasterYSize(ds.get());
+  info.bands = GDALGetRasterCount(ds.get());
+  double gt[6];
+  if (GDALGetGeoTransform(ds.get(), gt) != CE_None) return Status::error(path + ": no geotransform");
+  info.upper_left = {gt[0], gt[3]};
+  info.lower_right = {gt[0] + info.width * gt[1] + info.height * gt[2],
+                      gt[3] + info.width * gt[4] + info.height * gt[5]};
+  OGRSpatialReference srs(GDALGetProjectionRef(ds.get()));
+  srs.AutoIdentifyEPSG();
+  const char* code = srs.GetAuthorityCode(nullptr);
+  info.epsg = code ? std::atoi(code) : 0;
+  if (info.bands >= 4) {
+    info.has_alpha =
+        GDALGetRasterColorInterpretation(GDALGetRasterBand(ds.get(), info.bands)) == GCI_AlphaBand;
+  }
+  return info;
+}
+
+Status write_footprints_geojson(const std::string& path, const LocalEnu& enu,
+                                const std::vector<FootprintFeature>& features) {
+  std::ofstream out(path);
+  if (!out) return Status::error(path + ": cannot write");
+  out << "{\"type\":\"FeatureCollection\",\"features\":[\n";
+  char buf[64];
+  for (size_t f = 0; f < features.size(); ++f) {
+    const Polygon& p = features[f].enu;
+    out << "{\"type\":\"Feature\",\"properties\":" << features[f].properties_json
+        << ",\"geometry\":{\"type\":\"Polygon\",\"coordinates\":[[";
+    // RFC 7946: the exterior ring counter-clockwise, first vertex repeated last.
+    Polygon ring = p;
+    if (signed_area(ring) < 0) std::reverse(ring.begin(), ring.end());
+    for (size_t v = 0; v <= ring.size() && !ring.empty(); ++v) {
+      const Eigen::Vector2d& en = ring[v % ring.size()];
+      const Geodetic g = enu.geodetic_from_enu({en.x(), en.y(), 0.0});
+      std::snprintf(buf, sizeof(buf), "%s[%.8f,%.8f]", v ? "," : "", g.lon_deg, g.lat_deg);
+      out << buf;
+    }
+    out << "]]}}" << (f + 1 < features.size() ? ",\n" : "\n");
+  }
+  out << "]}\n";
+  if (!out) return Status::error(path + ": write failed");
+  return Status();
+}
+
+}  // namespace skystitch

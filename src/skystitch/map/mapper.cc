@@ -1,0 +1,343 @@
+#include "skystitch/map/mapper.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include <Eigen/Dense>
+#include <opencv2/imgcodecs.hpp>
+#include <spdlog/spdlog.h>
+
+#include "skystitch/geometry/camera.h"
+#include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/polygon.h"
+#include "skystitch/geometry/rotation.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+
+// Per source: its last keyframe and how the frames since have moved from it.
+struct Mapper::SourceTrack {
+  long last_keyframe = -1;
+  int64_t last_frame = -1;
+  bool chain_valid = false;
+  Eigen::Matrix3d kf_from_now = Eigen::Matrix3d::Identity();  // cam_keyframe_from_cam_now
+};
+
+namespace {
+
+// The share of a's image that b_from_a puts inside b's image (0 when it folds).
+double overlap_share(const Eigen::Matrix3d& b_from_a, int wa, int ha, int wb, int hb) {
+  const Polygon a = rectangle(-0.5, -0.5, wa - 0.5, ha - 0.5);
+  const Polygon in_b = transform_polygon(b_from_a, a);
+  if (in_b.empty()) return 0.0;
+  const double area = polygon_area(in_b);
+  if (!(area > 0)) return 0.0;
+  return polygon_area(clip_convex(in_b, rectangle(-0.5, -0.5, wb - 0.5, hb - 0.5))) / area;
+}
+
+CameraPose telemetry_pose(const LocalEnu& enu, const TelemetrySample& t,
+                          const Eigen::Matrix3d& body_from_camera) {
+  CameraPose pose;
+  pose.position = enu.enu_from_geodetic({t.lat_deg, t.lon_deg, enu.reference().alt_m});
+  pose.position.z() = t.alt_agl_m;
+  pose.enu_from_cam = camera_orientation(t, body_from_camera);
+  return pose;
+}
+
+}  // namespace
+
+OptionProblems MapperOptions::check() const {
+  return OptionProblems()
+      .require(keyframe_overlap > 0.0 && keyframe_overlap < 1.0, "keyframe_overlap", keyframe_overlap,
+               "must be in (0, 1)")
+      .at_least("window", window, 2)
+      .at_least("map_neighbours", map_neighbours, 0)
+      .require(min_neighbour_overlap > 0.0 && min_neighbour_overlap < 1.0, "min_neighbour_overlap",
+               min_neighbour_overlap, "must be in (0, 1)")
+      .at_least("max_points_per_tie", max_points_per_tie, 8)
+      .at_least("min_inliers", min_inliers, 8)
+      .above("gps_sigma_m", gps_sigma_m, 0.0)
+      .above("altitude_sigma_m", altitude_sigma_m, 0.0)
+      .above("tilt_sigma_deg", tilt_sigma_deg, 0.0)
+      .above("yaw_sigma_deg", yaw_sigma_deg, 0.0)
+      .in_range("assumed_altitude_m", assumed_altitude_m, 0.1, 1e5)
+      .in_range("jpeg_quality", jpeg_quality, 10.0, 100.0)
+      .nested("match", match.check())
+      .nested("ransac", ransac.check())
+      .nested("graph", graph.check());
+}
+
+Mapper::Mapper(MapperOptions options, const LocalEnu& enu) : options_(std::move(options)), enu_(enu) {}
+Mapper::~Mapper() = default;
+
+Eigen::Matrix3d Mapper::ground_from_cam(size_t k) const {
+  return skystitch::ground_from_cam(keyframes_[k].camera_matrix, keyframes_[k].pose.camera_pose());
+}
+
+double Mapper::median_gsd_m() const {
+  std::vector<double> g;
+  for (const MapKeyframe& kf : keyframes_) {
+    if (kf.state != KeyframeState::kUnplaced) g.push_back(kf.pose.p[2] / kf.camera_matrix(0, 0));
+  }
+  if (g.empty()) return 0.0;
+  std::nth_element(g.begin(), g.begin() + static_cast<long>(g.size() / 2), g.end());
+  return g[g.size() / 2];
+}
+
+bool Mapper::wants_keyframe(SourceTrack& track, const MapFrameInput& f) const {
+  if (track.last_keyframe < 0) return true;
+  if (f.flow_valid && f.frame == track.last_frame + 1 && track.chain_valid) {
+    track.kf_from_now = normalize_homography(track.kf_from_now * f.now_from_prev.inverse());
+  } else {
+    track.chain_valid = false;
+  }
+  const MapKeyframe& kf = keyframes_[static_cast<size_t>(track.last_keyframe)];
+  Eigen::Matrix3d kf_from_now;
+  if (track.chain_valid) {
+    kf_from_now = track.kf_from_now;
+  } else if (f.has_telemetry && kf.has_telemetry && options_.positioning != Positioning::kImages) {
+    const CameraPose now = telemetry_pose(enu_, f.telemetry, f.body_from_camera);
+    kf_from_now = normalize_homography(
+        cam_from_ground(kf.camera_matrix, telemetry_pose(enu_, kf.telemetry, f.body_from_camera)) *
+        skystitch::ground_from_cam(f.camera_matrix, now));
+  } else {
+    return true;  // nothing says how far it moved
+  }
+  return overlap_share(kf_from_now, f.image->cols, f.image->rows, kf.width, kf.height) <
+         options_.keyframe_overlap;
+}
+
+PosePrior Mapper::prior_for(const MapFrameInput& f) const {
+  PosePrior p;
+  p.sigma_horizontal_m = options_.gps_sigma_m;
+  p.sigma_altitude_m = options_.altitude_sigma_m;
+  p.sigma_tilt_deg = options_.tilt_sigma_deg;
+  p.sigma_yaw_deg = options_.yaw_sigma_deg;
+  if (!f.has_telemetry || options_.positioning == Positioning::kImages) {
+    p.nadir_sigma_deg = 5.0;  // survey cameras look down; holds the gauge's tilt
+    return p;
+  }
+  const CameraPose pose = telemetry_pose(enu_, f.telemetry, f.body_from_camera);
+  // GPS-denied: only where the map starts is known (the first keyframe's fix).
+  p.horizontal = options_.positioning == Positioning::kGps || keyframes_.empty();
+  p.en = pose.position.head<2>();
+  p.altitude = true;
+  p.up_m = pose.position.z();
+  p.attitude = true;
+  p.enu_from_cam = pose.enu_from_cam;
+  return p;
+}
+
+void Mapper::place_first(MapKeyframe& kf, const MapFrameInput& f) const {
+  if (f.has_telemetry && options_.positioning != Positioning::kImages) {
+    kf.pose = MapPose::from(telemetry_pose(enu_, f.telemetry, f.body_from_camera));
+    kf.state = KeyframeState::kTelemetry;
+    return;
+  }
+  if (!keyframes_.empty()) return;  // a further source with nothing to place it by: unplaced until tied
+  CameraPose pose;
+  pose.position = {0.0, 0.0, options_.assumed_altitude_m};
+  pose.enu_from_cam = enu_from_camera(Attitude{0.0, 0.0, 0.0}, default_body_from_camera());
+  kf.pose = MapPose::from(pose);
+  kf.state = KeyframeState::kRegistered;  // the map's origin by definition
+}
+
+Result<bool> Mapper::add(const MapFrameInput& f) {
+  ++stats_.frames;
+  if (f.image == nullptr || f.image->empty() || f.image->type() != CV_8UC3 || f.features == nullptr ||
+      f.features->image_width != f.image->cols || f.features->image_height != f.image->rows || f.source < 0) {
+    ++stats_.dropped;
+    return Status::error("map: frame " + std::to_string(f.frame) + " of source " + std::to_string(f.source) +
+                         " has no BGR image or features that do not fit it");
+  }
+  if (static_cast<size_t>(f.source) >= tracks_.size()) tracks_.resize(static_cast<size_t>(f.source) + 1);
+  if (!tracks_[static_cast<size_t>(f.source)])
+    tracks_[static_cast<size_t>(f.source)] = std::make_unique<SourceTrack>();
+  SourceTrack& track = *tracks_[static_cast<size_t>(f.source)];
+  const bool key = wants_keyframe(track, f);
+  track.last_frame = f.frame;
+  if (!key) return false;
+
+  const size_t k = keyframes_.size();
+  MapKeyframe kf;
+  kf.source = f.source;
+  kf.frame = f.frame;
+  kf.t_us = f.t_us;
+  kf.width = f.image->cols;
+  kf.height = f.image->rows;
+  kf.camera_matrix = f.camera_matrix;
+  kf.has_telemetry = f.has_telemetry;
+  kf.telemetry = f.telemetry;
+  kf.prior = prior_for(f);
+  kf.features = *f.features;
+  cv::imencode(".jpg", *f.image, kf.jpeg,
+               {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(options_.jpeg_quality)});
+  const long predecessor = track.last_keyframe;
+  const Eigen::Matrix3d chain = track.kf_from_now;
+  const bool chain_valid = track.chain_valid && predecessor >= 0;
+  if (predecessor < 0) place_first(kf, f);
+  keyframes_.push_back(std::move(kf));
+  ties_of_.emplace_back();
+  ++stats_.keyframes;
+  track.last_keyframe = static_cast<long>(k);
+  track.kf_from_now = Eigen::Matrix3d::Identity();
+  track.chain_valid = true;
+  register_keyframe(k, predecessor, chain_valid ? &chain : nullptr, f);
+  return true;
+}
+
+void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d* pred_from_k,
+                               const MapFrameInput& f) {
+  MapKeyframe& kf = keyframes_[k];
+  const Stopwatch match_watch;
+  if (predecessor >= 0) {
+    const size_t p = static_cast<size_t>(predecessor);
+    // The search region from the flow; else from the predecessor's pose and this frame's telemetry.
+    Eigen::Matrix3d p_from_k = Eigen::Matrix3d::Identity();
+    bool known = pred_from_k != nullptr;
+    if (known) {
+      p_from_k = *pred_from_k;
+    } else if (f.has_telemetry && options_.positioning == Positioning::kGps) {
+      p_from_k =
+          cam_from_ground(keyframes_[p].camera_matrix, keyframes_[p].pose.camera_pose()) *
+          skystitch::ground_from_cam(kf.camera_matrix, telemetry_pose(enu_, f.telemetry, f.body_from_camera));
+      known = true;
+    }
+    Eigen::Matrix3d model;
+    if (tie_pair(k, p, p_from_k, !known, &kf.predecessor_inliers, &model)) {
+      place_by(k, p, model);
+      kf.state = KeyframeState::kRegistered;
+    } else {
+      place_fallback(k, p, known ? &p_from_k : nullptr, f);
+    }
+  }
+  int best_inliers = 0;
+  const bool unplaced = kf.state == KeyframeState::kUnplaced;
+  for (size_t n : map_neighbours(k, predecessor >= 0 ? static_cast<size_t>(predecessor) : k)) {
+    int inliers = 0;
+    const Eigen::Matrix3d n_from_k =
+        cam_from_ground(keyframes_[n].camera_matrix, keyframes_[n].pose.camera_pose()) * ground_from_cam(k);
+    Eigen::Matrix3d model;
+    if (!tie_pair(k, n, n_from_k, unplaced, &inliers, &model)) continue;
+    ++kf.map_ties;
+    // A keyframe its predecessor could not place takes its place from the map.
+    if (kf.state != KeyframeState::kRegistered && inliers > best_inliers) {
+      best_inliers = inliers;
+      place_by(k, n, model);
+      kf.state = KeyframeState::kRegistered;
+    }
+  }
+  if (kf.state == KeyframeState::kUnplaced) ++stats_.telemetry_fallbacks;
+  seed_points(k);
+  stats_.match_s += match_watch.elapsed_s();
+  bool loop = false;
+  for (size_t t : ties_of_[k]) {
+    const size_t other = static_cast<size_t>(ties_[t].j);
+    if (other + static_cast<size_t>(options_.window) < k) loop = true;
+  }
+  // A loop re-solves the whole graph, once per window of keyframes: a strip running along an earlier
+  // one ties to it at every keyframe, and the whole solve's cost grows with the map.
+  const bool whole = loop && (last_whole_ < 0 || k >= static_cast<size_t>(last_whole_ + options_.window));
+  if (loop) ++stats_.loops;
+  if (whole) {
+    last_whole_ = static_cast<long>(k);
+    ++stats_.whole_solves;
+  }
+  const Stopwatch solve_watch;
+  solve_window(whole);
+  stats_.solve_s += solve_watch.elapsed_s();
+}
+
+// Keyframe k placed through b_from_k, a homography to a placed keyframe b.
+void Mapper::place_by(size_t k, size_t b, const Eigen::Matrix3d& b_from_k) {
+  CameraPose pose;
+  if (pose_from_ground_homography(keyframes_[k].camera_matrix, ground_from_cam(b) * b_from_k, &pose)) {
+    keyframes_[k].pose = MapPose::from(pose);
+  }
+}
+
+// No tie to the predecessor: the telemetry's pose where there is one (kGps: all of it; kDenied:
+// attitude and altitude, the position carried on from the predecessor by the flow or held), else
+// the flow's, else the predecessor's own (and the map's neighbours may still place it).
+void Mapper::place_fallback(size_t k, size_t p, const Eigen::Matrix3d* p_from_k, const MapFrameInput& f) {
+  MapKeyframe& kf = keyframes_[k];
+  if (p_from_k)
+    place_by(k, p, *p_from_k);
+  else
+    kf.pose = keyframes_[p].pose;
+  if (f.has_telemetry && options_.positioning != Positioning::kImages) {
+    const MapPose t = MapPose::from(telemetry_pose(enu_, f.telemetry, f.body_from_camera));
+    const int first = options_.positioning == Positioning::kGps ? 0 : 2;
+    for (int q = first; q < 6; ++q) kf.pose.p[static_cast<size_t>(q)] = t.p[static_cast<size_t>(q)];
+    kf.state = KeyframeState::kTelemetry;
+  } else if (p_from_k) {
+    kf.state = KeyframeState::kTelemetry;  // the flow's placement: no tie, but image evidence
+  }
+}
+
+void Mapper::seed_points(size_t k) {
+  for (size_t t : ties_of_[k]) {
+    TiePoints& tie = ties_[t];
+    if (!tie.points.empty()) continue;
+    const MapKeyframe& older = keyframes_[static_cast<size_t>(tie.j)];
+    for (const Eigen::Vector2d& x : tie.xj)
+      tie.points.push_back(ground_point(older.camera_matrix, older.pose, x));
+  }
+}
+
+void Mapper::solve_window(bool whole) {
+  const size_t n = keyframes_.size();
+  std::vector<bool> variable(n, false);
+  const size_t first = whole ? 0 : n - std::min(n, static_cast<size_t>(options_.window));
+  std::vector<size_t> use;
+  std::vector<char> used(ties_.size(), 0);
+  for (size_t k = first; k < n; ++k) {
+    if (keyframes_[k].state == KeyframeState::kUnplaced) continue;
+    variable[k] = true;
+    for (size_t t : ties_of_[k]) {
+      if (!used[t]) use.push_back(t);
+      used[t] = 1;
+    }
+  }
+  // The gauge without telemetry: the first keyframe stays where it was put.
+  if (!keyframes_.empty() && !keyframes_[0].prior.horizontal) variable[0] = false;
+  std::vector<MapPose> poses(n);
+  std::vector<PosePrior> priors(n);
+  std::vector<Eigen::Matrix3d> k_mats(n);
+  for (size_t k = 0; k < n; ++k) {
+    poses[k] = keyframes_[k].pose;
+    priors[k] = keyframes_[k].prior;
+    k_mats[k] = keyframes_[k].camera_matrix;
+  }
+  const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, options_.graph);
+  for (size_t k = first; k < n; ++k) keyframes_[k].pose = poses[k];
+  if (whole) keyframes_[0].pose = poses[0];
+  stats_.last_rms_px = r.rms_px;
+}
+
+PoseGraphReport Mapper::finish() {
+  const size_t n = keyframes_.size();
+  std::vector<bool> variable(n, false);
+  std::vector<MapPose> poses(n);
+  std::vector<PosePrior> priors(n);
+  std::vector<Eigen::Matrix3d> k_mats(n);
+  for (size_t k = 0; k < n; ++k) {
+    variable[k] = keyframes_[k].state != KeyframeState::kUnplaced;
+    poses[k] = keyframes_[k].pose;
+    priors[k] = keyframes_[k].prior;
+    k_mats[k] = keyframes_[k].camera_matrix;
+  }
+  if (n > 0 && !keyframes_[0].prior.horizontal) variable[0] = false;
+  std::vector<size_t> use(ties_.size());
+  for (size_t t = 0; t < use.size(); ++t) use[t] = t;
+  const Stopwatch watch;
+  PoseGraphOptions o = options_.graph;
+  o.max_iterations = std::max(o.max_iterations, 100);
+  const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
+  stats_.solve_s += watch.elapsed_s();
+  for (size_t k = 0; k < n; ++k) keyframes_[k].pose = poses[k];
+  stats_.last_rms_px = r.rms_px;
+  return r;
+}
+
+}  // namespace skystitch

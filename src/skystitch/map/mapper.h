@@ -1,0 +1,181 @@
+// The accumulating map's registration (issue 15): frames of one or more UAVs flying paths, each
+// kept as a keyframe once it has moved far enough from its source's last one, registered to that
+// predecessor (features, search region predicted by the on-board flow) and to every earlier
+// keyframe of any source that its footprint overlaps (the map already built: loops closed, paths of
+// other UAVs merged), then placed by a pose-graph least squares (pose_graph.h) over a window of the
+// newest keyframes; a tie that reaches outside the window closes a loop and re-solves the whole
+// graph. finish() solves everything once more; compose() blends the keyframes into a TileMap.
+//
+// Positioning:
+//  - kGps: GPS, altitude and attitude priors (the map is georeferenced through them).
+//  - kDenied: no GPS after the first keyframe (its fix, or the origin, fixes where the map starts);
+//    altitude and attitude priors, as indoors with a rangefinder and an IMU.
+//  - kImages: no telemetry at all: the first keyframe is placed looking straight down from
+//    assumed_altitude_m, north up, at the origin; the map is right up to scale and rotation.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "skystitch/estimate/ransac.h"
+#include "skystitch/feature/feature_set.h"
+#include "skystitch/geo/wgs84.h"
+#include "skystitch/map/pose_graph.h"
+#include "skystitch/map/tile_map.h"
+#include "skystitch/match/matcher.h"
+#include "skystitch/sensor/telemetry.h"
+#include "skystitch/util/enum_names.h"
+#include "skystitch/util/status.h"
+
+namespace skystitch {
+
+enum class Positioning { kGps, kDenied, kImages };
+inline constexpr EnumName<Positioning> kPositioningNames[] = {
+    {Positioning::kGps, "gps"}, {Positioning::kDenied, "gps-denied"}, {Positioning::kImages, "images"}};
+
+struct MapperOptions {
+  Positioning positioning = Positioning::kGps;
+  double keyframe_overlap =
+      0.7;                 // a frame becomes a keyframe when it shares less than this with the last one
+  int window = 8;          // newest keyframes the incremental solve moves
+  int map_neighbours = 4;  // earlier keyframes (beyond the predecessor) a keyframe is matched with
+  double min_neighbour_overlap = 0.15;  // footprint overlap share (of the smaller) for a map neighbour
+  int max_points_per_tie = 100;         // matches kept per pair (spread over the overlap)
+  int min_inliers = 25;                 // fewer RANSAC inliers: the pair is not used
+  double gps_sigma_m = 3.0;             // how far the GPS may put a camera (m)
+  double altitude_sigma_m = 0.5;        // how far the altitude may be off (m)
+  double tilt_sigma_deg = 1.5;          // roll and pitch of the camera (deg)
+  double yaw_sigma_deg = 5.0;           // heading of the camera (deg)
+  double assumed_altitude_m = 50.0;     // kImages: the first camera's height, which sets the map's scale
+  double jpeg_quality = 95;             // keyframes are kept JPEG-compressed until compose()
+  MatchOptions match;
+  RansacOptions ransac;
+  PoseGraphOptions graph;
+  OptionProblems check() const;
+};
+
+// How a keyframe was placed.
+enum class KeyframeState {
+  kRegistered,  // tied to its predecessor or to the map
+  kTelemetry,   // no tie: where its telemetry puts it
+  kUnplaced,    // no tie and no telemetry: not in the map
+};
+inline constexpr EnumName<KeyframeState> kKeyframeStateNames[] = {{KeyframeState::kRegistered, "registered"},
+                                                                  {KeyframeState::kTelemetry, "telemetry"},
+                                                                  {KeyframeState::kUnplaced, "unplaced"}};
+
+struct MapKeyframe {
+  int source = 0;
+  int64_t frame = -1;
+  int64_t t_us = 0;
+  int width = 0, height = 0;
+  Eigen::Matrix3d camera_matrix = Eigen::Matrix3d::Identity();  // undistorted pixels
+  bool has_telemetry = false;
+  TelemetrySample telemetry;
+  MapPose pose;
+  PosePrior prior;
+  KeyframeState state = KeyframeState::kUnplaced;
+  int predecessor_inliers = 0;  // RANSAC inliers of the tie to the source's previous keyframe (0: none)
+  int map_ties = 0;             // ties to earlier keyframes other than the predecessor
+  FeatureSet features;
+  std::vector<uint8_t> jpeg;
+};
+
+struct MapperStats {
+  int64_t frames = 0;  // frames offered
+  int64_t keyframes = 0;
+  int64_t ties = 0;  // accepted pairs
+  int64_t rejected_pairs = 0;
+  int64_t loops = 0;         // keyframes tied beyond the window (loops closed)
+  int64_t whole_solves = 0;  // re-solves of the whole graph (at most one per window of keyframes)
+  int64_t telemetry_fallbacks = 0;
+  int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
+  double solve_s = 0.0, match_s = 0.0;
+  double last_rms_px = 0.0;  // of the last solve
+};
+
+// One frame as the mapper takes it: the undistorted image, its features (any detection scale)
+// and, when the node sent it, the flow from the source's previous frame.
+struct MapFrameInput {
+  int source = 0;
+  int64_t frame = -1;
+  int64_t t_us = 0;
+  const cv::Mat* image = nullptr;  // BGR, undistorted
+  const FeatureSet* features = nullptr;
+  Eigen::Matrix3d camera_matrix = Eigen::Matrix3d::Identity();
+  bool has_telemetry = false;
+  TelemetrySample telemetry;
+  Eigen::Matrix3d body_from_camera = Eigen::Matrix3d::Identity();
+  bool flow_valid = false;  // now_from_prev holds cam_now_from_cam_prev (prev: frame - 1 of this source)
+  Eigen::Matrix3d now_from_prev = Eigen::Matrix3d::Identity();
+};
+
+class Mapper {
+ public:
+  Mapper(MapperOptions options, const LocalEnu& enu);
+  ~Mapper();
+  Mapper(const Mapper&) = delete;
+  Mapper& operator=(const Mapper&) = delete;
+
+  // Takes one frame; true when it became a keyframe. An error (and the frame dropped, counted) for
+  // a frame without an image or with features that do not fit it.
+  Result<bool> add(const MapFrameInput& frame);
+  // The final solve over every keyframe.
+  PoseGraphReport finish();
+  // Blends every placed keyframe, oldest first, into `map` (map pixels u = (E - e0) / gsd,
+  // v = (n0 - N) / gsd); frames that fail to blend are counted in *failed.
+  // blend_ms (optional): per blended keyframe, its time (decode and blend).
+  Status compose(TileMap* map, const Eigen::Vector2d& origin_en, double gsd_m, int* failed = nullptr,
+                 std::vector<double>* blend_ms = nullptr) const;
+
+  const std::vector<MapKeyframe>& keyframes() const { return keyframes_; }
+  const std::vector<TiePoints>& ties() const { return ties_; }
+  const MapperStats& stats() const { return stats_; }
+  const MapperOptions& options() const { return options_; }
+  // Where the map's seams meet: tie t's points of i carried through the ground plane (as the map
+  // draws them) into j by the current poses, against where they were matched in j (median, px of j).
+  double tie_residual_px(size_t t) const;
+  // Kinds of ties: along a source's path within the window, a loop (the same source, beyond the
+  // window), or between two sources.
+  enum class TieKind { kSequential, kLoop, kCrossSource };
+  TieKind tie_kind(size_t t) const;
+  // Median ground size of a keyframe pixel at its centre (m).
+  double median_gsd_m() const;
+  // keyframe k's ground (E, N) from its pixels, under its current pose (plane z = 0).
+  Eigen::Matrix3d ground_from_cam(size_t k) const;
+
+ private:
+  struct SourceTrack;
+  bool wants_keyframe(SourceTrack& track, const MapFrameInput& f) const;
+  PosePrior prior_for(const MapFrameInput& f) const;
+  void place_first(MapKeyframe& kf, const MapFrameInput& f) const;
+  void register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d* pred_from_k,
+                         const MapFrameInput& f);
+  void place_by(size_t k, size_t b, const Eigen::Matrix3d& b_from_k);
+  void place_fallback(size_t k, size_t p, const Eigen::Matrix3d* p_from_k, const MapFrameInput& f);
+  void seed_points(size_t k);
+  // Matches keyframe a with b (search region around b_from_a_prior, or all against all) and keeps
+  // the RANSAC inliers as a tie (i = a, j = b). False, and nothing kept, below min_inliers.
+  bool tie_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force, int* inliers,
+                Eigen::Matrix3d* b_from_a);
+  // Earlier keyframes whose footprints overlap keyframe k's, best first (an unplaced k: the newest
+  // placed keyframes of other sources).
+  std::vector<size_t> map_neighbours(size_t k, size_t predecessor) const;
+  void solve_window(bool whole);
+
+  MapperOptions options_;
+  LocalEnu enu_;
+  std::vector<MapKeyframe> keyframes_;
+  std::vector<TiePoints> ties_;
+  std::vector<std::vector<size_t>> ties_of_;  // per keyframe, the ties it is in
+  std::vector<std::unique_ptr<SourceTrack>> tracks_;
+  long last_whole_ = -1;  // the keyframe whose loop last re-solved the whole graph
+  MapperStats stats_;
+};
+
+}  // namespace skystitch

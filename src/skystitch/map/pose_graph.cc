@@ -1,0 +1,245 @@
+#include "skystitch/map/pose_graph.h"
+
+#include <cmath>
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <ceres/ceres.h>
+#include <ceres/rotation.h>
+
+#include "skystitch/util/timer.h"
+#include "skystitch/util/units.h"
+
+namespace skystitch {
+
+namespace {
+
+// A camera point (cam frame) of ENU point `x` for pose p = (centre, enu_from_cam angle-axis).
+template <typename T>
+void cam_point(const T* pose, const T* x, T* out) {
+  const T d[3] = {x[0] - pose[0], x[1] - pose[1], x[2] - pose[2]};
+  const T inverse[3] = {-pose[3], -pose[4], -pose[5]};
+  ceres::AngleAxisRotatePoint(inverse, d, out);
+}
+
+// One observation of a ground point: its reprojection error in pixels, over pixel_sigma.
+struct Reprojection {
+  Eigen::Matrix3d k;
+  Eigen::Vector2d observed;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* pose, const T* point, T* r) const {
+    T c[3];
+    cam_point(pose, point, c);
+    if (c[2] < T(1e-6)) {  // behind the camera: a large, smooth penalty instead of a wrapped projection
+      r[0] = r[1] = T(1e3) * inv_sigma;
+      return true;
+    }
+    const T u = (k(0, 0) * c[0] + k(0, 1) * c[1]) / c[2] + k(0, 2);
+    const T v = (k(1, 1) * c[1]) / c[2] + k(1, 2);
+    r[0] = (u - observed.x()) * inv_sigma;
+    r[1] = (v - observed.y()) * inv_sigma;
+    return true;
+  }
+};
+
+struct PointHeight {
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* point, T* r) const {
+    r[0] = point[2] * inv_sigma;
+    return true;
+  }
+};
+
+struct Position {
+  PosePrior prior;
+  template <typename T>
+  bool operator()(const T* pose, T* r) const {
+    int n = 0;
+    if (prior.horizontal) {
+      r[n++] = (pose[0] - prior.en.x()) / prior.sigma_horizontal_m;
+      r[n++] = (pose[1] - prior.en.y()) / prior.sigma_horizontal_m;
+    }
+    if (prior.altitude) r[n++] = (pose[2] - prior.up_m) / prior.sigma_altitude_m;
+    return true;
+  }
+};
+
+// The rotation from the prior's camera to the pose's, about the prior camera's axes: x and y tilt
+// the optical axis, z turns about it.
+struct Orientation {
+  double prior_q[4];  // w, x, y, z of the prior's enu_from_cam
+  double inv_tilt, inv_yaw;
+  template <typename T>
+  bool operator()(const T* pose, T* r) const {
+    T q[4], conj[4] = {T(prior_q[0]), T(-prior_q[1]), T(-prior_q[2]), T(-prior_q[3])}, delta[4], aa[3];
+    ceres::AngleAxisToQuaternion(pose + 3, q);
+    ceres::QuaternionProduct(conj, q, delta);
+    ceres::QuaternionToAngleAxis(delta, aa);
+    r[0] = aa[0] * inv_tilt;
+    r[1] = aa[1] * inv_tilt;
+    r[2] = aa[2] * inv_yaw;
+    return true;
+  }
+};
+
+// The optical axis (camera z) in ENU against straight down: its east and north components.
+struct Nadir {
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* pose, T* r) const {
+    const T z[3] = {T(0), T(0), T(1)};
+    T axis[3];
+    ceres::AngleAxisRotatePoint(pose + 3, z, axis);
+    r[0] = axis[0] * inv_sigma;
+    r[1] = axis[1] * inv_sigma;
+    return true;
+  }
+};
+
+void add_prior(ceres::Problem& problem, double* pose, const PosePrior& prior) {
+  const int position = (prior.horizontal ? 2 : 0) + (prior.altitude ? 1 : 0);
+  if (position == 2) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Position, 2, 6>(new Position{prior}), nullptr,
+                             pose);
+  } else if (position == 3) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Position, 3, 6>(new Position{prior}), nullptr,
+                             pose);
+  } else if (position == 1) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Position, 1, 6>(new Position{prior}), nullptr,
+                             pose);
+  }
+  if (prior.attitude) {
+    const Eigen::Quaterniond q(prior.enu_from_cam);
+    auto* f = new Orientation{{q.w(), q.x(), q.y(), q.z()},
+                              1.0 / (prior.sigma_tilt_deg * kDegToRad),
+                              1.0 / (prior.sigma_yaw_deg * kDegToRad)};
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Orientation, 3, 6>(f), nullptr, pose);
+  } else if (prior.nadir_sigma_deg > 0) {
+    auto* f = new Nadir{1.0 / std::sin(prior.nadir_sigma_deg * kDegToRad)};
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Nadir, 2, 6>(f), nullptr, pose);
+  }
+}
+
+double tie_rms_px(const std::vector<MapPose>& poses, const std::vector<Eigen::Matrix3d>& k,
+                  const std::vector<TiePoints>& ties, const std::vector<size_t>& use,
+                  const std::vector<bool>& variable) {
+  double sum = 0.0;
+  int64_t n = 0;
+  for (size_t t : use) {
+    const TiePoints& tie = ties[t];
+    if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
+    for (size_t m = 0; m < tie.points.size(); ++m) {
+      const Eigen::Vector3d x(tie.points[m][0], tie.points[m][1], tie.points[m][2]);
+      sum += (reproject(k[static_cast<size_t>(tie.i)], poses[static_cast<size_t>(tie.i)], x) - tie.xi[m])
+                 .squaredNorm();
+      sum += (reproject(k[static_cast<size_t>(tie.j)], poses[static_cast<size_t>(tie.j)], x) - tie.xj[m])
+                 .squaredNorm();
+      n += 2;
+    }
+  }
+  return n > 0 ? std::sqrt(sum / static_cast<double>(n)) : 0.0;
+}
+
+}  // namespace
+
+OptionProblems PoseGraphOptions::check() const {
+  return OptionProblems()
+      .above("pixel_sigma", pixel_sigma, 0.0)
+      .above("robust_sigmas", robust_sigmas, 0.0)
+      .above("relief_sigma_m", relief_sigma_m, 0.0)
+      .at_least("max_iterations", max_iterations, 1)
+      .at_least("threads", threads, 1);
+}
+
+Eigen::Matrix3d MapPose::enu_from_cam() const {
+  const Eigen::Vector3d aa(p[3], p[4], p[5]);
+  const double angle = aa.norm();
+  if (angle < 1e-15) return Eigen::Matrix3d::Identity();
+  return Eigen::AngleAxisd(angle, aa / angle).toRotationMatrix();
+}
+
+MapPose MapPose::from(const CameraPose& pose) {
+  MapPose m;
+  const Eigen::AngleAxisd aa(pose.enu_from_cam);
+  const Eigen::Vector3d v = aa.axis() * aa.angle();
+  m.p = {pose.position.x(), pose.position.y(), pose.position.z(), v.x(), v.y(), v.z()};
+  return m;
+}
+
+std::array<double, 3> ground_point(const Eigen::Matrix3d& camera_matrix, const MapPose& pose,
+                                   const Eigen::Vector2d& x) {
+  const Eigen::Vector3d ray = pose.enu_from_cam() * (camera_matrix.inverse() * x.homogeneous());
+  const Eigen::Vector3d c = pose.centre();
+  if (ray.z() > -1e-9) return {c.x(), c.y(), 0.0};
+  const Eigen::Vector3d g = c + ray * (-c.z() / ray.z());
+  return {g.x(), g.y(), 0.0};
+}
+
+Eigen::Vector2d reproject(const Eigen::Matrix3d& camera_matrix, const MapPose& pose,
+                          const Eigen::Vector3d& point) {
+  const Eigen::Vector3d c = pose.enu_from_cam().transpose() * (point - pose.centre());
+  return (camera_matrix * c).hnormalized();
+}
+
+PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<PosePrior>& priors,
+                                 const std::vector<Eigen::Matrix3d>& camera_matrix,
+                                 const std::vector<bool>& variable, std::vector<TiePoints>* ties,
+                                 const std::vector<size_t>& use, const PoseGraphOptions& options) {
+  const Stopwatch watch;
+  PoseGraphReport report;
+  ceres::Problem::Options po;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  ceres::CauchyLoss loss(options.robust_sigmas);
+  const double inv_sigma = 1.0 / options.pixel_sigma;
+  std::vector<char> in_problem(poses->size(), 0);
+  auto touch = [&](int k) {
+    const size_t s = static_cast<size_t>(k);
+    if (in_problem[s]) return;
+    in_problem[s] = 1;
+    problem.AddParameterBlock((*poses)[s].p.data(), 6);
+    if (!variable[s]) problem.SetParameterBlockConstant((*poses)[s].p.data());
+  };
+  for (size_t t : use) {
+    TiePoints& tie = (*ties)[t];
+    if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
+    touch(tie.i);
+    touch(tie.j);
+    double* pi = (*poses)[static_cast<size_t>(tie.i)].p.data();
+    double* pj = (*poses)[static_cast<size_t>(tie.j)].p.data();
+    for (size_t m = 0; m < tie.points.size(); ++m) {
+      double* x = tie.points[m].data();
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(new Reprojection{
+                                   camera_matrix[static_cast<size_t>(tie.i)], tie.xi[m], inv_sigma}),
+                               &loss, pi, x);
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(new Reprojection{
+                                   camera_matrix[static_cast<size_t>(tie.j)], tie.xj[m], inv_sigma}),
+                               &loss, pj, x);
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(new PointHeight{1.0 / options.relief_sigma_m}),
+          nullptr, x);
+      report.residuals += 5;
+    }
+  }
+  for (size_t k = 0; k < poses->size(); ++k) {
+    if (!variable[k]) continue;
+    touch(static_cast<int>(k));
+    add_prior(problem, (*poses)[k].p.data(), priors[k]);
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_SCHUR;
+  so.max_num_iterations = options.max_iterations;
+  so.num_threads = options.threads;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  report.converged = summary.termination_type == ceres::CONVERGENCE;
+  report.iterations = static_cast<int>(summary.iterations.size());
+  report.rms_px = tie_rms_px(*poses, camera_matrix, *ties, use, variable);
+  report.seconds = watch.elapsed_s();
+  return report;
+}
+
+}  // namespace skystitch

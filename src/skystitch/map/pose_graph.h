@@ -1,0 +1,89 @@
+// The map's least squares (issue 15): every keyframe's camera pose and the ground points its
+// matches see, fitted to the matches' image positions (reprojection error, Cauchy loss) and to
+// what the telemetry says of each pose (GPS position, altitude, attitude) as priors, solved with
+// Ceres (sparse Schur complement). Incremental use: only the poses marked variable move; a tie
+// whose frames are all fixed is left out, so that a window over the newest keyframes costs the
+// same however large the map has grown.
+//
+// Frames: poses are ENU (camera centre, metres; rotation enu_from_cam as an angle-axis vector);
+// image points are undistorted pixels (conventions.h); ground points are ENU metres, with a weak
+// prior that their height is the ground's (z = 0) within relief_sigma_m.
+#pragma once
+
+#include <array>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "skystitch/geometry/camera.h"
+#include "skystitch/util/options.h"
+
+namespace skystitch {
+
+struct MapPose {
+  std::array<double, 6> p{0, 0, 0, 0, 0, 0};  // centre E, N, U; enu_from_cam angle-axis
+  Eigen::Vector3d centre() const { return {p[0], p[1], p[2]}; }
+  Eigen::Matrix3d enu_from_cam() const;
+  CameraPose camera_pose() const { return {centre(), enu_from_cam()}; }
+  static MapPose from(const CameraPose& pose);
+};
+
+// What the telemetry says of one pose; each part is used only when its flag is set.
+struct PosePrior {
+  bool horizontal = false;  // GPS: centre's E, N
+  Eigen::Vector2d en = Eigen::Vector2d::Zero();
+  double sigma_horizontal_m = 3.0;
+  bool altitude = false;  // barometer or rangefinder: centre's U above the ground
+  double up_m = 0.0;
+  double sigma_altitude_m = 0.5;
+  bool attitude = false;  // the flight controller's (and gimbal's) orientation
+  Eigen::Matrix3d enu_from_cam = Eigen::Matrix3d::Identity();
+  double sigma_tilt_deg = 1.5;  // about the camera's x and y axes
+  double sigma_yaw_deg = 5.0;   // about its optical axis
+  // Without an attitude: the optical axis is held near straight down within this (0: not held).
+  double nadir_sigma_deg = 0.0;
+};
+
+// Matches between keyframes i and j: xi[k] in i and xj[k] in j see ground point points[k].
+struct TiePoints {
+  int i = 0;
+  int j = 0;
+  std::vector<Eigen::Vector2d> xi, xj;
+  std::vector<std::array<double, 3>> points;  // ENU; started where xi's ray meets the ground
+};
+
+struct PoseGraphOptions {
+  double pixel_sigma = 1.0;     // how well a match is measured (px)
+  double robust_sigmas = 2.0;   // Cauchy scale, in pixel_sigma: matches beyond it lose their pull
+  double relief_sigma_m = 3.0;  // how far a ground point may lie above or below z = 0
+  int max_iterations = 30;
+  int threads = 1;
+  OptionProblems check() const;
+};
+
+struct PoseGraphReport {
+  bool converged = false;
+  int iterations = 0;
+  int residuals = 0;
+  double rms_px = 0.0;  // of the ties' reprojection errors after the solve
+  double seconds = 0.0;
+};
+
+// The starting ground point of a match: where pixel x of a camera meets the plane z = 0 (its
+// height 0 when the ray is parallel to the ground).
+std::array<double, 3> ground_point(const Eigen::Matrix3d& camera_matrix, const MapPose& pose,
+                                   const Eigen::Vector2d& x);
+
+// Pixel of ENU point `point` in a camera (nonsense behind it; the solve's residuals are guarded).
+Eigen::Vector2d reproject(const Eigen::Matrix3d& camera_matrix, const MapPose& pose,
+                          const Eigen::Vector3d& point);
+
+// Moves poses[k] with variable[k], and the points of the ties named in `use` (indices into *ties)
+// that touch a variable pose. camera_matrix[k]: keyframe k's K (pixel_from_cam). A pose not
+// variable stays as it is; a variable pose without a prior must be tied to a fixed one (gauge).
+PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<PosePrior>& priors,
+                                 const std::vector<Eigen::Matrix3d>& camera_matrix,
+                                 const std::vector<bool>& variable, std::vector<TiePoints>* ties,
+                                 const std::vector<size_t>& use, const PoseGraphOptions& options);
+
+}  // namespace skystitch

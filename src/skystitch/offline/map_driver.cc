@@ -1,0 +1,327 @@
+#include "skystitch/offline/map_driver.h"
+
+#include <algorithm>
+#include <filesystem>
+#include <fstream>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "skystitch/feature/feature_set.h"
+#include "skystitch/geometry/rotation.h"
+#include "skystitch/util/progress.h"
+#include "skystitch/util/statistics.h"
+#include "skystitch/util/timer.h"
+
+namespace skystitch {
+
+namespace fs = std::filesystem;
+
+OptionProblems MapRunOptions::check() const {
+  return OptionProblems()
+      .nested("frames", frames.check())
+      .nested("mapper", mapper.check())
+      .nested("tiles", tiles.check())
+      .at_least("gsd_m", gsd_m, 0.0)
+      .at_least("preview_max_px", preview_max_px, 16)
+      .at_least("max_map_pixels", max_map_pixels, int64_t{1})
+      .at_least("threads", threads, 0);
+}
+
+namespace {
+
+// Frame k's input for the mapper from a packet (its features decoded), or an error.
+Result<MapFrameInput> mapper_input(const FramePacket& p, int source, const CameraCalibration& c,
+                                   FeatureSet* features) {
+  auto f = deserialize_features(p.features);
+  if (!f.ok()) return Status::error("features: " + f.status().message());
+  *features = std::move(*f);
+  MapFrameInput in;
+  in.source = source;
+  in.frame = p.frame;
+  in.t_us = p.t_us;
+  in.image = &p.image;
+  in.features = features;
+  in.camera_matrix = c.intrinsics.camera_matrix;
+  in.body_from_camera = c.body_from_camera;
+  in.has_telemetry = p.telemetry.is_finite();
+  in.telemetry = p.telemetry;
+  in.flow_valid = p.flow.valid && p.flow.from_frame == p.frame - 1;
+  in.now_from_prev = p.flow.now_from_prev;
+  return in;
+}
+
+// Feeds every frame of the scene to the mapper; per frame its time (ms).
+Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, const MapRunOptions& o,
+            std::vector<double>* frame_ms, MapSummary* summary) {
+  ProgressBar bar("map", frames.instants(), "frames", o.progress);
+  bool warned = false;
+  while (true) {
+    if (o.cancel != nullptr && o.cancel->load()) {
+      summary->cancelled = true;
+      break;
+    }
+    FrameSet set;
+    double work_ms = 0;
+    if (!frames.next(&set, &work_ms)) break;
+    ++summary->instants;
+    for (size_t s = 0; s < set.packets.size(); ++s) {
+      if (set.packets[s] == nullptr) continue;
+      FeatureSet features;
+      const Stopwatch watch;
+      auto in = mapper_input(*set.packets[s], static_cast<int>(s), scene.uavs()[s].calibration, &features);
+      Result<bool> added = in.ok() ? mapper.add(*in) : Result<bool>(in.status());
+      if (!added.ok()) {
+        ++summary->dropped;
+        if (!warned)
+          spdlog::warn("{}: frame {} dropped: {} (later drops are counted)", scene.uavs()[s].id,
+                       set.packets[s]->frame, added.status().message());
+        warned = true;
+        continue;
+      }
+      frame_ms->push_back(watch.elapsed_ms());
+    }
+    bar.advance();
+  }
+  bar.finish();
+  return Status();
+}
+
+nlohmann::json keyframe_json(const MapKeyframe& kf, const RecordedScene& scene, const LocalEnu& enu) {
+  const Eigen::Vector3d c = kf.pose.centre();
+  const Geodetic g = enu.geodetic_from_enu({c.x(), c.y(), 0.0});
+  const Attitude a = attitude_from_rotation(
+      enu_from_ned().transpose() * kf.pose.enu_from_cam() *
+      scene.uavs()[static_cast<size_t>(kf.source)].calibration.body_from_camera.transpose());
+  nlohmann::json j = {{"source", scene.uavs()[static_cast<size_t>(kf.source)].id},
+                      {"frame", kf.frame},
+                      {"t_us", kf.t_us},
+                      {"state", enum_name(kKeyframeStateNames, kf.state)},
+                      {"enu_m", {c.x(), c.y(), c.z()}},
+                      {"lat_deg", g.lat_deg},
+                      {"lon_deg", g.lon_deg},
+                      {"attitude_deg", {a.roll_deg, a.pitch_deg, a.yaw_deg}},
+                      {"pose", kf.pose.p},
+                      {"predecessor_inliers", kf.predecessor_inliers},
+                      {"map_ties", kf.map_ties}};
+  // Images and telemetry check each other: how far the placement is from the GPS fix.
+  if (kf.has_telemetry) {
+    const Eigen::Vector3d fix =
+        enu.enu_from_geodetic({kf.telemetry.lat_deg, kf.telemetry.lon_deg, enu.reference().alt_m});
+    j["gps_offset_m"] = (c.head<2>() - fix.head<2>()).norm();
+    j["altitude_offset_m"] = c.z() - kf.telemetry.alt_agl_m;
+  }
+  return j;
+}
+
+// The map's footprints, for the GeoJSON.
+std::vector<FootprintFeature> footprints(const Mapper& mapper, const RecordedScene& scene) {
+  std::vector<FootprintFeature> out;
+  for (size_t k = 0; k < mapper.keyframes().size(); ++k) {
+    const MapKeyframe& kf = mapper.keyframes()[k];
+    if (kf.state == KeyframeState::kUnplaced) continue;
+    FootprintFeature f;
+    f.enu =
+        transform_polygon(mapper.ground_from_cam(k), rectangle(-0.5, -0.5, kf.width - 0.5, kf.height - 0.5));
+    if (f.enu.empty()) continue;
+    f.properties_json = nlohmann::json({{"source", scene.uavs()[static_cast<size_t>(kf.source)].id},
+                                        {"frame", kf.frame},
+                                        {"t_us", kf.t_us},
+                                        {"state", enum_name(kKeyframeStateNames, kf.state)}})
+                            .dump();
+    out.push_back(std::move(f));
+  }
+  return out;
+}
+
+// The preview: the map shrunk to preview_max_px, transparent where nothing was mapped.
+Status write_preview(const std::string& path, const cv::Mat& colour, const cv::Mat& weight, int max_px) {
+  cv::Mat bgra;
+  cv::cvtColor(colour, bgra, cv::COLOR_BGR2BGRA);
+  std::vector<cv::Mat> ch;
+  cv::split(bgra, ch);
+  ch[3] = weight > 0;
+  cv::merge(ch, bgra);
+  const double s = std::min(1.0, static_cast<double>(max_px) / std::max(bgra.cols, bgra.rows));
+  if (s < 1.0) cv::resize(bgra, bgra, cv::Size(), s, s, cv::INTER_AREA);
+  try {
+    if (!cv::imwrite(path, bgra)) return Status::error(path + ": cannot write the preview");
+  } catch (const cv::Exception& e) {
+    return Status::error(path + ": cannot write the preview: " + e.what());
+  }
+  return Status();
+}
+
+void bucket_means(const std::vector<double>& v, double out[3]);
+
+void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSummary* s) {
+  for (const MapKeyframe& kf : mapper.keyframes()) {
+    s->registered += kf.state == KeyframeState::kRegistered;
+    s->telemetry += kf.state == KeyframeState::kTelemetry;
+    s->unplaced += kf.state == KeyframeState::kUnplaced;
+  }
+  s->keyframes = static_cast<int64_t>(mapper.keyframes().size());
+  s->ties = mapper.stats().ties;
+  s->loops = mapper.stats().loops;
+  s->dropped += mapper.stats().dropped;
+  s->whole_solves = mapper.stats().whole_solves;
+  std::vector<double> seams[3];
+  for (size_t t = 0; t < mapper.ties().size(); ++t)
+    seams[static_cast<int>(mapper.tie_kind(t))].push_back(mapper.tie_residual_px(t));
+  for (int kind = 0; kind < 3; ++kind) {
+    s->seam_px[kind] = median(seams[kind]);
+    s->seam_ties[kind] = static_cast<int64_t>(seams[kind].size());
+  }
+  bucket_means(frame_ms, s->ms_per_frame);
+}
+
+// Means over items 1-100, 101-1000, 1001-5000.
+void bucket_means(const std::vector<double>& v, double out[3]) {
+  const size_t bounds[4] = {0, 100, 1000, 5000};
+  for (int b = 0; b < 3; ++b) {
+    out[b] = 0.0;
+    const size_t end = std::min(v.size(), bounds[b + 1]);
+    if (end <= bounds[b]) continue;
+    double sum = 0.0;
+    for (size_t i = bounds[b]; i < end; ++i) sum += v[i];
+    out[b] = sum / static_cast<double>(end - bounds[b]);
+  }
+}
+
+Status write_json(const std::string& path, const Mapper& mapper, const RecordedScene& scene,
+                  const MapSummary& s, const MapGeoref& georef) {
+  const LocalEnu enu(scene.info().reference);
+  nlohmann::json j = {
+      {"positioning", enum_name(kPositioningNames, mapper.options().positioning)},
+      {"reference",
+       {{"lat_deg", georef.reference.lat_deg},
+        {"lon_deg", georef.reference.lon_deg},
+        {"alt_m", georef.reference.alt_m}}},
+      {"gsd_m", s.gsd_m},
+      {"origin_enu_m", {georef.e_m, georef.n_m}},
+      {"size_px", {s.width, s.height}},
+      {"epsg", s.epsg},
+      {"keyframes", s.keyframes},
+      {"registered", s.registered},
+      {"telemetry_fallbacks", s.telemetry},
+      {"unplaced", s.unplaced},
+      {"ties", s.ties},
+      {"loops", s.loops},
+      {"dropped", s.dropped},
+      {"rms_px", s.rms_px},
+      {"whole_solves", s.whole_solves},
+      {"seam_residual_px", {{"sequential", s.seam_px[0]}, {"loop", s.seam_px[1]}, {"cross_source", s.seam_px[2]}}},
+      {"seam_ties", {{"sequential", s.seam_ties[0]}, {"loop", s.seam_ties[1]}, {"cross_source", s.seam_ties[2]}}},
+      {"ms_per_frame", {s.ms_per_frame[0], s.ms_per_frame[1], s.ms_per_frame[2]}},
+      {"blend_ms_per_keyframe",
+       {s.blend_ms_per_keyframe[0], s.blend_ms_per_keyframe[1], s.blend_ms_per_keyframe[2]}},
+      {"tiles", {{"created", s.tiles}, {"spilled", s.tiles_spilled}, {"peak_bytes", s.peak_tile_bytes}}},
+      {"seconds", s.seconds}};
+  nlohmann::json list = nlohmann::json::array();
+  for (const MapKeyframe& kf : mapper.keyframes()) list.push_back(keyframe_json(kf, scene, enu));
+  j["frames"] = std::move(list);
+  std::ofstream out(path);
+  out << j.dump(1) << "\n";
+  if (!out) return Status::error(path + ": cannot write");
+  return Status();
+}
+
+// Blends the keyframes, renders the map and writes its files.
+Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::string& out_dir,
+                 const MapRunOptions& o, MapSummary* s) {
+  TileMapOptions to = o.tiles;
+  const bool own_spill = to.spill_dir.empty();
+  if (own_spill) to.spill_dir = (fs::path(out_dir) / "tiles.spill").string();
+  TileMap tiles(to);
+  const Eigen::Vector2d origin(0.0, 0.0);
+  int failed = 0;
+  std::vector<double> blend_ms;
+  if (Status st = mapper.compose(&tiles, origin, s->gsd_m, &failed, &blend_ms); !st) return st;
+  bucket_means(blend_ms, s->blend_ms_per_keyframe);
+  if (failed > 0) spdlog::warn("{} keyframes could not be blended (folded or damaged)", failed);
+  const cv::Rect extent = tiles.extent();
+  if (extent.empty()) return Status::error("map: no keyframe was placed: nothing to write");
+  if (static_cast<int64_t>(extent.width) * extent.height > o.max_map_pixels)
+    return Status::error(fmt::format("map: {}x{} px at {:.3f} m/px exceeds {} px: choose a coarser --gsd",
+                                     extent.width, extent.height, s->gsd_m, o.max_map_pixels));
+  cv::Mat colour, weight;
+  if (Status st = tiles.render(extent, &colour, &weight); !st) return st;
+  s->tiles = tiles.stats().tiles;
+  s->tiles_spilled = tiles.stats().spilled;
+  s->peak_tile_bytes = tiles.stats().peak_resident_bytes;
+  cv::Rect used = cv::boundingRect(weight > 0);
+  colour = colour(used).clone();
+  weight = weight(used).clone();
+  s->width = colour.cols;
+  s->height = colour.rows;
+  MapGeoref georef{scene.info().reference, origin.x() + (extent.x + used.x) * s->gsd_m,
+                   origin.y() - (extent.y + used.y) * s->gsd_m, s->gsd_m};
+  if (o.geotiff) {
+    if (Status st =
+            write_geotiff((fs::path(out_dir) / "map.tif").string(), colour, weight, georef, o.crs, &s->epsg);
+        !st)
+      return st;
+  }
+  if (Status st = write_preview((fs::path(out_dir) / "map.png").string(), colour, weight, o.preview_max_px);
+      !st)
+    return st;
+  if (Status st = write_footprints_geojson((fs::path(out_dir) / "footprints.geojson").string(),
+                                           LocalEnu(scene.info().reference), footprints(mapper, scene));
+      !st)
+    return st;
+  std::error_code ec;
+  if (own_spill) fs::remove_all(to.spill_dir, ec);
+  return write_json((fs::path(out_dir) / "map.json").string(), mapper, scene, *s, georef);
+}
+
+}  // namespace
+
+Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& out_dir,
+                             const MapRunOptions& o) {
+  if (Status s = o.check().status("map"); !s) return s;
+  auto scene = RecordedScene::open(scene_dir);
+  if (!scene.ok()) return scene.status();
+  ThreadPool pool(o.threads > 0 ? static_cast<size_t>(o.threads) : 0);
+  SceneFramesOptions fo = o.frames;
+  fo.uav.compute_flow = true;  // the search region between keyframes
+  auto frames = SceneFrames::open(*scene, fo, &pool);
+  if (!frames.ok()) return frames.status();
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Status::error(out_dir + ": cannot create the output directory: " + ec.message());
+  spdlog::info("mapping {} UAV{}, {} frames; positioning: {}", scene->uavs().size(),
+               scene->uavs().size() == 1 ? "" : "s", (*frames)->instants(),
+               enum_name(kPositioningNames, o.mapper.positioning));
+  const Stopwatch watch;
+  Mapper mapper(o.mapper, LocalEnu(scene->info().reference));
+  MapSummary summary;
+  std::vector<double> frame_ms;
+  if (Status s = feed(**frames, *scene, mapper, o, &frame_ms, &summary); !s) return s;
+  summary.source_frames = (*frames)->source_frames();
+  const PoseGraphReport final_solve = mapper.finish();
+  summary.rms_px = final_solve.rms_px;
+  summary.gsd_m = o.gsd_m > 0 ? o.gsd_m : mapper.median_gsd_m();
+  summarise(mapper, frame_ms, &summary);
+  spdlog::info(
+      "{} keyframes of {} frames: {} registered, {} by telemetry, {} unplaced; {} ties, {} loops closed; "
+      "final solve {:.2f} px rms in {:.1f} s; seams (median px): along paths {:.2f} ({}), loops {:.2f} ({}), "
+      "between sources {:.2f} ({})",
+      summary.keyframes, summary.source_frames, summary.registered, summary.telemetry, summary.unplaced,
+      summary.ties, summary.loops, summary.rms_px, final_solve.seconds, summary.seam_px[0], summary.seam_ties[0],
+      summary.seam_px[1], summary.seam_ties[1], summary.seam_px[2], summary.seam_ties[2]);
+  if (Status s = write_map(mapper, *scene, out_dir, o, &summary); !s) return s;
+  summary.seconds = watch.elapsed_s();
+  spdlog::info(
+      "wrote {}x{} px at {:.2f} cm/px to {} (EPSG:{}) in {:.1f} s; mapper {:.1f}/{:.1f}/{:.1f} ms per frame "
+      "and blend {:.1f}/{:.1f}/{:.1f} ms per keyframe (1-100/-1000/-5000); {} tiles, {} spills, peak {:.0f} "
+      "MB",
+      summary.width, summary.height, summary.gsd_m * 100, out_dir, summary.epsg, summary.seconds,
+      summary.ms_per_frame[0], summary.ms_per_frame[1], summary.ms_per_frame[2],
+      summary.blend_ms_per_keyframe[0], summary.blend_ms_per_keyframe[1], summary.blend_ms_per_keyframe[2],
+      summary.tiles, summary.tiles_spilled, summary.peak_tile_bytes / 1048576.0);
+  return summary;
+}
+
+}  // namespace skystitch
