@@ -63,6 +63,15 @@ Alignment fit_similarity(const std::vector<KeyframeGrid>& grids, bool scale_and_
   return t;
 }
 
+void point_statistics(const std::vector<double>& errors, double gsd_m, MapErrorStats* s) {
+  s->points = static_cast<int>(errors.size());
+  s->median_m = median(errors);
+  s->p95_m = quantile(errors, 0.95);
+  for (double e : errors) s->max_m = std::max(s->max_m, e);
+  s->median_gsd = s->median_m / gsd_m;
+  s->p95_gsd = s->p95_m / gsd_m;
+}
+
 // "local": each keyframe's points after a similarity fitted to it and its neighbours along the
 // path (`reach` keyframes either side): how true the map is over a few footprints, which no GPS
 // can make it at the scale of the whole path.
@@ -72,19 +81,15 @@ MapErrorStats measure_local(const std::vector<KeyframeGrid>& grids, int reach, d
   std::vector<double> errors;
   for (size_t k = 0; k < grids.size(); ++k) {
     std::vector<KeyframeGrid> near;
-    for (size_t n = k >= static_cast<size_t>(reach) ? k - reach : 0; n < std::min(grids.size(), k + reach + 1); ++n) {
+    for (size_t n = k >= static_cast<size_t>(reach) ? k - reach : 0;
+         n < std::min(grids.size(), k + reach + 1); ++n) {
       if (grids[n].source == grids[k].source) near.push_back(grids[n]);
     }
     const Alignment t = fit_similarity(near, true);
     for (size_t i = 0; i < grids[k].mapped.size(); ++i)
       errors.push_back((apply_homography(t, grids[k].mapped[i]) - grids[k].truth[i]).norm());
   }
-  s.points = static_cast<int>(errors.size());
-  s.median_m = median(errors);
-  s.p95_m = quantile(errors, 0.95);
-  for (double e : errors) s.max_m = std::max(s.max_m, e);
-  s.median_gsd = s.median_m / gsd_m;
-  s.p95_gsd = s.p95_m / gsd_m;
+  point_statistics(errors, gsd_m, &s);
   return s;
 }
 
@@ -99,12 +104,7 @@ MapErrorStats measure(const std::vector<KeyframeGrid>& grids, const Alignment& t
       errors.push_back((apply_homography(t, g.mapped[i]) - g.truth[i]).norm());
     last[g.source] = &g;
   }
-  s.points = static_cast<int>(errors.size());
-  s.median_m = median(errors);
-  s.p95_m = quantile(errors, 0.95);
-  for (double e : errors) s.max_m = std::max(s.max_m, e);
-  s.median_gsd = s.median_m / gsd_m;
-  s.p95_gsd = s.p95_m / gsd_m;
+  point_statistics(errors, gsd_m, &s);
   for (const auto& [source, g] : last) {
     const double e = (apply_homography(t, g->mapped_centre) - g->true_centre).norm();
     const double length = path_length.count(source) ? path_length.at(source) : 0.0;

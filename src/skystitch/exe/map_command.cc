@@ -63,6 +63,13 @@ void add_mapper_options(CLI::App* sub, MapperOptions& m) {
   g->add_option("--altitude-sigma", m.altitude_sigma_m, "How far the reported altitude may be off (m)")
       ->check(Range(0.01, 1000.0))
       ->capture_default_str();
+  g->add_option("--tilt-sigma", m.tilt_sigma_deg,
+                "How far the reported roll and pitch of the camera may be off (deg)")
+      ->check(Range(0.01, 90.0))
+      ->capture_default_str();
+  g->add_option("--yaw-sigma", m.yaw_sigma_deg, "How far the reported heading of the camera may be off (deg)")
+      ->check(Range(0.01, 180.0))
+      ->capture_default_str();
   g->add_option("--relief", m.graph.relief_sigma_m, "How far the ground may rise or fall from its mean (m)")
       ->check(Range(0.01, 1000.0))
       ->capture_default_str();

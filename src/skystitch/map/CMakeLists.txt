@@ -5,3 +5,4 @@ skystitch_add_module(NAME map
   PRIVATE_LIBS opencv_imgproc opencv_imgcodecs Ceres::ceres GDAL::GDAL spdlog::spdlog)
 
 skystitch_add_test(NAME map_test SOURCES tile_map_test.cc LIBS skystitch_map skystitch_geometry opencv_imgproc)
+skystitch_add_test(NAME pose_graph_test SOURCES pose_graph_test.cc LIBS skystitch_map)

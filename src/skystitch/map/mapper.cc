@@ -11,6 +11,8 @@
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/polygon.h"
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/sensor/calibration.h"
+#include "skystitch/util/statistics.h"
 #include "skystitch/util/timer.h"
 
 namespace skystitch {
@@ -35,12 +37,13 @@ double overlap_share(const Eigen::Matrix3d& b_from_a, int wa, int ha, int wb, in
   return polygon_area(clip_convex(in_b, rectangle(-0.5, -0.5, wb - 0.5, hb - 0.5))) / area;
 }
 
+// The pose a usable sample reports (MapFrameInput::has_telemetry says it is usable).
 CameraPose telemetry_pose(const LocalEnu& enu, const TelemetrySample& t,
                           const Eigen::Matrix3d& body_from_camera) {
+  CameraCalibration mounting;
+  mounting.body_from_camera = body_from_camera;
   CameraPose pose;
-  pose.position = enu.enu_from_geodetic({t.lat_deg, t.lon_deg, enu.reference().alt_m});
-  pose.position.z() = t.alt_agl_m;
-  pose.enu_from_cam = camera_orientation(t, body_from_camera);
+  skystitch::telemetry_pose(enu, mounting, t, &pose);
   return pose;
 }
 
@@ -71,7 +74,20 @@ Mapper::Mapper(MapperOptions options, const LocalEnu& enu) : options_(std::move(
 Mapper::~Mapper() = default;
 
 Eigen::Matrix3d Mapper::ground_from_cam(size_t k) const {
-  return skystitch::ground_from_cam(keyframes_[k].camera_matrix, keyframes_[k].pose.camera_pose());
+  // The plane z = h is the plane z = 0 of a camera h lower.
+  CameraPose pose = keyframes_[k].pose.camera_pose();
+  pose.position.z() -= keyframes_[k].ground_height_m;
+  return skystitch::ground_from_cam(keyframes_[k].camera_matrix, pose);
+}
+
+void Mapper::update_ground_heights(size_t first) {
+  for (size_t k = first; k < keyframes_.size(); ++k) {
+    std::vector<double> z;
+    for (size_t t : ties_of_[k]) {
+      for (const std::array<double, 3>& p : ties_[t].points) z.push_back(p[2]);
+    }
+    if (!z.empty()) keyframes_[k].ground_height_m = median(z);
+  }
 }
 
 double Mapper::median_gsd_m() const {
@@ -312,7 +328,16 @@ void Mapper::solve_window(bool whole) {
   const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, options_.graph);
   for (size_t k = first; k < n; ++k) keyframes_[k].pose = poses[k];
   if (whole) keyframes_[0].pose = poses[0];
+  update_ground_heights(first);
   stats_.last_rms_px = r.rms_px;
+  if (spdlog::should_log(spdlog::level::trace)) {
+    for (size_t k = first; k < n; ++k) {
+      const Eigen::Vector3d x = keyframes_[k].pose.enu_from_cam().col(0),
+                            px = keyframes_[k].prior.enu_from_cam.col(0);
+      spdlog::trace("solve {}: keyframe {} x heading {:.1f} prior {:.1f} rms {:.2f}", n, k,
+                    std::atan2(x.x(), x.y()) * 57.2958, std::atan2(px.x(), px.y()) * 57.2958, r.rms_px);
+    }
+  }
 }
 
 PoseGraphReport Mapper::finish() {
@@ -336,6 +361,7 @@ PoseGraphReport Mapper::finish() {
   const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
   stats_.solve_s += watch.elapsed_s();
   for (size_t k = 0; k < n; ++k) keyframes_[k].pose = poses[k];
+  update_ground_heights(0);
   stats_.last_rms_px = r.rms_px;
   return r;
 }

@@ -79,9 +79,14 @@ struct MapKeyframe {
   TelemetrySample telemetry;
   MapPose pose;
   PosePrior prior;
+  // The height of the plane the map draws this keyframe on (ENU m): the median of the ground points
+  // its ties see, the local ground under a map whose heights the pose graph measures.
+  double ground_height_m = 0.0;
   KeyframeState state = KeyframeState::kUnplaced;
-  int predecessor_inliers = 0;  // RANSAC inliers of the tie to the source's previous keyframe (0: none)
-  int map_ties = 0;             // ties to earlier keyframes other than the predecessor
+  int predecessor_inliers = 0;    // RANSAC inliers of the tie to the source's previous keyframe (0: none)
+  int map_ties = 0;               // ties to earlier keyframes other than the predecessor
+  bool attitude_flagged = false;  // its images and GPS agreed against its reported heading
+  double attitude_disagreement_deg = 0.0;
   FeatureSet features;
   std::vector<uint8_t> jpeg;
 };
@@ -91,8 +96,10 @@ struct MapperStats {
   int64_t keyframes = 0;
   int64_t ties = 0;  // accepted pairs
   int64_t rejected_pairs = 0;
-  int64_t loops = 0;         // keyframes tied beyond the window (loops closed)
-  int64_t whole_solves = 0;  // re-solves of the whole graph (at most one per window of keyframes)
+  int64_t contradicting_pairs = 0;  // of those, pairs that turned a camera far from its telemetry
+  int64_t attitude_flagged = 0;     // keyframes whose reported heading the images overruled
+  int64_t loops = 0;                // keyframes tied beyond the window (loops closed)
+  int64_t whole_solves = 0;         // re-solves of the whole graph (at most one per window of keyframes)
   int64_t telemetry_fallbacks = 0;
   int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
   double solve_s = 0.0, match_s = 0.0;
@@ -108,7 +115,7 @@ struct MapFrameInput {
   const cv::Mat* image = nullptr;  // BGR, undistorted
   const FeatureSet* features = nullptr;
   Eigen::Matrix3d camera_matrix = Eigen::Matrix3d::Identity();
-  bool has_telemetry = false;
+  bool has_telemetry = false;  // a usable sample (sensor/calibration.h's telemetry_pose accepts it)
   TelemetrySample telemetry;
   Eigen::Matrix3d body_from_camera = Eigen::Matrix3d::Identity();
   bool flow_valid = false;  // now_from_prev holds cam_now_from_cam_prev (prev: frame - 1 of this source)
@@ -137,8 +144,8 @@ class Mapper {
   const std::vector<TiePoints>& ties() const { return ties_; }
   const MapperStats& stats() const { return stats_; }
   const MapperOptions& options() const { return options_; }
-  // Where the map's seams meet: tie t's points of i carried through the ground plane (as the map
-  // draws them) into j by the current poses, against where they were matched in j (median, px of j).
+  // Where the map's seams meet: tie t's points where the map draws them from i and where it draws
+  // them from j (each keyframe on its plane), apart (median, in map pixels of j's ground size).
   double tie_residual_px(size_t t) const;
   // Kinds of ties: along a source's path within the window, a loop (the same source, beyond the
   // window), or between two sources.
@@ -146,7 +153,8 @@ class Mapper {
   TieKind tie_kind(size_t t) const;
   // Median ground size of a keyframe pixel at its centre (m).
   double median_gsd_m() const;
-  // keyframe k's ground (E, N) from its pixels, under its current pose (plane z = 0).
+  // keyframe k's ground (E, N) from its pixels, under its current pose, on its plane
+  // z = ground_height_m.
   Eigen::Matrix3d ground_from_cam(size_t k) const;
 
  private:
@@ -159,6 +167,12 @@ class Mapper {
   void place_by(size_t k, size_t b, const Eigen::Matrix3d& b_from_k);
   void place_fallback(size_t k, size_t p, const Eigen::Matrix3d* p_from_k, const MapFrameInput& f);
   void seed_points(size_t k);
+  // False when the pair b_from_a contradicts keyframe a's telemetry (mapper_pairs.cc says how);
+  // it may flag a's attitude instead.
+  bool check_against_telemetry(size_t a, size_t b, const Eigen::Matrix3d& b_from_a);
+  double max_disagreement_deg() const { return std::max(25.0, 5.0 * options_.yaw_sigma_deg); }
+  struct PairMatches;
+  PairMatches match_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force) const;
   // Matches keyframe a with b (search region around b_from_a_prior, or all against all) and keeps
   // the RANSAC inliers as a tie (i = a, j = b). False, and nothing kept, below min_inliers.
   bool tie_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force, int* inliers,
@@ -167,6 +181,7 @@ class Mapper {
   // placed keyframes of other sources).
   std::vector<size_t> map_neighbours(size_t k, size_t predecessor) const;
   void solve_window(bool whole);
+  void update_ground_heights(size_t first);
 
   MapperOptions options_;
   LocalEnu enu_;

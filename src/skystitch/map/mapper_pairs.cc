@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include <Eigen/Geometry>
 #include <opencv2/imgcodecs.hpp>
+#include <spdlog/spdlog.h>
 
 #include "skystitch/estimate/homography_estimator.h"
 #include "skystitch/geometry/camera.h"
@@ -49,38 +51,96 @@ Polygon footprint(const Eigen::Matrix3d& ground_from_cam, int width, int height)
 
 }  // namespace
 
-bool Mapper::tie_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force,
-                      int* inliers, Eigen::Matrix3d* b_from_a) {
-  *inliers = 0;
+// The matches of a with b and their RANSAC model: the search region around b_from_a_prior (its
+// radius in full-image pixels, so scaled with the detection shrink), or all against all.
+struct Mapper::PairMatches {
+  std::vector<Eigen::Vector2d> src, dst;
+  RansacReport<Eigen::Matrix3d> ransac;
+};
+
+Mapper::PairMatches Mapper::match_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior,
+                                       bool brute_force) const {
   const FeatureSet& fa = keyframes_[a].features;
   const FeatureSet& fb = keyframes_[b].features;
-  if (fa.size() < 4 || fb.size() < 4) return false;
+  const double shrink = std::max<double>({1.0, fa.detect_scale, fb.detect_scale});
+  PairMatches pm;
   MatchReport m;
   if (brute_force || !b_from_a_prior.allFinite()) {
     m = match_brute_force(fa, fb, options_.match);
   } else {
-    const FeatureGrid grid(fb, options_.match.grid_cols, options_.match.grid_rows);
-    m = match_search_region(fa, grid, b_from_a_prior, options_.match);
+    MatchOptions mo = options_.match;
+    mo.radius_px *= shrink;
+    const FeatureGrid grid(fb, mo.grid_cols, mo.grid_rows);
+    m = match_search_region(fa, grid, b_from_a_prior, mo);
   }
-  std::vector<Eigen::Vector2d> src, dst;
   for (const FeatureMatch& fm : m.matches) {
-    src.emplace_back(fa.keypoints[static_cast<size_t>(fm.a)].x, fa.keypoints[static_cast<size_t>(fm.a)].y);
-    dst.emplace_back(fb.keypoints[static_cast<size_t>(fm.b)].x, fb.keypoints[static_cast<size_t>(fm.b)].y);
+    pm.src.emplace_back(fa.keypoints[static_cast<size_t>(fm.a)].x, fa.keypoints[static_cast<size_t>(fm.a)].y);
+    pm.dst.emplace_back(fb.keypoints[static_cast<size_t>(fm.b)].x, fb.keypoints[static_cast<size_t>(fm.b)].y);
   }
-  if (static_cast<int>(src.size()) < options_.min_inliers) {
-    ++stats_.rejected_pairs;
-    return false;
-  }
+  if (static_cast<int>(pm.src.size()) < options_.min_inliers) return pm;
   RansacOptions ro = options_.ransac;
-  // Features found on a shrunk image are only as precise as its pixels.
-  ro.inlier_threshold_px *= std::max<double>({1.0, fa.detect_scale, fb.detect_scale});
+  ro.inlier_threshold_px *= shrink;  // features found on a shrunk image are only as precise as its pixels
   ro.random_seed = ransac_detail::mix(ro.random_seed, a * 1000003u + b);
-  const HomographyEstimator estimator(&src, &dst);
-  const RansacReport<Eigen::Matrix3d> r = ransac(estimator, ro);
-  if (!r.success || r.inliers < options_.min_inliers) {
+  const HomographyEstimator estimator(&pm.src, &pm.dst);
+  pm.ransac = ransac(estimator, ro);
+  spdlog::debug("map: keyframes {}-{}: {} matches{}, {} inliers", a, b, pm.src.size(),
+                brute_force ? " (all pairs)" : "", pm.ransac.inliers);
+  return pm;
+}
+
+// Images and telemetry check each other. A pair that turns keyframe a far from its reported
+// orientation is a false match (repetitive ground) unless it also puts a where its GPS says: then
+// the attitude is what is wrong (a compass or gimbal yaw 180 degrees off, as over one strip of the
+// Brighton survey), and a's orientation prior is dropped, the disagreement logged with its size.
+bool Mapper::check_against_telemetry(size_t a, size_t b, const Eigen::Matrix3d& b_from_a) {
+  MapKeyframe& ka = keyframes_[a];
+  if (!ka.prior.attitude || ka.attitude_flagged || keyframes_[b].state == KeyframeState::kUnplaced)
+    return true;
+  CameraPose implied;
+  if (!pose_from_ground_homography(ka.camera_matrix, ground_from_cam(b) * b_from_a, &implied)) return false;
+  const double off_deg = Eigen::AngleAxisd(ka.prior.enu_from_cam.transpose() * implied.enu_from_cam).angle() *
+                         180.0 / 3.14159265358979;
+  if (off_deg <= max_disagreement_deg()) return true;
+  const double off_m = ka.prior.horizontal ? (implied.position.head<2>() - ka.prior.en).norm() : 1e9;
+  if (off_m > std::max(10.0, 3.0 * ka.prior.sigma_horizontal_m)) {
+    spdlog::debug(
+        "map: keyframes {}-{}: the pair turns {} {:.0f} deg from its telemetry and puts it {:.1f} m from "
+        "its GPS: not tied",
+        a, b, a, off_deg, off_m);
+    return false;
+  }
+  ka.attitude_flagged = true;
+  ka.attitude_disagreement_deg = off_deg;
+  ka.prior.sigma_yaw_deg = 180.0;
+  ++stats_.attitude_flagged;
+  if (stats_.attitude_flagged == 1 || spdlog::should_log(spdlog::level::debug))
+    spdlog::info(
+        "map: source {} frame {}: its images turn it {:.0f} deg from its reported attitude where its GPS "
+        "agrees ({:.1f} m): its heading is taken from the images (later keyframes are counted)",
+        ka.source, ka.frame, off_deg, off_m);
+  return true;
+}
+
+bool Mapper::tie_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force,
+                      int* inliers, Eigen::Matrix3d* b_from_a) {
+  *inliers = 0;
+  if (keyframes_[a].features.size() < 4 || keyframes_[b].features.size() < 4) return false;
+  PairMatches pm = match_pair(a, b, b_from_a_prior, brute_force);
+  auto good = [&] { return pm.ransac.success && pm.ransac.inliers >= options_.min_inliers; };
+  // A search region that found too little (a GPS or compass far off) gets one pass over all pairs.
+  if (!good() && !brute_force) pm = match_pair(a, b, b_from_a_prior, true);
+  if (!good()) {
     ++stats_.rejected_pairs;
     return false;
   }
+  if (!check_against_telemetry(a, b, pm.ransac.model)) {
+    ++stats_.rejected_pairs;
+    ++stats_.contradicting_pairs;
+    return false;
+  }
+  const std::vector<Eigen::Vector2d>& src = pm.src;
+  const std::vector<Eigen::Vector2d>& dst = pm.dst;
+  const RansacReport<Eigen::Matrix3d>& r = pm.ransac;
   std::vector<size_t> in;
   for (size_t i = 0; i < r.inlier_mask.size(); ++i) {
     if (r.inlier_mask[i]) in.push_back(i);
@@ -144,11 +204,13 @@ double Mapper::tie_residual_px(size_t t) const {
   const TiePoints& tie = ties_[t];
   const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
   const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
+  const Eigen::Matrix3d ga = ground_from_cam(static_cast<size_t>(tie.i));
+  const Eigen::Matrix3d gb = ground_from_cam(static_cast<size_t>(tie.j));
+  const double gsd = std::max(1e-9, (b.pose.p[2] - b.ground_height_m) / b.camera_matrix(0, 0));
   std::vector<double> r;
-  for (size_t m = 0; m < tie.xi.size(); ++m) {
-    const std::array<double, 3> g = ground_point(a.camera_matrix, a.pose, tie.xi[m]);
-    r.push_back((reproject(b.camera_matrix, b.pose, {g[0], g[1], g[2]}) - tie.xj[m]).norm());
-  }
+  for (size_t m = 0; m < tie.xi.size(); ++m)
+    r.push_back((apply_homography(ga, tie.xi[m]) - apply_homography(gb, tie.xj[m])).norm() / gsd);
+  (void)a;
   return median(r);
 }
 

@@ -34,7 +34,7 @@ namespace {
 
 // Frame k's input for the mapper from a packet (its features decoded), or an error.
 Result<MapFrameInput> mapper_input(const FramePacket& p, int source, const CameraCalibration& c,
-                                   FeatureSet* features) {
+                                   const LocalEnu& enu, FeatureSet* features) {
   auto f = deserialize_features(p.features);
   if (!f.ok()) return Status::error("features: " + f.status().message());
   *features = std::move(*f);
@@ -46,7 +46,8 @@ Result<MapFrameInput> mapper_input(const FramePacket& p, int source, const Camer
   in.features = features;
   in.camera_matrix = c.intrinsics.camera_matrix;
   in.body_from_camera = c.body_from_camera;
-  in.has_telemetry = p.telemetry.is_finite();
+  CameraPose reported;
+  in.has_telemetry = telemetry_pose(enu, c, p.telemetry, &reported);
   in.telemetry = p.telemetry;
   in.flow_valid = p.flow.valid && p.flow.from_frame == p.frame - 1;
   in.now_from_prev = p.flow.now_from_prev;
@@ -58,6 +59,7 @@ Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, con
             std::vector<double>* frame_ms, MapSummary* summary) {
   ProgressBar bar("map", frames.instants(), "frames", o.progress);
   bool warned = false;
+  const LocalEnu enu(scene.info().reference);
   while (true) {
     if (o.cancel != nullptr && o.cancel->load()) {
       summary->cancelled = true;
@@ -71,7 +73,8 @@ Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, con
       if (set.packets[s] == nullptr) continue;
       FeatureSet features;
       const Stopwatch watch;
-      auto in = mapper_input(*set.packets[s], static_cast<int>(s), scene.uavs()[s].calibration, &features);
+      auto in =
+          mapper_input(*set.packets[s], static_cast<int>(s), scene.uavs()[s].calibration, enu, &features);
       Result<bool> added = in.ok() ? mapper.add(*in) : Result<bool>(in.status());
       if (!added.ok()) {
         ++summary->dropped;
@@ -105,7 +108,9 @@ nlohmann::json keyframe_json(const MapKeyframe& kf, const RecordedScene& scene, 
                       {"attitude_deg", {a.roll_deg, a.pitch_deg, a.yaw_deg}},
                       {"pose", kf.pose.p},
                       {"predecessor_inliers", kf.predecessor_inliers},
-                      {"map_ties", kf.map_ties}};
+                      {"map_ties", kf.map_ties},
+                      {"ground_height_m", kf.ground_height_m}};
+  if (kf.attitude_flagged) j["attitude_disagreement_deg"] = kf.attitude_disagreement_deg;
   // Images and telemetry check each other: how far the placement is from the GPS fix.
   if (kf.has_telemetry) {
     const Eigen::Vector3d fix =
@@ -167,6 +172,8 @@ void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSum
   s->loops = mapper.stats().loops;
   s->dropped += mapper.stats().dropped;
   s->whole_solves = mapper.stats().whole_solves;
+  s->rejected_pairs = mapper.stats().rejected_pairs;
+  s->contradicting_pairs = mapper.stats().contradicting_pairs;
   std::vector<double> seams[3];
   for (size_t t = 0; t < mapper.ties().size(); ++t)
     seams[static_cast<int>(mapper.tie_kind(t))].push_back(mapper.tie_residual_px(t));
@@ -212,8 +219,13 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
       {"dropped", s.dropped},
       {"rms_px", s.rms_px},
       {"whole_solves", s.whole_solves},
-      {"seam_residual_px", {{"sequential", s.seam_px[0]}, {"loop", s.seam_px[1]}, {"cross_source", s.seam_px[2]}}},
-      {"seam_ties", {{"sequential", s.seam_ties[0]}, {"loop", s.seam_ties[1]}, {"cross_source", s.seam_ties[2]}}},
+      {"rejected_pairs", s.rejected_pairs},
+      {"contradicting_pairs", s.contradicting_pairs},
+      {"attitude_flagged", mapper.stats().attitude_flagged},
+      {"seam_residual_px",
+       {{"sequential", s.seam_px[0]}, {"loop", s.seam_px[1]}, {"cross_source", s.seam_px[2]}}},
+      {"seam_ties",
+       {{"sequential", s.seam_ties[0]}, {"loop", s.seam_ties[1]}, {"cross_source", s.seam_ties[2]}}},
       {"ms_per_frame", {s.ms_per_frame[0], s.ms_per_frame[1], s.ms_per_frame[2]}},
       {"blend_ms_per_keyframe",
        {s.blend_ms_per_keyframe[0], s.blend_ms_per_keyframe[1], s.blend_ms_per_keyframe[2]}},
@@ -305,12 +317,14 @@ Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& ou
   summary.gsd_m = o.gsd_m > 0 ? o.gsd_m : mapper.median_gsd_m();
   summarise(mapper, frame_ms, &summary);
   spdlog::info(
-      "{} keyframes of {} frames: {} registered, {} by telemetry, {} unplaced; {} ties, {} loops closed; "
+      "{} keyframes of {} frames: {} registered, {} by telemetry, {} unplaced; {} ties ({} pairs refused, {} "
+      "against the telemetry), {} loops closed; "
       "final solve {:.2f} px rms in {:.1f} s; seams (median px): along paths {:.2f} ({}), loops {:.2f} ({}), "
       "between sources {:.2f} ({})",
       summary.keyframes, summary.source_frames, summary.registered, summary.telemetry, summary.unplaced,
-      summary.ties, summary.loops, summary.rms_px, final_solve.seconds, summary.seam_px[0], summary.seam_ties[0],
-      summary.seam_px[1], summary.seam_ties[1], summary.seam_px[2], summary.seam_ties[2]);
+      summary.ties, summary.rejected_pairs, summary.contradicting_pairs, summary.loops, summary.rms_px,
+      final_solve.seconds, summary.seam_px[0], summary.seam_ties[0], summary.seam_px[1], summary.seam_ties[1],
+      summary.seam_px[2], summary.seam_ties[2]);
   if (Status s = write_map(mapper, *scene, out_dir, o, &summary); !s) return s;
   summary.seconds = watch.elapsed_s();
   spdlog::info(

@@ -36,7 +36,8 @@ struct MapSummary {
   int64_t instants = 0, source_frames = 0;
   int64_t keyframes = 0, registered = 0, telemetry = 0, unplaced = 0;
   int64_t ties = 0, loops = 0, dropped = 0;
-  double rms_px = 0.0;  // of the final solve
+  int64_t rejected_pairs = 0, contradicting_pairs = 0;  // pairs not tied; of them, against the telemetry
+  double rms_px = 0.0;                                  // of the final solve
   double gsd_m = 0.0;
   int width = 0, height = 0;  // of the map in its own pixels
   int epsg = 0;

@@ -7,7 +7,9 @@
 
 #include <Eigen/Core>
 
+#include "skystitch/geo/wgs84.h"
 #include "skystitch/geometry/camera.h"
+#include "skystitch/sensor/telemetry.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -24,5 +26,11 @@ struct CameraCalibration {
 // body_from_camera gets the default mounting.
 Result<CameraCalibration> read_calibration(const std::string& path);
 Status write_calibration(const std::string& path, const CameraCalibration& calibration);
+
+// The camera pose a telemetry sample reports: WGS84 position to ENU at the ground's height plus the
+// altitude above ground, attitude through the mounting. False when the sample is unusable (NaN, or
+// not above the ground).
+bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration, const TelemetrySample& telemetry,
+                    CameraPose* pose);
 
 }  // namespace skystitch

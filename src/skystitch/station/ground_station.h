@@ -90,12 +90,6 @@ struct SourceSetup {
   CameraCalibration calibration;
 };
 
-// The camera pose a telemetry sample reports: WGS84 position to ENU at the ground's height plus the
-// altitude above ground, attitude through the mounting. False when the sample is unusable (NaN, or
-// not above the ground).
-bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration, const TelemetrySample& telemetry,
-                    CameraPose* pose);
-
 class GroundStation {
  public:
   // `reference`: origin of the world frame (the scene's). `canvas`: the panorama's placement.

@@ -1,0 +1,175 @@
+// `skystitch map` end to end (issue 15): simulated paths mapped and measured against their truth,
+// and the real Brighton survey as a path, its GeoTIFF against the photos' EXIF footprints.
+#include "skystitch/offline/map_driver.h"
+
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "skystitch/eval/map_eval.h"
+#include "skystitch/geometry/camera.h"
+#include "skystitch/geometry/polygon.h"
+#include "skystitch/offline/importer.h"
+#include "skystitch/sim/testing.h"
+
+namespace skystitch {
+namespace {
+
+namespace fs = std::filesystem;
+
+// A small, quick path scene: 640 x 512 cameras at 20 m, 2 frames/s, the default wind and GPS errors.
+SimulatorOptions path_scene(PathShape shape, double seconds, double speed) {
+  SimulatorOptions o = testing::one_uav_options(640, 512, false);
+  o.formation.path = true;
+  o.formation.path_shape = shape;
+  o.formation.speed_mps = speed;
+  o.fps = 2.0;
+  o.seconds = seconds;
+  return o;
+}
+
+MapRunOptions quiet_map(Positioning positioning) {
+  MapRunOptions o;
+  o.progress = false;
+  o.mapper.positioning = positioning;
+  return o;
+}
+
+struct Mapped {
+  MapSummary summary;
+  MapEvalReport eval;
+};
+
+Mapped map_and_eval(const std::string& scene, const std::string& out, const MapRunOptions& o) {
+  Mapped m;
+  auto s = map_scene(scene, out, o);
+  EXPECT_TRUE(s.ok()) << s.status().message();
+  if (!s.ok()) return m;
+  m.summary = *s;
+  auto e = evaluate_map(scene, out);
+  EXPECT_TRUE(e.ok()) << e.status().message();
+  if (e.ok()) m.eval = *e;
+  std::fputs(format_map_eval_table(m.eval).c_str(), stdout);
+  return m;
+}
+
+const MapErrorStats& stats(const Mapped& m, const std::string& alignment) {
+  static const MapErrorStats none;
+  const MapErrorStats* s = m.eval.find(alignment);
+  EXPECT_NE(s, nullptr) << alignment;
+  return s ? *s : none;
+}
+
+// A 120 m strip: with GPS the map is true to a GSD over a few footprints and ends within the GPS's
+// own error; GPS-denied (one fix where it starts, altitude and attitude after) and images-only
+// drift is reported and bounded; the files are what a GIS reads.
+TEST(MapDriver, AStripIsMappedTrueLocallyAndEndsWithinTheGpsError) {
+  testing::TempDir dir("map_strip");
+  testing::simulate(path_scene(PathShape::kLine, 24.0, 5.0), dir.file("scene"));
+  const Mapped gps = map_and_eval(dir.file("scene"), dir.file("gps"), quiet_map(Positioning::kGps));
+  EXPECT_GE(gps.summary.keyframes, 20);
+  EXPECT_EQ(gps.summary.unplaced, 0);
+  EXPECT_LE(stats(gps, "local").median_gsd, 1.0);
+  EXPECT_LE(stats(gps, "local").p95_gsd, 3.0);
+  // Telemetry alone misplaces a frame's points by its GPS error, tens of GSD apart from its neighbours'.
+  EXPECT_LE(stats(gps, "similarity").median_gsd, 5.0);
+  EXPECT_LE(stats(gps, "none").end_error_m,
+            1.5 * gps.eval.gps_error_median_m + 0.005 * gps.eval.path_length_m);
+
+  const Mapped denied = map_and_eval(dir.file("scene"), dir.file("denied"), quiet_map(Positioning::kDenied));
+  EXPECT_LE(stats(denied, "local").median_gsd, 1.0);
+  EXPECT_LE(stats(denied, "start-similarity").end_error_share, 0.02);  // 500 m: 0.01 % (bench/map_strip.sh)
+
+  const Mapped images = map_and_eval(dir.file("scene"), dir.file("images"), quiet_map(Positioning::kImages));
+  EXPECT_EQ(images.summary.unplaced, 0);
+  EXPECT_LE(stats(images, "local").median_gsd, 1.0);
+  EXPECT_LE(stats(images, "start-similarity").end_error_share, 0.10);
+
+  auto tif = read_geotiff_info(dir.file("gps") + "/map.tif");
+  ASSERT_TRUE(tif.ok()) << tif.status().message();
+  EXPECT_EQ(tif->epsg, 32648);  // the simulator's reference (1.30 N, 103.78 E) lies in UTM 48N
+  EXPECT_TRUE(tif->has_alpha);
+  EXPECT_EQ(tif->bands, 4);
+  std::ifstream geojson(dir.file("gps") + "/footprints.geojson");
+  const nlohmann::json fc = nlohmann::json::parse(geojson);
+  EXPECT_EQ(static_cast<int64_t>(fc.at("features").size()), gps.summary.keyframes);
+  EXPECT_EQ(fc.at("features")[0].at("geometry").at("coordinates")[0].size(), 5u);  // a closed quad
+}
+
+// A three-strip lawnmower survey: the strips tie to each other (loops closed) and meet within 2 px.
+TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
+  testing::TempDir dir("map_lawnmower");
+  SimulatorOptions o = path_scene(PathShape::kLawnmower, 40.0, 4.0);
+  testing::simulate(o, dir.file("scene"));
+  const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), quiet_map(Positioning::kGps));
+  EXPECT_GT(m.summary.loops, 0);
+  EXPECT_GT(m.summary.seam_ties[1], 5);
+  EXPECT_LT(m.summary.seam_px[1], 2.0);
+  EXPECT_LE(stats(m, "local").median_gsd, 1.0);
+}
+
+// Two UAVs crossing: one map, tied where they cross within 2 px.
+TEST(MapDriver, TwoCrossingUavsMakeOneMapTiedAtTheCrossing) {
+  testing::TempDir dir("map_cross");
+  testing::simulate(path_scene(PathShape::kCross, 20.0, 4.0), dir.file("scene"));
+  const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), quiet_map(Positioning::kGps));
+  EXPECT_GT(m.summary.seam_ties[2], 2);
+  EXPECT_LT(m.summary.seam_px[2], 2.0);
+  EXPECT_EQ(m.summary.unplaced, 0);
+}
+
+// The real Brighton survey flown as one path: a GeoTIFF that GDAL reads, in WGS84, whose corners
+// lie within 5 m of the box around the photos' EXIF footprints.
+TEST(MapDriver, TheBrightonSurveyMapsWithinFiveMetresOfItsExifFootprints) {
+  const std::string images = testing::shared_data_dir() + "/brighton_beach/images";
+  if (!fs::exists(images)) GTEST_SKIP() << images << " is absent (../shared/data not beside the checkout)";
+  testing::TempDir dir("map_brighton");
+  ImportOptions io;
+  io.progress = false;
+  auto imported = import_scene(images, dir.file("scene"), io);
+  ASSERT_TRUE(imported.ok()) << imported.status().message();
+  MapRunOptions o = quiet_map(Positioning::kGps);
+  o.crs = MapCrs::kWgs84;
+  o.gsd_m = 0.05;
+  o.frames.uav.orb.max_features = 3000;
+  auto summary = map_scene(dir.file("scene"), dir.file("map"), o);
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_EQ(summary->keyframes, 18);
+  EXPECT_EQ(summary->unplaced, 0);
+  auto tif = read_geotiff_info(dir.file("map") + "/map.tif");
+  ASSERT_TRUE(tif.ok()) << tif.status().message();
+  EXPECT_EQ(tif->epsg, 4326);
+  EXPECT_TRUE(tif->has_alpha);
+
+  auto scene = RecordedScene::open(dir.file("scene"));
+  ASSERT_TRUE(scene.ok());
+  const LocalEnu enu(scene->info().reference);
+  const RecordedUav& uav = scene->uavs()[0];
+  Eigen::Vector4d exif(1e9, 1e9, -1e9, -1e9);  // e_min, n_min, e_max, n_max
+  for (const TelemetrySample& t : uav.telemetry) {
+    CameraPose pose;
+    pose.position = enu.enu_from_geodetic({t.lat_deg, t.lon_deg, enu.reference().alt_m});
+    pose.position.z() = t.alt_agl_m;
+    pose.enu_from_cam = camera_orientation(t, uav.calibration.body_from_camera);
+    const Eigen::Matrix3d g = ground_from_cam(uav.calibration.intrinsics.camera_matrix, pose);
+    for (const Eigen::Vector2d& v :
+         transform_polygon(g, rectangle(-0.5, -0.5, uav.calibration.intrinsics.width - 0.5,
+                                        uav.calibration.intrinsics.height - 0.5))) {
+      exif = Eigen::Vector4d(std::min(exif[0], v.x()), std::min(exif[1], v.y()), std::max(exif[2], v.x()),
+                             std::max(exif[3], v.y()));
+    }
+  }
+  const Eigen::Vector3d ul =
+      enu.enu_from_geodetic({tif->upper_left.y(), tif->upper_left.x(), enu.reference().alt_m});
+  const Eigen::Vector3d lr =
+      enu.enu_from_geodetic({tif->lower_right.y(), tif->lower_right.x(), enu.reference().alt_m});
+  const Eigen::Vector4d map(ul.x(), lr.y(), lr.x(), ul.y());
+  std::printf("Brighton: map box E %.1f..%.1f N %.1f..%.1f m; EXIF footprints E %.1f..%.1f N %.1f..%.1f m\n",
+              map[0], map[2], map[1], map[3], exif[0], exif[2], exif[1], exif[3]);
+  for (int k = 0; k < 4; ++k) EXPECT_LT(std::abs(map[k] - exif[k]), 5.0) << "edge " << k;
+}
+
+}  // namespace
+}  // namespace skystitch
