@@ -55,6 +55,7 @@ OptionProblems MapperOptions::check() const {
                "must be in (0, 1)")
       .at_least("window", window, 2)
       .at_least("map_neighbours", map_neighbours, 0)
+      .above("loop_seam_px", loop_seam_px, 0.0)
       .require(min_neighbour_overlap > 0.0 && min_neighbour_overlap < 1.0, "min_neighbour_overlap",
                min_neighbour_overlap, "must be in (0, 1)")
       .at_least("max_points_per_tie", max_points_per_tie, 8)
@@ -100,7 +101,7 @@ double Mapper::median_gsd_m() const {
   return g[g.size() / 2];
 }
 
-bool Mapper::wants_keyframe(SourceTrack& track, const MapFrameInput& f) const {
+bool Mapper::wants_keyframe(SourceTrack& track, const MapFrameInput& f) {
   if (track.last_keyframe < 0) return true;
   if (f.flow_valid && f.frame == track.last_frame + 1 && track.chain_valid) {
     track.kf_from_now = normalize_homography(track.kf_from_now * f.now_from_prev.inverse());
@@ -111,6 +112,7 @@ bool Mapper::wants_keyframe(SourceTrack& track, const MapFrameInput& f) const {
   Eigen::Matrix3d kf_from_now;
   if (track.chain_valid) {
     kf_from_now = track.kf_from_now;
+    compare_slide(kf, f, kf_from_now);
   } else if (f.has_telemetry && kf.has_telemetry && options_.positioning != Positioning::kImages) {
     const CameraPose now = telemetry_pose(enu_, f.telemetry, f.body_from_camera);
     kf_from_now = normalize_homography(
@@ -121,6 +123,30 @@ bool Mapper::wants_keyframe(SourceTrack& track, const MapFrameInput& f) const {
   }
   return overlap_share(kf_from_now, f.image->cols, f.image->rows, kf.width, kf.height) <
          options_.keyframe_overlap;
+}
+
+// Telemetry against images for a frame the flow carries from its keyframe: how far the telemetry
+// moved the view's centre since the keyframe, against how far the images moved it (a KLV camera
+// that slides across the map while its pixels show one spot).
+void Mapper::compare_slide(const MapKeyframe& kf, const MapFrameInput& f,
+                           const Eigen::Matrix3d& kf_from_now) {
+  if (!f.has_telemetry || !kf.has_telemetry || kf.state == KeyframeState::kUnplaced) return;
+  const Eigen::Vector2d centre(0.5 * (f.image->cols - 1), 0.5 * (f.image->rows - 1));
+  const Eigen::Matrix3d kf_tel =
+      skystitch::ground_from_cam(kf.camera_matrix, telemetry_pose(enu_, kf.telemetry, f.body_from_camera));
+  const Eigen::Matrix3d now_tel =
+      skystitch::ground_from_cam(f.camera_matrix, telemetry_pose(enu_, f.telemetry, f.body_from_camera));
+  const size_t k = static_cast<size_t>(&kf - keyframes_.data());
+  const Eigen::Vector2d by_telemetry = apply_homography(now_tel, centre) - apply_homography(kf_tel, centre);
+  const Eigen::Vector2d by_images =
+      apply_homography(ground_from_cam(k), apply_homography(kf_from_now, centre)) -
+      apply_homography(ground_from_cam(k), centre);
+  const double slide = (by_telemetry - by_images).norm();
+  if (std::isfinite(slide) && slide > stats_.telemetry_slide_m) {
+    stats_.telemetry_slide_m = slide;
+    stats_.telemetry_slide_source = f.source;
+    stats_.telemetry_slide_frame = f.frame;
+  }
 }
 
 PosePrior Mapper::prior_for(const MapFrameInput& f) const {
@@ -246,21 +272,25 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
   if (kf.state == KeyframeState::kUnplaced) ++stats_.telemetry_fallbacks;
   seed_points(k);
   stats_.match_s += match_watch.elapsed_s();
-  bool loop = false;
+  std::vector<size_t> loop_ties;
   for (size_t t : ties_of_[k]) {
     const size_t other = static_cast<size_t>(ties_[t].j);
-    if (other + static_cast<size_t>(options_.window) < k) loop = true;
+    if (other + static_cast<size_t>(options_.window) < k) loop_ties.push_back(t);
   }
-  // A loop re-solves the whole graph, once per window of keyframes: a strip running along an earlier
-  // one ties to it at every keyframe, and the whole solve's cost grows with the map.
-  const bool whole = loop && (last_whole_ < 0 || k >= static_cast<size_t>(last_whole_ + options_.window));
-  if (loop) ++stats_.loops;
-  if (whole) {
+  if (!loop_ties.empty()) ++stats_.loops;
+  const Stopwatch solve_watch;
+  solve_window(false);
+  // A loop whose seam the window could not close re-solves the whole graph, at most once per window
+  // of keyframes: the whole solve's cost grows with the map, and a strip running along an earlier
+  // one ties to it at every keyframe.
+  double worst = 0.0;
+  for (size_t t : loop_ties) worst = std::max(worst, tie_residual_px(t));
+  if (worst > options_.loop_seam_px &&
+      (last_whole_ < 0 || k >= static_cast<size_t>(last_whole_ + options_.window))) {
     last_whole_ = static_cast<long>(k);
     ++stats_.whole_solves;
+    solve_window(true);
   }
-  const Stopwatch solve_watch;
-  solve_window(whole);
   stats_.solve_s += solve_watch.elapsed_s();
 }
 
@@ -342,6 +372,7 @@ void Mapper::solve_window(bool whole) {
 
 PoseGraphReport Mapper::finish() {
   const size_t n = keyframes_.size();
+  if (n == 0) return PoseGraphReport{};
   std::vector<bool> variable(n, false);
   std::vector<MapPose> poses(n);
   std::vector<PosePrior> priors(n);

@@ -3,8 +3,9 @@
 // predecessor (features, search region predicted by the on-board flow) and to every earlier
 // keyframe of any source that its footprint overlaps (the map already built: loops closed, paths of
 // other UAVs merged), then placed by a pose-graph least squares (pose_graph.h) over a window of the
-// newest keyframes; a tie that reaches outside the window closes a loop and re-solves the whole
-// graph. finish() solves everything once more; compose() blends the keyframes into a TileMap.
+// newest keyframes; a tie that reaches outside the window closes a loop, and re-solves the whole
+// graph where the window leaves its seam open. finish() solves everything once more; compose()
+// blends the keyframes into a TileMap.
 //
 // Positioning:
 //  - kGps: GPS, altitude and attitude priors (the map is georeferenced through them).
@@ -41,9 +42,10 @@ inline constexpr EnumName<Positioning> kPositioningNames[] = {
 struct MapperOptions {
   Positioning positioning = Positioning::kGps;
   double keyframe_overlap =
-      0.7;                 // a frame becomes a keyframe when it shares less than this with the last one
-  int window = 8;          // newest keyframes the incremental solve moves
-  int map_neighbours = 4;  // earlier keyframes (beyond the predecessor) a keyframe is matched with
+      0.7;                    // a frame becomes a keyframe when it shares less than this with the last one
+  int window = 8;             // newest keyframes the incremental solve moves
+  int map_neighbours = 4;     // earlier keyframes (beyond the predecessor) a keyframe is matched with
+  double loop_seam_px = 1.0;  // a loop whose seam the window solve leaves above this re-solves everything
   double min_neighbour_overlap = 0.15;  // footprint overlap share (of the smaller) for a map neighbour
   int max_points_per_tie = 100;         // matches kept per pair (spread over the overlap)
   int min_inliers = 25;                 // fewer RANSAC inliers: the pair is not used
@@ -100,6 +102,11 @@ struct MapperStats {
   int64_t attitude_flagged = 0;     // keyframes whose reported heading the images overruled
   int64_t loops = 0;                // keyframes tied beyond the window (loops closed)
   int64_t whole_solves = 0;         // re-solves of the whole graph (at most one per window of keyframes)
+  // The largest disagreement between where a source's telemetry moved its view since its last
+  // keyframe and where its images (the flow) moved it, and at which frame (m; -1: none measured).
+  double telemetry_slide_m = 0.0;
+  int telemetry_slide_source = -1;
+  int64_t telemetry_slide_frame = -1;
   int64_t telemetry_fallbacks = 0;
   int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
   double solve_s = 0.0, match_s = 0.0;
@@ -159,7 +166,8 @@ class Mapper {
 
  private:
   struct SourceTrack;
-  bool wants_keyframe(SourceTrack& track, const MapFrameInput& f) const;
+  bool wants_keyframe(SourceTrack& track, const MapFrameInput& f);
+  void compare_slide(const MapKeyframe& kf, const MapFrameInput& f, const Eigen::Matrix3d& kf_from_now);
   PosePrior prior_for(const MapFrameInput& f) const;
   void place_first(MapKeyframe& kf, const MapFrameInput& f) const;
   void register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d* pred_from_k,

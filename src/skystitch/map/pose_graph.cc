@@ -228,6 +228,7 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
     touch(static_cast<int>(k));
     add_prior(problem, (*poses)[k].p.data(), priors[k]);
   }
+  if (problem.NumResidualBlocks() == 0) return report;  // nothing to fit (no ties, no priors)
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::SPARSE_SCHUR;
   so.max_num_iterations = options.max_iterations;

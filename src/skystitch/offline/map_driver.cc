@@ -222,6 +222,12 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
       {"rejected_pairs", s.rejected_pairs},
       {"contradicting_pairs", s.contradicting_pairs},
       {"attitude_flagged", mapper.stats().attitude_flagged},
+      {"telemetry_slide",
+       {{"m", mapper.stats().telemetry_slide_m},
+        {"source", mapper.stats().telemetry_slide_source < 0
+                       ? std::string()
+                       : scene.uavs()[static_cast<size_t>(mapper.stats().telemetry_slide_source)].id},
+        {"frame", mapper.stats().telemetry_slide_frame}}},
       {"seam_residual_px",
        {{"sequential", s.seam_px[0]}, {"loop", s.seam_px[1]}, {"cross_source", s.seam_px[2]}}},
       {"seam_ties",
@@ -316,6 +322,13 @@ Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& ou
   summary.rms_px = final_solve.rms_px;
   summary.gsd_m = o.gsd_m > 0 ? o.gsd_m : mapper.median_gsd_m();
   summarise(mapper, frame_ms, &summary);
+  const MapperStats& ms = mapper.stats();
+  if (ms.telemetry_slide_source >= 0 && ms.telemetry_slide_m > 5.0)
+    spdlog::warn(
+        "{}: by frame {} its telemetry had moved its view {:.1f} m further than its images did since its "
+        "last keyframe: the map follows the images (map.json telemetry_slide)",
+        scene->uavs()[static_cast<size_t>(ms.telemetry_slide_source)].id, ms.telemetry_slide_frame,
+        ms.telemetry_slide_m);
   spdlog::info(
       "{} keyframes of {} frames: {} registered, {} by telemetry, {} unplaced; {} ties ({} pairs refused, {} "
       "against the telemetry), {} loops closed; "

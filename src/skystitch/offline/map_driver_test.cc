@@ -96,6 +96,9 @@ TEST(MapDriver, AStripIsMappedTrueLocallyAndEndsWithinTheGpsError) {
   const nlohmann::json fc = nlohmann::json::parse(geojson);
   EXPECT_EQ(static_cast<int64_t>(fc.at("features").size()), gps.summary.keyframes);
   EXPECT_EQ(fc.at("features")[0].at("geometry").at("coordinates")[0].size(), 5u);  // a closed quad
+  std::ifstream map_json(dir.file("gps") + "/map.json");
+  const nlohmann::json mj = nlohmann::json::parse(map_json);
+  EXPECT_LT(mj.at("telemetry_slide").at("m").get<double>(), 2.0);  // a simulated GPS agrees with the images
 }
 
 // A three-strip lawnmower survey: the strips tie to each other (loops closed) and meet within 2 px.
@@ -169,6 +172,30 @@ TEST(MapDriver, TheBrightonSurveyMapsWithinFiveMetresOfItsExifFootprints) {
   std::printf("Brighton: map box E %.1f..%.1f N %.1f..%.1f m; EXIF footprints E %.1f..%.1f N %.1f..%.1f m\n",
               map[0], map[2], map[1], map[3], exif[0], exif[2], exif[1], exif[3]);
   for (int k = 0; k < 4; ++k) EXPECT_LT(std::abs(map[k] - exif[k]), 5.0) << "edge " << k;
+}
+
+// The real aphill KLV video: its telemetry slides the view across tens of metres while its pixels
+// show one spot. The map follows the images (its frames stay within one or two keyframes instead of
+// sliding), and the slide is reported with its size.
+TEST(MapDriver, TheAphillVideoDoesNotSlideAndItsTelemetrySlideIsReported) {
+  const std::string video = testing::shared_data_dir() + "/klv/aphill_short.ts";
+  if (!fs::exists(video)) GTEST_SKIP() << video << " is absent (../shared/data not beside the checkout)";
+  testing::TempDir dir("map_aphill");
+  ImportOptions io;
+  io.progress = false;
+  auto imported = import_scene(video, dir.file("scene"), io);
+  ASSERT_TRUE(imported.ok()) << imported.status().message();
+  auto summary = map_scene(dir.file("scene"), dir.file("map"), quiet_map(Positioning::kGps));
+  ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_GE(summary->source_frames, 40);
+  EXPECT_LE(summary->keyframes, 3);
+  std::ifstream in(dir.file("map") + "/map.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  std::printf("aphill: %lld keyframes of %lld frames; telemetry slide %.1f m by frame %lld\n",
+              static_cast<long long>(summary->keyframes), static_cast<long long>(summary->source_frames),
+              j["telemetry_slide"]["m"].get<double>(), j["telemetry_slide"]["frame"].get<long long>());
+  EXPECT_GT(j["telemetry_slide"]["m"].get<double>(), 20.0);
+  EXPECT_EQ(j["telemetry_slide"]["source"], "uav00");
 }
 
 }  // namespace

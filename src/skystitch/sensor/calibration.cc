@@ -122,7 +122,8 @@ Status write_calibration(const std::string& path, const CameraCalibration& c) {
 bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration, const TelemetrySample& t,
                     CameraPose* pose) {
   if (!t.is_finite() || !(t.alt_agl_m > 0.1)) return false;
-  const Eigen::Vector3d e = enu.enu_from_geodetic({t.lat_deg, t.lon_deg, enu.reference().alt_m + t.alt_agl_m});
+  const Eigen::Vector3d e =
+      enu.enu_from_geodetic({t.lat_deg, t.lon_deg, enu.reference().alt_m + t.alt_agl_m});
   pose->position = Eigen::Vector3d(e.x(), e.y(), t.alt_agl_m);
   pose->enu_from_cam = camera_orientation(t, calibration.body_from_camera);
   return pose->position.allFinite() && pose->enu_from_cam.allFinite();

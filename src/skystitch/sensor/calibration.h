@@ -30,7 +30,7 @@ Status write_calibration(const std::string& path, const CameraCalibration& calib
 // The camera pose a telemetry sample reports: WGS84 position to ENU at the ground's height plus the
 // altitude above ground, attitude through the mounting. False when the sample is unusable (NaN, or
 // not above the ground).
-bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration, const TelemetrySample& telemetry,
-                    CameraPose* pose);
+bool telemetry_pose(const LocalEnu& enu, const CameraCalibration& calibration,
+                    const TelemetrySample& telemetry, CameraPose* pose);
 
 }  // namespace skystitch
