@@ -331,14 +331,15 @@ void Mapper::seed_points(size_t k) {
   }
 }
 
-void Mapper::solve_window(bool whole) {
+PoseGraphReport Mapper::solve_window(bool whole, int min_iterations) {
   const size_t n = keyframes_.size();
+  if (n == 0) return PoseGraphReport{};
   std::vector<bool> variable(n, false);
   const size_t first = whole ? 0 : n - std::min(n, static_cast<size_t>(options_.window));
   std::vector<size_t> use;
   std::vector<char> used(ties_.size(), 0);
   for (size_t k = first; k < n; ++k) {
-    if (keyframes_[k].state == KeyframeState::kUnplaced) continue;
+    if (keyframes_[k].state == KeyframeState::kUnplaced) continue;  // an unplaced keyframe has no ties
     variable[k] = true;
     for (size_t t : ties_of_[k]) {
       if (!used[t]) use.push_back(t);
@@ -346,7 +347,7 @@ void Mapper::solve_window(bool whole) {
     }
   }
   // The gauge without telemetry: the first keyframe stays where it was put.
-  if (!keyframes_.empty() && !keyframes_[0].prior.horizontal) variable[0] = false;
+  if (!keyframes_[0].prior.horizontal) variable[0] = false;
   std::vector<MapPose> poses(n);
   std::vector<PosePrior> priors(n);
   std::vector<Eigen::Matrix3d> k_mats(n);
@@ -355,45 +356,19 @@ void Mapper::solve_window(bool whole) {
     priors[k] = keyframes_[k].prior;
     k_mats[k] = keyframes_[k].camera_matrix;
   }
-  const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, options_.graph);
+  PoseGraphOptions o = options_.graph;
+  o.max_iterations = std::max(o.max_iterations, min_iterations);
+  const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
   for (size_t k = first; k < n; ++k) keyframes_[k].pose = poses[k];
-  if (whole) keyframes_[0].pose = poses[0];
   update_ground_heights(first);
   stats_.last_rms_px = r.rms_px;
-  if (spdlog::should_log(spdlog::level::trace)) {
-    for (size_t k = first; k < n; ++k) {
-      const Eigen::Vector3d x = keyframes_[k].pose.enu_from_cam().col(0),
-                            px = keyframes_[k].prior.enu_from_cam.col(0);
-      spdlog::trace("solve {}: keyframe {} x heading {:.1f} prior {:.1f} rms {:.2f}", n, k,
-                    std::atan2(x.x(), x.y()) * 57.2958, std::atan2(px.x(), px.y()) * 57.2958, r.rms_px);
-    }
-  }
+  return r;
 }
 
 PoseGraphReport Mapper::finish() {
-  const size_t n = keyframes_.size();
-  if (n == 0) return PoseGraphReport{};
-  std::vector<bool> variable(n, false);
-  std::vector<MapPose> poses(n);
-  std::vector<PosePrior> priors(n);
-  std::vector<Eigen::Matrix3d> k_mats(n);
-  for (size_t k = 0; k < n; ++k) {
-    variable[k] = keyframes_[k].state != KeyframeState::kUnplaced;
-    poses[k] = keyframes_[k].pose;
-    priors[k] = keyframes_[k].prior;
-    k_mats[k] = keyframes_[k].camera_matrix;
-  }
-  if (n > 0 && !keyframes_[0].prior.horizontal) variable[0] = false;
-  std::vector<size_t> use(ties_.size());
-  for (size_t t = 0; t < use.size(); ++t) use[t] = t;
   const Stopwatch watch;
-  PoseGraphOptions o = options_.graph;
-  o.max_iterations = std::max(o.max_iterations, 100);
-  const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
+  const PoseGraphReport r = solve_window(true, 100);
   stats_.solve_s += watch.elapsed_s();
-  for (size_t k = 0; k < n; ++k) keyframes_[k].pose = poses[k];
-  update_ground_heights(0);
-  stats_.last_rms_px = r.rms_px;
   return r;
 }
 

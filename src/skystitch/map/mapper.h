@@ -188,7 +188,8 @@ class Mapper {
   // Earlier keyframes whose footprints overlap keyframe k's, best first (an unplaced k: the newest
   // placed keyframes of other sources).
   std::vector<size_t> map_neighbours(size_t k, size_t predecessor) const;
-  void solve_window(bool whole);
+  // Solves the newest `window` keyframes (whole: every placed one) with at least min_iterations.
+  PoseGraphReport solve_window(bool whole, int min_iterations = 0);
   void update_ground_heights(size_t first);
 
   MapperOptions options_;
