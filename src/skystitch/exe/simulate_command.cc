@@ -14,7 +14,7 @@ namespace {
 
 using CLI::Range;
 
-constexpr EnumName<bool> kTerrainNames[] = {{false, "texture"}, {true, "uniform"}};
+constexpr EnumName<bool> kSurfaceNames[] = {{false, "texture"}, {true, "uniform"}};
 
 void add_formation_options(CLI::App* sub, FormationOptions& f) {
   auto* grid =
@@ -91,8 +91,32 @@ void add_camera_and_ground_options(CLI::App* sub, SimulatorOptions& o) {
   ground->add_option("--texture-gsd", o.ground.texture_gsd_m, "Ground size of one texture pixel (m/px)")
       ->check(Range(1e-4, 10.0))
       ->capture_default_str();
-  add_enum_option(ground, "--terrain", o.ground.uniform, kTerrainNames,
+  add_enum_option(ground, "--surface", o.ground.uniform, kSurfaceNames,
                   "'texture', or 'uniform' for textureless ground of its mean colour (name)");
+  // --terrain once named the surface (texture|uniform); those values still mean what they did, on flat ground.
+  ground
+      ->add_option_function<std::string>(
+          "--terrain",
+          [&o](const std::string& v) {
+            if (v == "texture" || v == "uniform") {
+              o.ground.uniform = v == "uniform";
+              o.ground.relief.shape = ReliefShape::kFlat;
+            } else {
+              o.ground.relief.shape = enum_map(kReliefShapeNames).at(v);
+            }
+          },
+          "Relief: 'flat', 'hills' (rolling ground) or 'steps' (terraces), of --relief-height; 'texture' and "
+          "'uniform' are the old spellings of --surface on flat ground (name)")
+      ->check(CLI::IsMember({"flat", "hills", "steps", "texture", "uniform"}))
+      ->default_str("flat");
+  ground->add_option("--relief-height", o.ground.relief.height_m,
+                     "Hills: trough to crest; steps: lowest to highest terrace (m)")
+      ->check(Range(0.0, 100.0))
+      ->capture_default_str();
+  ground->add_option("--relief-scale", o.ground.relief.scale_m,
+                     "Hills: the longest wavelength; steps: the width of a terrace (m)")
+      ->check(Range(1.0, 10000.0))
+      ->capture_default_str();
   add_enum_option(ground, "--ground-tiling", o.ground.tiling, kGroundTilingNames,
                   "Beyond the texture: 'none' (fill colour), 'mirror' (mirrored again and again), 'auto' "
                   "(mirror when the flight leaves the texture) (name)");
@@ -162,6 +186,21 @@ void add_sensor_error_options(CLI::App* sub, SensorErrorOptions& e) {
       ->capture_default_str();
   errors->add_option("--time-offset", e.time_offset_ms,
                      "Capture-time offset of each UAV, uniform in +-this, fixed per UAV (ms)")
+      ->check(Range(0.0, 10000.0))
+      ->capture_default_str();
+}
+
+void add_rangefinder_options(CLI::App* sub, RangefinderOptions& r) {
+  auto* ranger = sub->add_option_group("Rangefinder", "A downward distance sensor, written to telemetry's range_m");
+  add_enum_option(ranger, "--rangefinder", r.kind, kRangefinderKindNames,
+                  "'none', 'lidar' (2 deg cone, 0.02 m, 40 m) or 'ultrasonic' (30 deg, 0.03 m, 7 m) (name)");
+  ranger->add_option("--range-cone", r.cone_deg, "Full cone angle, the first echo within it; 0: the kind's (deg)")
+      ->check(Range(0.0, 90.0))
+      ->capture_default_str();
+  ranger->add_option("--range-noise", r.noise_m, "Std of the reading; negative: the kind's (m)")
+      ->check(Range(-1.0, 10.0))
+      ->capture_default_str();
+  ranger->add_option("--range-max", r.max_range_m, "Farthest echo, none beyond; 0: the kind's (m)")
       ->check(Range(0.0, 10000.0))
       ->capture_default_str();
 }
@@ -240,6 +279,7 @@ CLI::App* add_simulate_command(CLI::App& app, SimulateCommandArgs& a) {
   add_camera_and_ground_options(sub, o);
   add_motion_options(sub, o.motion);
   add_sensor_error_options(sub, o.errors);
+  add_rangefinder_options(sub, o.rangefinder);
   add_photometry_and_failure_options(sub, o);
   add_output_options(sub, a);
   return sub;

@@ -72,10 +72,27 @@ double fold(double padded, int border, int size) {
   return t - 0.5 + border;
 }
 
+// The image point (x, y) offset by `offset` through a relief view: padded level-0 texels, and the
+// log2 of the range's ratio to the flat ground's along the ray; false where the ray misses.
+bool relief_lookup(const ReliefView& view, double x, double y, const Eigen::Vector2d& offset, int border,
+                   double* u, double* v, double* lod_shift) {
+  const Eigen::Vector3d dir = view.ray_from_img * Eigen::Vector3d(x + offset.x(), y + offset.y(), 1.0);
+  const HeightRaster& r = *view.heights;
+  const auto hit = trace_height_field(view.centre, dir, r.min_height, r.max_height, r.max_slope,
+                                      [&r](double e, double n) { return r.at(e, n); });
+  if (!hit) return false;
+  const Eigen::Matrix3d& t = view.tex_from_ground;
+  *u = t(0, 0) * hit->x() + t(0, 1) * hit->y() + t(0, 2) + border;
+  *v = t(1, 0) * hit->x() + t(1, 1) * hit->y() + t(1, 2) + border;
+  *lod_shift = std::log2(std::max(view.centre.z() - hit->z(), 1e-6) / std::max(view.centre.z(), 1e-6));
+  return true;
+}
+
 // One trilinear lookup per pixel of `roi` through h (image pixels -> padded level-0 texels); the mip
-// level is log2 of the texel-per-pixel scale plus lod_bias.
+// level is log2 of the texel-per-pixel scale plus lod_bias. With `relief`, the coordinates come from
+// the pixel (offset by `offset`) traced against the heights.
 void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::Rect& roi, double lod_bias,
-                 cv::Mat* out) {
+                 cv::Mat* out, const ReliefView* relief = nullptr, const Eigen::Vector2d& offset = {0, 0}) {
   Workspace& ws = workspace();
   const int last_level = static_cast<int>(texture.levels.size()) - 1;
   // The mip level varies smoothly (and monotonically along the tilt), so a coarse grid that includes
@@ -88,6 +105,11 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
       min_lod = std::min(min_lod, lod);
       max_lod = std::max(max_lod, lod);
     }
+  }
+  if (relief) {
+    const double z = std::max(relief->centre.z(), 1e-6);
+    min_lod += std::log2(std::max(z - relief->heights->max_height, 1e-6) / z);
+    max_lod += std::log2(std::max(z - relief->heights->min_height, 1e-6) / z);
   }
   const bool single_level = max_lod <= 0.0;
   const cv::Size image_size(texture.levels[0].cols - 2 * texture.border,
@@ -102,7 +124,7 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
   // homography's w changes sign there, and such pixels must see nothing, not a mirrored ground.
   const double centre_w = h(2, 0) * (roi.x + 0.5 * roi.width) + h(2, 1) * (roi.y + 0.5 * roi.height) + h(2, 2);
   const double w_sign = centre_w < 0 ? -1.0 : 1.0;
-  for (int r = 0; r < roi.height; ++r) {
+  auto fill_row = [&](int r) {
     float* mx = map_x.ptr<float>(r);
     float* my = map_y.ptr<float>(r);
     float* ml = single_level ? nullptr : lod.ptr<float>(r);
@@ -116,18 +138,36 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
         continue;
       }
       const double inv_w = 1.0 / w;
-      const double u = (h(0, 0) * x + h(0, 1) * y + h(0, 2)) * inv_w;
-      const double v = (h(1, 0) * x + h(1, 1) * y + h(1, 2)) * inv_w;
-      mx[c] = static_cast<float>(texture.mirror ? fold(u, texture.border, image_size.width) : u);
-      my[c] = static_cast<float>(texture.mirror ? fold(v, texture.border, image_size.height) : v);
+      double u = (h(0, 0) * x + h(0, 1) * y + h(0, 2)) * inv_w;
+      double v = (h(1, 0) * x + h(1, 1) * y + h(1, 2)) * inv_w;
+      // The flat ground's texel-per-pixel scale; over relief it grows with the range along the ray.
+      double scale_sq = 0.0;
       if (ml) {
         const double dux = (h(0, 0) - u * h(2, 0)) * inv_w, dvx = (h(1, 0) - v * h(2, 0)) * inv_w;
         const double duy = (h(0, 1) - u * h(2, 1)) * inv_w, dvy = (h(1, 1) - v * h(2, 1)) * inv_w;
-        const double scale_sq = std::max(dux * dux + dvx * dvx, duy * duy + dvy * dvy);
-        ml[c] = static_cast<float>(std::clamp(lod_bias + 0.5 * std::log2(std::max(scale_sq, 1e-24)), 0.0,
-                                              static_cast<double>(last_level)));
+        scale_sq = std::max(dux * dux + dvx * dvx, duy * duy + dvy * dvy);
+      }
+      double lod_shift = 0.0;
+      if (relief && !relief_lookup(*relief, x, y, offset, texture.border, &u, &v, &lod_shift)) {
+        mx[c] = my[c] = -1e6f;
+        if (ml) ml[c] = 0.0f;
+        continue;
+      }
+      mx[c] = static_cast<float>(texture.mirror ? fold(u, texture.border, image_size.width) : u);
+      my[c] = static_cast<float>(texture.mirror ? fold(v, texture.border, image_size.height) : v);
+      if (ml) {
+        ml[c] = static_cast<float>(std::clamp(lod_bias + lod_shift + 0.5 * std::log2(std::max(scale_sq, 1e-24)),
+                                              0.0, static_cast<double>(last_level)));
       }
     }
+  };
+  if (relief) {
+    // Tracing costs tens of lookups per pixel: rows in parallel (each writes its own rows).
+    cv::parallel_for_(cv::Range(0, roi.height), [&](const cv::Range& rows) {
+      for (int r = rows.start; r < rows.end; ++r) fill_row(r);
+    });
+  } else {
+    for (int r = 0; r < roi.height; ++r) fill_row(r);
   }
   if (single_level) {
     cv::remap(texture.levels[0], *out, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
@@ -163,7 +203,7 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
 }  // namespace
 
 void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_img, const cv::Rect& roi,
-                    cv::Mat* out, int supersample) {
+                    cv::Mat* out, int supersample, const ReliefView* relief) {
   out->create(roi.size(), CV_8UC4);
   if (roi.empty()) return;
   // Coordinates in the padded level 0.
@@ -172,7 +212,7 @@ void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_i
   const Eigen::Matrix3d h = shift * tex_from_img;
   const int n = std::max(1, supersample);
   if (n == 1) {
-    sample_once(texture, h, roi, 0.0, out);
+    sample_once(texture, h, roi, 0.0, out, relief);
     return;
   }
   // n x n samples spread evenly over each pixel's square, each filtered for a spacing of 1/n pixel,
@@ -188,7 +228,7 @@ void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_i
       Eigen::Matrix3d offset = Eigen::Matrix3d::Identity();
       offset(0, 2) = (sx + 0.5) / n - 0.5;
       offset(1, 2) = (sy + 0.5) / n - 0.5;
-      sample_once(texture, h * offset, roi, lod_bias, &sub);
+      sample_once(texture, h * offset, roi, lod_bias, &sub, relief, {offset(0, 2), offset(1, 2)});
       cv::add(sums, sub, sums, cv::noArray(), CV_16U);
     }
   }
@@ -313,15 +353,81 @@ std::vector<MovingObject> make_moving_objects(const Scenario& scenario, const Gr
   return objects;
 }
 
+double HeightRaster::at(double e, double n) const {
+  const double x = std::clamp((e - origin.x()) / spacing_m, 0.0, cols - 1.0);
+  const double y = std::clamp((n - origin.y()) / spacing_m, 0.0, rows - 1.0);
+  const int x0 = std::min(static_cast<int>(x), cols - 2), y0 = std::min(static_cast<int>(y), rows - 2);
+  const double fx = x - x0, fy = y - y0;
+  const float* row0 = &heights[static_cast<size_t>(y0) * static_cast<size_t>(cols)];
+  const float* row1 = row0 + cols;
+  return (1 - fy) * ((1 - fx) * row0[x0] + fx * row0[x0 + 1]) + fy * ((1 - fx) * row1[x0] + fx * row1[x0 + 1]);
+}
+
+HeightRaster sample_heights(const Terrain& terrain, const Eigen::Vector4d& box, double spacing_m) {
+  HeightRaster r;
+  const double w = std::max(box[2] - box[0], 0.0), hgt = std::max(box[3] - box[1], 0.0);
+  r.spacing_m = std::max(spacing_m, std::sqrt(w * hgt / 4e6));
+  r.origin = {box[0], box[1]};
+  r.cols = std::max(2, static_cast<int>(std::ceil(w / r.spacing_m)) + 1);
+  r.rows = std::max(2, static_cast<int>(std::ceil(hgt / r.spacing_m)) + 1);
+  r.heights.resize(static_cast<size_t>(r.cols) * static_cast<size_t>(r.rows));
+  cv::parallel_for_(cv::Range(0, r.rows), [&](const cv::Range& rows) {
+    for (int y = rows.start; y < rows.end; ++y) {
+      for (int x = 0; x < r.cols; ++x)
+        r.heights[static_cast<size_t>(y) * static_cast<size_t>(r.cols) + static_cast<size_t>(x)] =
+            static_cast<float>(terrain.height(r.origin.x() + x * r.spacing_m, r.origin.y() + y * r.spacing_m));
+    }
+  });
+  r.min_height = terrain.min_height();
+  r.max_height = terrain.max_height();
+  r.max_slope = terrain.max_slope();
+  return r;
+}
+
 namespace {
+
+// The ground box a camera's region `full` can see over `terrain`: its border rays met with the
+// lowest and the highest surface (rays near the horizon are cut at 20 x the altitude), plus a margin.
+Eigen::Vector4d seen_box(const Eigen::Vector3d& centre, const Eigen::Matrix3d& ray_from_img, const cv::Rect& full,
+                         const Terrain& terrain) {
+  Eigen::Vector4d box(1e18, 1e18, -1e18, -1e18);
+  const double reach = 20.0 * std::max(centre.z() - terrain.min_height(), 1.0);
+  for (int i = 0; i <= 16; ++i) {
+    const double f = i / 16.0;
+    for (const Eigen::Vector2d& p :
+         {Eigen::Vector2d(full.x + f * full.width, full.y), Eigen::Vector2d(full.x + f * full.width, full.y + full.height),
+          Eigen::Vector2d(full.x, full.y + f * full.height), Eigen::Vector2d(full.x + full.width, full.y + f * full.height)}) {
+      const Eigen::Vector3d dir = ray_from_img * p.homogeneous();
+      for (const double z : {terrain.min_height(), terrain.max_height()}) {
+        const double drop = centre.z() - z;
+        const Eigen::Vector2d across = dir.head<2>();
+        const double t = dir.z() < -1e-9 ? drop / -dir.z() : 1e18;
+        Eigen::Vector2d g = centre.head<2>() + t * across;
+        if (!(t * across.norm() <= reach)) g = centre.head<2>() + reach * across.normalized();
+        box[0] = std::min(box[0], g.x()), box[1] = std::min(box[1], g.y());
+        box[2] = std::max(box[2], g.x()), box[3] = std::max(box[3], g.y());
+      }
+    }
+  }
+  const double margin = 0.5;
+  return {box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin};
+}
 
 // The moving objects over a render of the image-plane region `full` (premultiplied CV_8UC4).
 void add_objects(const Scenario& scenario, const std::vector<MovingObject>& objects, const UavFrame& frame,
                const cv::Rect& full, int supersample, cv::Mat* premult) {
-  const Eigen::Matrix3d cam_from_ground = frame.ground_from_cam.inverse();
   const double t = scenario.seconds_since_start(frame.t_us);
   for (const MovingObject& o : objects) {
-    const Eigen::Matrix3d tex_from_img = o.tex_from_ground(t) * frame.ground_from_cam;
+    // Over relief an object lies flat at the height under its centre (occlusion is not modelled).
+    Eigen::Matrix3d object_ground_from_cam = frame.ground_from_cam;
+    if (!scenario.terrain().flat()) {
+      const Eigen::Vector2d c = o.state_at(t).centre;
+      CameraPose lowered = frame.pose;
+      lowered.position.z() -= scenario.terrain().height(c.x(), c.y());
+      object_ground_from_cam = ground_from_cam(scenario.intrinsics().camera_matrix, lowered);
+    }
+    const Eigen::Matrix3d cam_from_ground = object_ground_from_cam.inverse();
+    const Eigen::Matrix3d tex_from_img = o.tex_from_ground(t) * object_ground_from_cam;
     const Eigen::Matrix3d img_from_tex = cam_from_ground * o.tex_from_ground(t).inverse();
     const cv::Size t0 = o.texture.levels[0].size() - cv::Size(2 * o.texture.border, 2 * o.texture.border);
     double x0 = 1e9, y0 = 1e9, x1 = -1e9, y1 = -1e9;
@@ -360,7 +466,20 @@ void render_frame(const Scenario& scenario, const GroundTexture& ground, const s
   const cv::Rect full = lens.active() ? lens.pinhole_roi() : cv::Rect(0, 0, k.width, k.height);
   cv::Mat& premult = workspace().premult;
   const int supersample = scenario.options().camera.supersample;
-  sample_texture(ground.mip(), ground.tex_from_ground() * frame.ground_from_cam, full, &premult, supersample);
+  const Terrain& terrain = scenario.terrain();
+  if (terrain.flat()) {
+    sample_texture(ground.mip(), ground.tex_from_ground() * frame.ground_from_cam, full, &premult, supersample);
+  } else {
+    const Eigen::Matrix3d ray_from_img = frame.pose.enu_from_cam * k.camera_matrix.inverse();
+    const HeightRaster heights = sample_heights(terrain, seen_box(frame.pose.position, ray_from_img, full, terrain),
+                                                0.05);
+    ReliefView view;
+    view.centre = frame.pose.position;
+    view.ray_from_img = ray_from_img;
+    view.tex_from_ground = ground.tex_from_ground();
+    view.heights = &heights;
+    sample_texture(ground.mip(), ground.tex_from_ground() * frame.ground_from_cam, full, &premult, supersample, &view);
+  }
   if (!objects.empty()) add_objects(scenario, objects, frame, full, supersample, &premult);
   if (lens.active()) premult = lens.distort(premult);
 

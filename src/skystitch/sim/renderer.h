@@ -35,14 +35,39 @@ struct MipTexture {
   static MipTexture from_bgr(const cv::Mat& bgr, int transparent_border, bool mirror = false);
 };
 
+// Heights on a regular grid (bilinear between samples, clamped at its edges): the relief under one
+// frame, so that tracing a ray costs a few lookups rather than the terrain's sines.
+struct HeightRaster {
+  Eigen::Vector2d origin = Eigen::Vector2d::Zero();  // (E, N) of sample (0, 0)
+  double spacing_m = 0.05;
+  int cols = 0, rows = 0;
+  std::vector<float> heights;  // row-major, row r at N = origin.y + r * spacing
+  double min_height = 0, max_height = 0, max_slope = 0;
+  double at(double e, double n) const;
+};
+// The raster of `terrain` over the (E, N) box `box` (e_min, n_min, e_max, n_max), at `spacing_m`
+// (coarser where the box would need more than 4 million samples).
+HeightRaster sample_heights(const Terrain& terrain, const Eigen::Vector4d& box, double spacing_m);
+
+// A camera over relief: each pixel's ray (enu_from_cam * K^-1 * pixel, from `centre`) traced against
+// `heights`; ground (E, N) to texture pixels by tex_from_ground.
+struct ReliefView {
+  Eigen::Vector3d centre = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d ray_from_img = Eigen::Matrix3d::Identity();
+  Eigen::Matrix3d tex_from_ground = Eigen::Matrix3d::Identity();
+  const HeightRaster* heights = nullptr;
+};
+
 // Samples a mipmapped texture into `out` (CV_8UC4, premultiplied, size of `roi`) for the image pixels
 // of `roi`; tex_from_img maps image pixels to texture pixels (of the unpadded image). Each pixel
 // averages supersample x supersample samples spread over its square, as a sensor integrates over its
 // pixel area. Each sample is a trilinear mipmap lookup: the level is log2 of the texel-per-sample
 // scale (the larger axis scale of the local Jacobian, OpenGL's isotropic rule) and the two nearest
 // levels are blended. Bilinear lookups use OpenCV's remap (1/32 px steps).
+// With `relief`, the texture coordinates come from each sample's ray traced against the heights
+// instead (tex_from_img is then the flat ground's, for the mip level, which scales with the range).
 void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_img, const cv::Rect& roi,
-                    cv::Mat* out, int supersample = 1);
+                    cv::Mat* out, int supersample = 1, const ReliefView* relief = nullptr);
 
 // The ground: a north-up texture centred on the ENU origin.
 class GroundTexture {

@@ -4,6 +4,8 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <limits>
+#include <utility>
 #include <numbers>
 #include <random>
 
@@ -199,7 +201,28 @@ OptionProblems GroundOptions::check() const {
   return OptionProblems()
       .require(texture_gsd_m > 1e-4 && texture_gsd_m <= 10.0, "texture_gsd_m", texture_gsd_m, "must be in (0.0001, 10]")
       .in_range("objects", objects, 0, 100)
-      .in_range("object_speed_mps", object_speed_mps, 0.0, 50.0);
+      .in_range("object_speed_mps", object_speed_mps, 0.0, 50.0)
+      .in_range("relief.height_m", relief.height_m, 0.0, 100.0)
+      .in_range("relief.scale_m", relief.scale_m, 1.0, 10000.0);
+}
+
+double RangefinderOptions::cone() const {
+  if (cone_deg > 0.0) return cone_deg;
+  return kind == RangefinderKind::kUltrasonic ? 30.0 : 2.0;
+}
+double RangefinderOptions::noise() const {
+  if (noise_m >= 0.0) return noise_m;
+  return kind == RangefinderKind::kUltrasonic ? 0.03 : 0.02;
+}
+double RangefinderOptions::max_range() const {
+  if (max_range_m > 0.0) return max_range_m;
+  return kind == RangefinderKind::kUltrasonic ? 7.0 : 40.0;
+}
+OptionProblems RangefinderOptions::check() const {
+  return OptionProblems()
+      .in_range("cone_deg", cone_deg, 0.0, 90.0)
+      .require(noise_m < 0.0 || noise_m <= 10.0, "noise_m", noise_m, "must be at most 10 (negative: the kind's)")
+      .in_range("max_range_m", max_range_m, 0.0, 10000.0);
 }
 
 OptionProblems FailureOptions::check() const {
@@ -224,6 +247,9 @@ OptionProblems SimulatorOptions::check() const {
       .nested("errors", errors.check())
       .nested("photometric", photometric.check())
       .nested("ground", ground.check())
+      .require(ground.relief.height_m <= formation.altitude_m, "ground.relief.height_m", ground.relief.height_m,
+               "must be at most formation.altitude_m: the UAVs fly above the crests")
+      .nested("rangefinder", rangefinder.check())
       .nested("failures", failures.check());
 }
 
@@ -254,7 +280,8 @@ Scenario::Scenario(const SimulatorOptions& options)
       intrinsics_(intrinsics_from_diagonal_fov(options.camera.width, options.camera.height,
                                                options.camera.diagonal_fov_deg)),
       body_from_camera_(default_body_from_camera()),
-      enu_(options.reference) {
+      enu_(options.reference),
+      terrain_(options.ground.relief, options.seed) {
   if (options.camera.k1 != 0.0 || options.camera.k2 != 0.0) intrinsics_.distortion = {options.camera.k1, options.camera.k2, 0, 0, 0};
   lens_ = std::make_shared<const LensDistortion>(intrinsics_);
   const FormationOptions& f = options.formation;
@@ -388,7 +415,35 @@ UavFrame Scenario::sample(int uav, int64_t frame) const {
   s.attitude = {out.attitude.roll_deg + u.roll_error(t) + e.attitude_white_deg * w[3],
                 out.attitude.pitch_deg + u.pitch_error(t) + e.attitude_white_deg * w[4],
                 wrap_degrees(out.attitude.yaw_deg + u.yaw_error(t) + e.yaw_white_deg * w[5])};
+  if (options_.rangefinder.kind != RangefinderKind::kNone)
+    s.range_m = range_reading(out.position, out.attitude, mix_seed(u.white_seed, static_cast<uint64_t>(frame), 0x4A46));
   return out;
+}
+
+double Scenario::range_reading(const Eigen::Vector3d& position, const Attitude& attitude, uint64_t noise_seed) const {
+  const RangefinderOptions& r = options_.rangefinder;
+  const Eigen::Matrix3d enu_from_body = enu_from_camera(attitude, Eigen::Matrix3d::Identity());
+  const Eigen::Vector3d axis = enu_from_body * Eigen::Vector3d::UnitZ();
+  const Eigen::Vector3d side = enu_from_body * Eigen::Vector3d::UnitX(), side2 = enu_from_body * Eigen::Vector3d::UnitY();
+  // The first echo: the nearest surface over the axis and two rings of rays (half and all of the
+  // cone's half angle, 8 and 16 rays).
+  const double half = 0.5 * r.cone() * kDegToRad;
+  double nearest = std::numeric_limits<double>::infinity();
+  auto probe = [&](const Eigen::Vector3d& dir) {
+    if (const auto hit = terrain_.intersect(position, dir)) nearest = std::min(nearest, (*hit - position).norm());
+  };
+  probe(axis);
+  for (const auto& [fraction, rays] : {std::pair{0.5, 8}, std::pair{1.0, 16}}) {
+    const double off = fraction * half;
+    for (int k = 0; k < rays; ++k) {
+      const double az = 2.0 * std::numbers::pi * k / rays;
+      probe((std::cos(off) * axis + std::sin(off) * (std::cos(az) * side + std::sin(az) * side2)).normalized());
+    }
+  }
+  if (!(nearest <= r.max_range())) return std::numeric_limits<double>::quiet_NaN();
+  std::mt19937_64 rng(noise_seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  return std::max(0.0, nearest + r.noise() * normal(rng));
 }
 
 }  // namespace skystitch

@@ -1,4 +1,4 @@
-// The simulated world: a formation of UAVs over a flat textured ground, their true poses over time,
+// The simulated world: a formation of UAVs over a textured ground (flat, or with relief), their true poses over time,
 // and what their sensors report. Rendering is in renderer.h; writing a scene in simulator.h.
 //
 // Units: metres, seconds, degrees unless a name says otherwise. Every default is the one documented in
@@ -18,6 +18,7 @@
 #include "skystitch/geometry/camera.h"
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/sim/noise_process.h"
+#include "skystitch/sim/terrain.h"
 #include "skystitch/util/enum_names.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
@@ -119,8 +120,26 @@ struct GroundOptions {
   double texture_gsd_m = 0.017;   // ground size of one texture pixel (the bundled photo: 1.7 cm)
   bool uniform = false;           // textureless ground: the texture's mean colour everywhere in its extent
   GroundTiling tiling = GroundTiling::kAuto;
+  ReliefOptions relief;           // the height field (terrain.h): flat, hills or steps
   int objects = 0;                // moving objects (flat textured patches, 2 m x 1 m)
   double object_speed_mps = 1.5;  // mean speed of the moving objects
+  OptionProblems check() const;
+};
+
+// A downward distance sensor on the airframe (along the body's down axis): the first echo within
+// its cone, with white noise; nothing (NaN) beyond its maximum range. Zero (negative for the noise)
+// takes the kind's value: lidar 2 degrees, 0.02 m, 40 m; ultrasonic 30 degrees, 0.03 m, 7 m.
+enum class RangefinderKind { kNone, kLidar, kUltrasonic };
+inline constexpr EnumName<RangefinderKind> kRangefinderKindNames[] = {
+    {RangefinderKind::kNone, "none"}, {RangefinderKind::kLidar, "lidar"}, {RangefinderKind::kUltrasonic, "ultrasonic"}};
+struct RangefinderOptions {
+  RangefinderKind kind = RangefinderKind::kNone;
+  double cone_deg = 0.0;     // full cone angle
+  double noise_m = -1.0;     // std of the reading
+  double max_range_m = 0.0;  // farthest echo
+  double cone() const;
+  double noise() const;
+  double max_range() const;
   OptionProblems check() const;
 };
 
@@ -155,6 +174,7 @@ struct SimulatorOptions {
   SensorErrorOptions errors;
   PhotometricOptions photometric;
   GroundOptions ground;
+  RangefinderOptions rangefinder;
   FailureOptions failures;
 
   OptionProblems check() const;
@@ -188,6 +208,7 @@ class Scenario {
   const LensDistortion& lens() const { return *lens_; }
   const Eigen::Matrix3d& body_from_camera() const { return body_from_camera_; }
   const LocalEnu& enu() const { return enu_; }
+  const Terrain& terrain() const { return terrain_; }
   int uav_count() const { return static_cast<int>(uavs_.size()); }
   std::string uav_id(int uav) const;
 
@@ -204,6 +225,8 @@ class Scenario {
   Eigen::Vector4d nominal_coverage_enu() const;
 
   UavFrame sample(int uav, int64_t frame) const;
+  // The rangefinder's first echo from `position` along the airframe's down axis (NaN: no echo).
+  double range_reading(const Eigen::Vector3d& position, const Attitude& attitude, uint64_t noise_seed) const;
 
   // Capture time of a frame on the nominal clock (no per-UAV offset).
   int64_t nominal_t_us(int64_t frame) const;
@@ -226,6 +249,7 @@ class Scenario {
   std::shared_ptr<const LensDistortion> lens_;
   Eigen::Matrix3d body_from_camera_;
   LocalEnu enu_;
+  Terrain terrain_;
   std::vector<UavModel> uavs_;
 };
 
