@@ -1,5 +1,5 @@
 skystitch_add_module(NAME sim
-  SOURCES noise_process.cc terrain.cc scenario.cc renderer.cc truth.cc simulator.cc
+  SOURCES noise_process.cc terrain.cc scenario.cc renderer.cc relief_render.cc truth.cc simulator.cc
   PUBLIC_LIBS skystitch_io skystitch_compose skystitch_sensor skystitch_geometry skystitch_geo skystitch_util
               opencv_core nlohmann_json::nlohmann_json
   PRIVATE_LIBS opencv_imgproc opencv_imgcodecs)

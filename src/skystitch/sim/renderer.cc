@@ -88,6 +88,27 @@ bool relief_lookup(const ReliefView& view, double x, double y, const Eigen::Vect
   return true;
 }
 
+// The range of mip levels over `roi`. The level varies smoothly (and monotonically along the tilt),
+// so a coarse grid that includes the corners bounds it; over relief the range along a ray is
+// shorter by up to the highest ground's height, longer by up to the lowest's.
+void lod_range(const Eigen::Matrix3d& h, const cv::Rect& roi, double lod_bias, const ReliefView* relief,
+               double* min_lod, double* max_lod) {
+  *min_lod = 1e9, *max_lod = -1e9;
+  for (int gy = 0; gy <= 8; ++gy) {
+    for (int gx = 0; gx <= 8; ++gx) {
+      const double lod =
+          lod_bias + lod_at(h, roi.x + gx * (roi.width - 1) / 8.0, roi.y + gy * (roi.height - 1) / 8.0);
+      *min_lod = std::min(*min_lod, lod);
+      *max_lod = std::max(*max_lod, lod);
+    }
+  }
+  if (relief) {
+    const double z = std::max(relief->centre.z(), 1e-6);
+    *min_lod += std::log2(std::max(z - relief->heights->max_height, 1e-6) / z);
+    *max_lod += std::log2(std::max(z - relief->heights->min_height, 1e-6) / z);
+  }
+}
+
 // One trilinear lookup per pixel of `roi` through h (image pixels -> padded level-0 texels); the mip
 // level is log2 of the texel-per-pixel scale plus lod_bias. With `relief`, the coordinates come from
 // the pixel (offset by `offset`) traced against the heights.
@@ -95,22 +116,8 @@ void sample_once(const MipTexture& texture, const Eigen::Matrix3d& h, const cv::
                  cv::Mat* out, const ReliefView* relief = nullptr, const Eigen::Vector2d& offset = {0, 0}) {
   Workspace& ws = workspace();
   const int last_level = static_cast<int>(texture.levels.size()) - 1;
-  // The mip level varies smoothly (and monotonically along the tilt), so a coarse grid that includes
-  // the corners bounds it.
-  double min_lod = 1e9, max_lod = -1e9;
-  for (int gy = 0; gy <= 8; ++gy) {
-    for (int gx = 0; gx <= 8; ++gx) {
-      const double lod =
-          lod_bias + lod_at(h, roi.x + gx * (roi.width - 1) / 8.0, roi.y + gy * (roi.height - 1) / 8.0);
-      min_lod = std::min(min_lod, lod);
-      max_lod = std::max(max_lod, lod);
-    }
-  }
-  if (relief) {
-    const double z = std::max(relief->centre.z(), 1e-6);
-    min_lod += std::log2(std::max(z - relief->heights->max_height, 1e-6) / z);
-    max_lod += std::log2(std::max(z - relief->heights->min_height, 1e-6) / z);
-  }
+  double min_lod = 0.0, max_lod = 0.0;
+  lod_range(h, roi, lod_bias, relief, &min_lod, &max_lod);
   const bool single_level = max_lod <= 0.0;
   const cv::Size image_size(texture.levels[0].cols - 2 * texture.border,
                             texture.levels[0].rows - 2 * texture.border);
@@ -353,65 +360,7 @@ std::vector<MovingObject> make_moving_objects(const Scenario& scenario, const Gr
   return objects;
 }
 
-double HeightRaster::at(double e, double n) const {
-  const double x = std::clamp((e - origin.x()) / spacing_m, 0.0, cols - 1.0);
-  const double y = std::clamp((n - origin.y()) / spacing_m, 0.0, rows - 1.0);
-  const int x0 = std::min(static_cast<int>(x), cols - 2), y0 = std::min(static_cast<int>(y), rows - 2);
-  const double fx = x - x0, fy = y - y0;
-  const float* row0 = &heights[static_cast<size_t>(y0) * static_cast<size_t>(cols)];
-  const float* row1 = row0 + cols;
-  return (1 - fy) * ((1 - fx) * row0[x0] + fx * row0[x0 + 1]) + fy * ((1 - fx) * row1[x0] + fx * row1[x0 + 1]);
-}
-
-HeightRaster sample_heights(const Terrain& terrain, const Eigen::Vector4d& box, double spacing_m) {
-  HeightRaster r;
-  const double w = std::max(box[2] - box[0], 0.0), hgt = std::max(box[3] - box[1], 0.0);
-  r.spacing_m = std::max(spacing_m, std::sqrt(w * hgt / 4e6));
-  r.origin = {box[0], box[1]};
-  r.cols = std::max(2, static_cast<int>(std::ceil(w / r.spacing_m)) + 1);
-  r.rows = std::max(2, static_cast<int>(std::ceil(hgt / r.spacing_m)) + 1);
-  r.heights.resize(static_cast<size_t>(r.cols) * static_cast<size_t>(r.rows));
-  cv::parallel_for_(cv::Range(0, r.rows), [&](const cv::Range& rows) {
-    for (int y = rows.start; y < rows.end; ++y) {
-      for (int x = 0; x < r.cols; ++x)
-        r.heights[static_cast<size_t>(y) * static_cast<size_t>(r.cols) + static_cast<size_t>(x)] =
-            static_cast<float>(terrain.height(r.origin.x() + x * r.spacing_m, r.origin.y() + y * r.spacing_m));
-    }
-  });
-  r.min_height = terrain.min_height();
-  r.max_height = terrain.max_height();
-  r.max_slope = terrain.max_slope();
-  return r;
-}
-
 namespace {
-
-// The ground box a camera's region `full` can see over `terrain`: its border rays met with the
-// lowest and the highest surface (rays near the horizon are cut at 20 x the altitude), plus a margin.
-Eigen::Vector4d seen_box(const Eigen::Vector3d& centre, const Eigen::Matrix3d& ray_from_img, const cv::Rect& full,
-                         const Terrain& terrain) {
-  Eigen::Vector4d box(1e18, 1e18, -1e18, -1e18);
-  const double reach = 20.0 * std::max(centre.z() - terrain.min_height(), 1.0);
-  for (int i = 0; i <= 16; ++i) {
-    const double f = i / 16.0;
-    for (const Eigen::Vector2d& p :
-         {Eigen::Vector2d(full.x + f * full.width, full.y), Eigen::Vector2d(full.x + f * full.width, full.y + full.height),
-          Eigen::Vector2d(full.x, full.y + f * full.height), Eigen::Vector2d(full.x + full.width, full.y + f * full.height)}) {
-      const Eigen::Vector3d dir = ray_from_img * p.homogeneous();
-      for (const double z : {terrain.min_height(), terrain.max_height()}) {
-        const double drop = centre.z() - z;
-        const Eigen::Vector2d across = dir.head<2>();
-        const double t = dir.z() < -1e-9 ? drop / -dir.z() : 1e18;
-        Eigen::Vector2d g = centre.head<2>() + t * across;
-        if (!(t * across.norm() <= reach)) g = centre.head<2>() + reach * across.normalized();
-        box[0] = std::min(box[0], g.x()), box[1] = std::min(box[1], g.y());
-        box[2] = std::max(box[2], g.x()), box[3] = std::max(box[3], g.y());
-      }
-    }
-  }
-  const double margin = 0.5;
-  return {box[0] - margin, box[1] - margin, box[2] + margin, box[3] + margin};
-}
 
 // The moving objects over a render of the image-plane region `full` (premultiplied CV_8UC4).
 void add_objects(const Scenario& scenario, const std::vector<MovingObject>& objects, const UavFrame& frame,
@@ -471,8 +420,8 @@ void render_frame(const Scenario& scenario, const GroundTexture& ground, const s
     sample_texture(ground.mip(), ground.tex_from_ground() * frame.ground_from_cam, full, &premult, supersample);
   } else {
     const Eigen::Matrix3d ray_from_img = frame.pose.enu_from_cam * k.camera_matrix.inverse();
-    const HeightRaster heights = sample_heights(terrain, seen_box(frame.pose.position, ray_from_img, full, terrain),
-                                                0.05);
+    const HeightRaster heights =
+        sample_heights(terrain, seen_ground_box(frame.pose.position, ray_from_img, full, terrain), 0.05);
     ReliefView view;
     view.centre = frame.pose.position;
     view.ray_from_img = ray_from_img;

@@ -49,6 +49,12 @@ struct HeightRaster {
 // (coarser where the box would need more than 4 million samples).
 HeightRaster sample_heights(const Terrain& terrain, const Eigen::Vector4d& box, double spacing_m);
 
+// The ground box (e_min, n_min, e_max, n_max) a camera's image region `full` can see over `terrain`:
+// its border rays met with the lowest and the highest surface (rays near the horizon cut at 20 x the
+// altitude), plus half a metre.
+Eigen::Vector4d seen_ground_box(const Eigen::Vector3d& centre, const Eigen::Matrix3d& ray_from_img,
+                                const cv::Rect& full, const Terrain& terrain);
+
 // A camera over relief: each pixel's ray (enu_from_cam * K^-1 * pixel, from `centre`) traced against
 // `heights`; ground (E, N) to texture pixels by tex_from_ground.
 struct ReliefView {

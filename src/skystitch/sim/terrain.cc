@@ -81,10 +81,11 @@ nlohmann::json Terrain::to_json() const {
                      {"phase_rad", phase_[i]}});
   }
   j["waves"] = waves;
-  j["definition"] = options_.shape == ReliefShape::kHills
-                        ? "h = height_m / 2 * sum(amplitude * sin(wavenumber * dot(direction, (E, N)) + phase))"
-                        : "terraces of width scale_m along waves[0].direction, levels (0, 1/2, 1, 1/2) * height_m "
-                          "- height_m / 2, walls smoothsteps step_wall_m wide";
+  j["definition"] =
+      options_.shape == ReliefShape::kHills
+          ? "h = height_m / 2 * sum(amplitude * sin(wavenumber * dot(direction, (E, N)) + phase))"
+          : "terraces of width scale_m along waves[0].direction, levels (0, 1/2, 1, 1/2) * height_m "
+            "- height_m / 2, walls smoothsteps step_wall_m wide";
   return j;
 }
 
@@ -94,7 +95,8 @@ double Terrain::height(double e, double n) const {
   if (options_.shape == ReliefShape::kHills) {
     double h = 0.0;
     for (size_t i = 0; i < 3; ++i)
-      h += amplitude_[i] * std::sin(wavenumber_[i] * (direction_[i].x() * e + direction_[i].y() * n) + phase_[i]);
+      h += amplitude_[i] *
+           std::sin(wavenumber_[i] * (direction_[i].x() * e + direction_[i].y() * n) + phase_[i]);
     return half * h;
   }
   const double u = (direction_[0].x() * e + direction_[0].y() * n) / options_.scale_m;
@@ -119,7 +121,8 @@ double Terrain::max_slope() const {
   return 1.5 * 0.5 * options_.height_m / kStepWallM;
 }
 
-std::optional<Eigen::Vector3d> Terrain::intersect(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir) const {
+std::optional<Eigen::Vector3d> Terrain::intersect(const Eigen::Vector3d& origin,
+                                                  const Eigen::Vector3d& dir) const {
   if (flat()) {
     if (!(dir.z() < -1e-12)) return std::nullopt;
     const double t = origin.z() / -dir.z();

@@ -50,7 +50,8 @@ class Terrain {
   ReliefOptions options_;
   // Hills: unit directions (E, N), wave numbers (rad/m), amplitudes and phases of the three waves;
   // steps: direction 0 is the direction the terraces change along.
-  std::array<Eigen::Vector2d, 3> direction_{};
+  std::array<Eigen::Vector2d, 3> direction_ = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero(),
+                                               Eigen::Vector2d::Zero()};
   std::array<double, 3> wavenumber_{};
   std::array<double, 3> amplitude_{};
   std::array<double, 3> phase_{};
