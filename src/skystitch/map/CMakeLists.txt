@@ -1,8 +1,8 @@
 skystitch_add_module(NAME map
-  SOURCES tile_map.cc pose_graph.cc mapper.cc mapper_pairs.cc map_export.cc
+  SOURCES tile_map.cc pose_graph.cc mapper.cc mapper_pairs.cc mapper_heights.cc map_export.cc height_map.cc
   PUBLIC_LIBS skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_feature
     skystitch_match skystitch_estimate opencv_core Eigen3::Eigen
-  PRIVATE_LIBS opencv_imgproc opencv_imgcodecs Ceres::ceres GDAL::GDAL spdlog::spdlog)
+  PRIVATE_LIBS opencv_imgproc opencv_imgcodecs opencv_calib3d opencv_video Ceres::ceres GDAL::GDAL spdlog::spdlog)
 
-skystitch_add_test(NAME map_test SOURCES tile_map_test.cc LIBS skystitch_map skystitch_geometry opencv_imgproc)
+skystitch_add_test(NAME map_test SOURCES tile_map_test.cc height_map_test.cc LIBS skystitch_map skystitch_geometry opencv_imgproc)
 skystitch_add_test(NAME pose_graph_test SOURCES pose_graph_test.cc LIBS skystitch_map)

@@ -1,8 +1,10 @@
 #include "skystitch/map/map_export.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 #include <memory>
 #include <mutex>
 
@@ -85,6 +87,41 @@ Result<Dataset> memory_dataset(const cv::Mat& colour, const cv::Mat& weight, con
 
 int utm_epsg(const Geodetic& point) { return (point.lat_deg >= 0 ? 32600 : 32700) + utm_zone(point.lon_deg); }
 
+namespace {
+
+// Warps an in-memory dataset in the local system into the output's and writes it as a COG.
+Status warp_to_cog(const std::string& path, GDALDatasetH in, const MapGeoref& georef, MapCrs crs,
+                   bool heights, int* epsg) {
+  const int code = crs == MapCrs::kUtm ? utm_epsg(georef.reference) : 4326;
+  const std::string target = "EPSG:" + std::to_string(code);
+  // Bilinear; colour carries the source's alpha band as the output's, heights their NaN as nodata.
+  std::vector<const char*> args = {"-t_srs", target.c_str(), "-r", "bilinear", "-of", "MEM"};
+  if (heights) args.insert(args.end(), {"-srcnodata", "nan", "-dstnodata", "nan"});
+  args.push_back(nullptr);
+  std::unique_ptr<GDALWarpAppOptions, OptionsDeleter> wo(
+      GDALWarpAppOptionsNew(const_cast<char**>(args.data()), nullptr));
+  if (!wo) return Status::error(gdal_error(path + ": bad warp options"));
+  int usage_error = 0;
+  Dataset warped(GDALWarp("", nullptr, 1, &in, wo.get(), &usage_error));
+  if (!warped) return Status::error(gdal_error(path + ": cannot warp the map into " + target));
+  if (!heights) {
+    const GDALColorInterp interp[4] = {GCI_RedBand, GCI_GreenBand, GCI_BlueBand, GCI_AlphaBand};
+    for (int b = 0; b < std::min(4, GDALGetRasterCount(warped.get())); ++b)
+      GDALSetRasterColorInterpretation(GDALGetRasterBand(warped.get(), b + 1), interp[b]);
+  }
+  GDALDriverH cog = GDALGetDriverByName("COG");
+  if (!cog) return Status::error(path + ": GDAL has no COG driver");
+  const char* create[] = {"COMPRESS=DEFLATE", "BLOCKSIZE=512", "OVERVIEWS=AUTO",
+                          heights ? "PREDICTOR=YES" : nullptr, nullptr};
+  Dataset out(
+      GDALCreateCopy(cog, path.c_str(), warped.get(), FALSE, const_cast<char**>(create), nullptr, nullptr));
+  if (!out) return Status::error(gdal_error(path + ": cannot write the GeoTIFF"));
+  if (epsg) *epsg = code;
+  return Status();
+}
+
+}  // namespace
+
 Status write_geotiff(const std::string& path, const cv::Mat& colour, const cv::Mat& weight,
                      const MapGeoref& georef, MapCrs crs, int* epsg) {
   if (colour.empty() || colour.type() != CV_8UC3 || weight.type() != CV_8UC1 ||
@@ -94,28 +131,62 @@ Status write_geotiff(const std::string& path, const cv::Mat& colour, const cv::M
   register_gdal();
   auto src = memory_dataset(colour, weight, georef);
   if (!src.ok()) return Status::error(path + ": " + src.status().message());
-  const int code = crs == MapCrs::kUtm ? utm_epsg(georef.reference) : 4326;
-  const std::string target = "EPSG:" + std::to_string(code);
-  // Bilinear, the source's alpha band carried as the output's.
-  const char* args[] = {"-t_srs", target.c_str(), "-r", "bilinear", "-of", "MEM", nullptr};
-  std::unique_ptr<GDALWarpAppOptions, OptionsDeleter> wo(
-      GDALWarpAppOptionsNew(const_cast<char**>(args), nullptr));
-  if (!wo) return Status::error(gdal_error(path + ": bad warp options"));
-  GDALDatasetH in = src->get();
-  int usage_error = 0;
-  Dataset warped(GDALWarp("", nullptr, 1, &in, wo.get(), &usage_error));
-  if (!warped) return Status::error(gdal_error(path + ": cannot warp the map into " + target));
-  const GDALColorInterp interp[4] = {GCI_RedBand, GCI_GreenBand, GCI_BlueBand, GCI_AlphaBand};
-  for (int b = 0; b < std::min(4, GDALGetRasterCount(warped.get())); ++b)
-    GDALSetRasterColorInterpretation(GDALGetRasterBand(warped.get(), b + 1), interp[b]);
-  GDALDriverH cog = GDALGetDriverByName("COG");
-  if (!cog) return Status::error(path + ": GDAL has no COG driver");
-  const char* create[] = {"COMPRESS=DEFLATE", "BLOCKSIZE=512", "OVERVIEWS=AUTO", nullptr};
-  Dataset out(
-      GDALCreateCopy(cog, path.c_str(), warped.get(), FALSE, const_cast<char**>(create), nullptr, nullptr));
-  if (!out) return Status::error(gdal_error(path + ": cannot write the GeoTIFF"));
-  if (epsg) *epsg = code;
-  return Status();
+  return warp_to_cog(path, src->get(), georef, crs, false, epsg);
+}
+
+Status write_height_geotiff(const std::string& path, const cv::Mat& heights, const MapGeoref& georef,
+                            MapCrs crs, int* epsg) {
+  if (heights.empty() || heights.type() != CV_32F)
+    return Status::error(path + ": the heights to write are empty or not 32-bit floats");
+  if (!(georef.gsd_m > 0)) return Status::error(path + ": the height map's cell size must be positive");
+  register_gdal();
+  GDALDriverH mem = GDALGetDriverByName("MEM");
+  if (!mem) return Status::error("GDAL has no MEM driver");
+  Dataset ds(GDALCreate(mem, "", heights.cols, heights.rows, 1, GDT_Float32, nullptr));
+  if (!ds) return Status::error(gdal_error(path + ": cannot create an in-memory raster"));
+  double gt[6] = {georef.e_m, georef.gsd_m, 0.0, georef.n_m, 0.0, -georef.gsd_m};
+  GDALSetGeoTransform(ds.get(), gt);
+  GDALSetProjection(ds.get(), local_tm_wkt(georef.reference).c_str());
+  GDALRasterBandH band = GDALGetRasterBand(ds.get(), 1);
+  GDALSetRasterNoDataValue(band, std::numeric_limits<double>::quiet_NaN());
+  // Heights above the ellipsoid: the local up plus the reference's own height.
+  cv::Mat ellipsoidal = heights + georef.reference.alt_m;
+  if (GDALRasterIO(band, GF_Write, 0, 0, ellipsoidal.cols, ellipsoidal.rows, ellipsoidal.data,
+                   ellipsoidal.cols, ellipsoidal.rows, GDT_Float32, 0, 0) != CE_None)
+    return Status::error(gdal_error(path + ": cannot fill the in-memory raster"));
+  return warp_to_cog(path, ds.get(), georef, crs, true, epsg);
+}
+
+Result<std::vector<GeoSample>> read_height_samples(const std::string& path) {
+  register_gdal();
+  Dataset ds(GDALOpen(path.c_str(), GA_ReadOnly));
+  if (!ds) return Status::error(gdal_error(path + ": GDAL cannot open it"));
+  if (GDALGetRasterCount(ds.get()) < 1) return Status::error(path + ": no band");
+  const int w = GDALGetRasterXSize(ds.get()), h = GDALGetRasterYSize(ds.get());
+  double gt[6];
+  if (GDALGetGeoTransform(ds.get(), gt) != CE_None) return Status::error(path + ": no geotransform");
+  std::vector<float> values(static_cast<size_t>(w) * static_cast<size_t>(h));
+  if (GDALRasterIO(GDALGetRasterBand(ds.get(), 1), GF_Read, 0, 0, w, h, values.data(), w, h, GDT_Float32, 0,
+                   0) != CE_None)
+    return Status::error(gdal_error(path + ": cannot read the heights"));
+  OGRSpatialReference srs(GDALGetProjectionRef(ds.get())), wgs84;
+  wgs84.SetWellKnownGeogCS("WGS84");
+  srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  std::unique_ptr<OGRCoordinateTransformation> to_wgs84(OGRCreateCoordinateTransformation(&srs, &wgs84));
+  if (!to_wgs84) return Status::error(gdal_error(path + ": no transformation of its system to WGS84"));
+  std::vector<GeoSample> out;
+  for (int r = 0; r < h; ++r) {
+    for (int c = 0; c < w; ++c) {
+      const float v = values[static_cast<size_t>(r) * static_cast<size_t>(w) + static_cast<size_t>(c)];
+      if (!std::isfinite(v)) continue;
+      double x = gt[0] + (c + 0.5) * gt[1] + (r + 0.5) * gt[2],
+             y = gt[3] + (c + 0.5) * gt[4] + (r + 0.5) * gt[5];
+      if (!to_wgs84->Transform(1, &x, &y)) continue;
+      out.push_back({y, x, v});
+    }
+  }
+  return out;
 }
 
 Result<GeotiffInfo> read_geotiff_info(const std::string& path) {
@@ -140,6 +211,61 @@ Result<GeotiffInfo> read_geotiff_info(const std::string& path) {
         GDALGetRasterColorInterpretation(GDALGetRasterBand(ds.get(), info.bands)) == GCI_AlphaBand;
   }
   return info;
+}
+
+struct GeoHeights::Impl {
+  int width = 0, height = 0;
+  double gt[6] = {0, 1, 0, 0, 0, -1};
+  std::vector<float> values;
+  LocalEnu enu{Geodetic{}};
+  std::unique_ptr<OGRCoordinateTransformation> from_wgs84;
+  double value(int c, int r) const {
+    if (c < 0 || r < 0 || c >= width || r >= height) return std::numeric_limits<double>::quiet_NaN();
+    return values[static_cast<size_t>(r) * static_cast<size_t>(width) + static_cast<size_t>(c)];
+  }
+};
+
+GeoHeights::GeoHeights() : impl_(std::make_unique<Impl>()) {}
+GeoHeights::GeoHeights(GeoHeights&&) noexcept = default;
+GeoHeights& GeoHeights::operator=(GeoHeights&&) noexcept = default;
+GeoHeights::~GeoHeights() = default;
+
+Result<GeoHeights> GeoHeights::open(const std::string& path, const Geodetic& reference) {
+  register_gdal();
+  Dataset ds(GDALOpen(path.c_str(), GA_ReadOnly));
+  if (!ds) return Status::error(gdal_error(path + ": GDAL cannot open it"));
+  GeoHeights g;
+  Impl& m = *g.impl_;
+  m.width = GDALGetRasterXSize(ds.get());
+  m.height = GDALGetRasterYSize(ds.get());
+  if (GDALGetRasterCount(ds.get()) < 1 || GDALGetGeoTransform(ds.get(), m.gt) != CE_None)
+    return Status::error(path + ": no band or no geotransform");
+  m.values.resize(static_cast<size_t>(m.width) * static_cast<size_t>(m.height));
+  if (GDALRasterIO(GDALGetRasterBand(ds.get(), 1), GF_Read, 0, 0, m.width, m.height, m.values.data(), m.width,
+                   m.height, GDT_Float32, 0, 0) != CE_None)
+    return Status::error(gdal_error(path + ": cannot read the heights"));
+  for (float& v : m.values) v -= static_cast<float>(reference.alt_m);
+  OGRSpatialReference srs(GDALGetProjectionRef(ds.get())), wgs84;
+  wgs84.SetWellKnownGeogCS("WGS84");
+  srs.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  wgs84.SetAxisMappingStrategy(OAMS_TRADITIONAL_GIS_ORDER);
+  m.from_wgs84.reset(OGRCreateCoordinateTransformation(&wgs84, &srs));
+  if (!m.from_wgs84) return Status::error(gdal_error(path + ": no transformation of WGS84 to its system"));
+  m.enu = LocalEnu(reference);
+  return g;
+}
+
+double GeoHeights::at(double e, double n) const {
+  const Impl& m = *impl_;
+  const Geodetic p = m.enu.geodetic_from_enu({e, n, 0.0});
+  double x = p.lon_deg, y = p.lat_deg;
+  if (!m.from_wgs84->Transform(1, &x, &y)) return std::numeric_limits<double>::quiet_NaN();
+  // Pixel coordinates of a north-up raster, centres on integers.
+  const double c = (x - m.gt[0]) / m.gt[1] - 0.5, r = (y - m.gt[3]) / m.gt[5] - 0.5;
+  const int c0 = static_cast<int>(std::floor(c)), r0 = static_cast<int>(std::floor(r));
+  const double fc = c - c0, fr = r - r0;
+  return (1 - fr) * ((1 - fc) * m.value(c0, r0) + fc * m.value(c0 + 1, r0)) +
+         fr * ((1 - fc) * m.value(c0, r0 + 1) + fc * m.value(c0 + 1, r0 + 1));
 }
 
 Status write_footprints_geojson(const std::string& path, const LocalEnu& enu,

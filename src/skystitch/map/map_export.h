@@ -8,6 +8,7 @@
 // system.
 #pragma once
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -36,6 +37,33 @@ struct MapGeoref {
 // `path`. *epsg receives the output's EPSG code.
 Status write_geotiff(const std::string& path, const cv::Mat& colour, const cv::Mat& weight,
                      const MapGeoref& georef, MapCrs crs, int* epsg = nullptr);
+
+// Writes heights (CV_32F, NaN where there is none; ENU up, metres) as a one-band Float32 COG with
+// NaN as nodata, the values heights above the WGS84 ellipsoid (up plus the reference's height).
+Status write_height_geotiff(const std::string& path, const cv::Mat& heights, const MapGeoref& georef,
+                            MapCrs crs, int* epsg = nullptr);
+// A height GeoTIFF read back: every cell that has a value, at its centre.
+struct GeoSample {
+  double lat_deg = 0.0, lon_deg = 0.0, value = 0.0;
+};
+Result<std::vector<GeoSample>> read_height_samples(const std::string& path);
+
+// A height GeoTIFF for lookups at ENU points of a map's local plane: bilinear in the file's own
+// system, heights given back as ENU up (the file's value less the reference's height).
+class GeoHeights {
+ public:
+  static Result<GeoHeights> open(const std::string& path, const Geodetic& reference);
+  GeoHeights(GeoHeights&&) noexcept;
+  GeoHeights& operator=(GeoHeights&&) noexcept;
+  ~GeoHeights();
+  // NaN outside the raster or where it has no height.
+  double at(double e, double n) const;
+
+ private:
+  GeoHeights();
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // The GeoTIFF's corner coordinates as GDAL reads them back: (x, y) of the upper-left and lower-right
 // corners in its own system, and that system's EPSG code (0 when it has none).

@@ -1,10 +1,13 @@
 #include "skystitch/map/mapper.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <set>
 
 #include <Eigen/Dense>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
 #include "skystitch/geometry/camera.h"
@@ -81,8 +84,8 @@ Eigen::Matrix3d Mapper::ground_from_cam(size_t k) const {
   return skystitch::ground_from_cam(keyframes_[k].camera_matrix, pose);
 }
 
-void Mapper::update_ground_heights(size_t first) {
-  for (size_t k = first; k < keyframes_.size(); ++k) {
+void Mapper::update_ground_heights(const std::vector<size_t>& keyframes) {
+  for (size_t k : keyframes) {
     std::vector<double> z;
     for (size_t t : ties_of_[k]) {
       for (const std::array<double, 3>& p : ties_[t].points) z.push_back(p[2]);
@@ -196,6 +199,12 @@ Result<bool> Mapper::add(const MapFrameInput& f) {
   if (!tracks_[static_cast<size_t>(f.source)])
     tracks_[static_cast<size_t>(f.source)] = std::make_unique<SourceTrack>();
   SourceTrack& track = *tracks_[static_cast<size_t>(f.source)];
+  const TelemetrySample& t = f.telemetry;
+  if (std::isfinite(t.range_m) && t.range_m > 0.0 && std::isfinite(t.attitude.roll_deg) &&
+      std::isfinite(t.attitude.pitch_deg) && std::isfinite(t.attitude.yaw_deg)) {
+    readings_.push_back({f.source, f.frame, t.range_m, t.alt_agl_m, t.attitude});
+    ++stats_.range_readings;
+  }
   const bool key = wants_keyframe(track, f);
   track.last_frame = f.frame;
   if (!key) return false;
@@ -214,6 +223,10 @@ Result<bool> Mapper::add(const MapFrameInput& f) {
   kf.features = *f.features;
   cv::imencode(".jpg", *f.image, kf.jpeg,
                {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(options_.jpeg_quality)});
+  if (options_.refine_ties) {
+    cv::cvtColor(*f.image, grey_[k], cv::COLOR_BGR2GRAY);
+    while (grey_.size() > 16) grey_.erase(grey_.begin());
+  }
   const long predecessor = track.last_keyframe;
   const Eigen::Matrix3d chain = track.kf_from_now;
   const bool chain_valid = track.chain_valid && predecessor >= 0;
@@ -280,16 +293,24 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
   if (!loop_ties.empty()) ++stats_.loops;
   const Stopwatch solve_watch;
   solve_window(false);
-  // A loop whose seam the window could not close re-solves the whole graph, at most once per window
-  // of keyframes: the whole solve's cost grows with the map, and a strip running along an earlier
-  // one ties to it at every keyframe.
+  // A loop whose seam the window could not close re-solves its region too: the window and the
+  // keyframes within a window either side of each earlier end, at most once per window of keyframes
+  // (a strip running along an earlier one ties to it at every keyframe). A bounded region keeps the
+  // cost per frame flat as the map grows; finish() solves the whole graph.
   double worst = 0.0;
   for (size_t t : loop_ties) worst = std::max(worst, tie_residual_px(t));
   if (worst > options_.loop_seam_px &&
       (last_whole_ < 0 || k >= static_cast<size_t>(last_whole_ + options_.window))) {
     last_whole_ = static_cast<long>(k);
     ++stats_.whole_solves;
-    solve_window(true);
+    std::set<size_t> region;
+    const size_t w = static_cast<size_t>(options_.window);
+    for (size_t t : loop_ties) {
+      const size_t j = static_cast<size_t>(ties_[t].j);
+      for (size_t q = j > w ? j - w : 0; q <= std::min(keyframes_.size() - 1, j + w); ++q) region.insert(q);
+      if (region.size() > 4 * w) break;
+    }
+    solve_window(false, 0, std::vector<size_t>(region.begin(), region.end()));
   }
   stats_.solve_s += solve_watch.elapsed_s();
 }
@@ -321,24 +342,65 @@ void Mapper::place_fallback(size_t k, size_t p, const Eigen::Matrix3d* p_from_k,
   }
 }
 
+namespace {
+
+// Where the rays of x_a in a and x_b in b pass closest (their midpoint): a ground point's start over
+// relief. Where they are nearly parallel or meet behind a camera, where b's ray meets b's plane.
+std::array<double, 3> triangulate(const MapKeyframe& a, const Eigen::Vector2d& x_a, const MapKeyframe& b,
+                                  const Eigen::Vector2d& x_b) {
+  const Eigen::Vector3d ca = a.pose.centre(), cb = b.pose.centre();
+  const Eigen::Vector3d da =
+      (a.pose.enu_from_cam() * a.camera_matrix.inverse() * x_a.homogeneous()).normalized();
+  const Eigen::Vector3d db =
+      (b.pose.enu_from_cam() * b.camera_matrix.inverse() * x_b.homogeneous()).normalized();
+  const Eigen::Vector3d w = ca - cb;
+  const double ab = da.dot(db), d = 1.0 - ab * ab;
+  if (d > 1e-6) {
+    const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
+    if (ta > 0.0 && tb > 0.0) {
+      const Eigen::Vector3d p = 0.5 * (ca + ta * da + cb + tb * db);
+      // A wild intersection (a false match that slipped through) starts on the plane instead.
+      if (std::abs(p.z() - b.ground_height_m) < 0.5 * std::max(cb.z() - b.ground_height_m, 1.0))
+        return {p.x(), p.y(), p.z()};
+    }
+  }
+  MapPose lowered = b.pose;
+  lowered.p[2] -= b.ground_height_m;
+  std::array<double, 3> g = ground_point(b.camera_matrix, lowered, x_b);
+  g[2] += b.ground_height_m;
+  return g;
+}
+
+}  // namespace
+
 void Mapper::seed_points(size_t k) {
   for (size_t t : ties_of_[k]) {
     TiePoints& tie = ties_[t];
     if (!tie.points.empty()) continue;
+    const MapKeyframe& newer = keyframes_[static_cast<size_t>(tie.i)];
     const MapKeyframe& older = keyframes_[static_cast<size_t>(tie.j)];
-    for (const Eigen::Vector2d& x : tie.xj)
-      tie.points.push_back(ground_point(older.camera_matrix, older.pose, x));
+    for (size_t q = 0; q < tie.xj.size(); ++q) {
+      if (tie.carried(q))
+        tie.points.push_back(
+            ties_[static_cast<size_t>(tie.same_as[q][0])].points[static_cast<size_t>(tie.same_as[q][1])]);
+      else
+        tie.points.push_back(triangulate(newer, tie.xi[q], older, tie.xj[q]));
+    }
   }
 }
 
-PoseGraphReport Mapper::solve_window(bool whole, int min_iterations) {
+PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::vector<size_t>& also) {
   const size_t n = keyframes_.size();
   if (n == 0) return PoseGraphReport{};
   std::vector<bool> variable(n, false);
   const size_t first = whole ? 0 : n - std::min(n, static_cast<size_t>(options_.window));
   std::vector<size_t> use;
   std::vector<char> used(ties_.size(), 0);
-  for (size_t k = first; k < n; ++k) {
+  std::vector<size_t> moved;
+  for (size_t k = first; k < n; ++k) moved.push_back(k);
+  for (size_t k : also)
+    if (k < first) moved.push_back(k);
+  for (size_t k : moved) {
     if (keyframes_[k].state == KeyframeState::kUnplaced) continue;  // an unplaced keyframe has no ties
     variable[k] = true;
     for (size_t t : ties_of_[k]) {
@@ -359,8 +421,8 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations) {
   PoseGraphOptions o = options_.graph;
   o.max_iterations = std::max(o.max_iterations, min_iterations);
   const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
-  for (size_t k = first; k < n; ++k) keyframes_[k].pose = poses[k];
-  update_ground_heights(first);
+  for (size_t k : moved) keyframes_[k].pose = poses[k];
+  update_ground_heights(moved);
   stats_.last_rms_px = r.rms_px;
   return r;
 }

@@ -3,9 +3,9 @@
 // predecessor (features, search region predicted by the on-board flow) and to every earlier
 // keyframe of any source that its footprint overlaps (the map already built: loops closed, paths of
 // other UAVs merged), then placed by a pose-graph least squares (pose_graph.h) over a window of the
-// newest keyframes; a tie that reaches outside the window closes a loop, and re-solves the whole
-// graph where the window leaves its seam open. finish() solves everything once more; compose()
-// blends the keyframes into a TileMap.
+// newest keyframes; a tie that reaches outside the window closes a loop, and re-solves the loop's
+// region (a window either side of its earlier end) where the window leaves its seam open. finish()
+// solves everything once more; compose() blends the keyframes into a TileMap.
 //
 // Positioning:
 //  - kGps: GPS, altitude and attitude priors (the map is georeferenced through them).
@@ -16,6 +16,7 @@
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 #include <vector>
@@ -26,6 +27,7 @@
 #include "skystitch/estimate/ransac.h"
 #include "skystitch/feature/feature_set.h"
 #include "skystitch/geo/wgs84.h"
+#include "skystitch/map/height_map.h"
 #include "skystitch/map/pose_graph.h"
 #include "skystitch/map/tile_map.h"
 #include "skystitch/match/matcher.h"
@@ -49,6 +51,10 @@ struct MapperOptions {
   double min_neighbour_overlap = 0.15;  // footprint overlap share (of the smaller) for a map neighbour
   int max_points_per_tie = 100;         // matches kept per pair (spread over the overlap)
   int min_inliers = 25;                 // fewer RANSAC inliers: the pair is not used
+  double max_parallax_px = 80.0;        // relief: matches this far off the pair's homography may still tie
+  bool refine_ties = true;              // re-measure tie points by Lucas-Kanade (sub-pixel heights)
+  bool ranger_on_map_altitude =
+      true;  // a range reading hangs from the map's camera height, not the telemetry's
   double gps_sigma_m = 3.0;             // how far the GPS may put a camera (m)
   double altitude_sigma_m = 0.5;        // how far the altitude may be off (m)
   double tilt_sigma_deg = 1.5;          // roll and pitch of the camera (deg)
@@ -101,7 +107,7 @@ struct MapperStats {
   int64_t contradicting_pairs = 0;  // of those, pairs that turned a camera far from its telemetry
   int64_t attitude_flagged = 0;     // keyframes whose reported heading the images overruled
   int64_t loops = 0;                // keyframes tied beyond the window (loops closed)
-  int64_t whole_solves = 0;         // re-solves of the whole graph (at most one per window of keyframes)
+  int64_t whole_solves = 0;         // loop regions re-solved (at most one per window of keyframes)
   // The largest disagreement between where a source's telemetry moved its view since its last
   // keyframe and where its images (the flow) moved it, and at which frame (m; -1: none measured).
   double telemetry_slide_m = 0.0;
@@ -109,6 +115,7 @@ struct MapperStats {
   int64_t telemetry_slide_frame = -1;
   int64_t telemetry_fallbacks = 0;
   int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
+  int64_t range_readings = 0;  // frames with a rangefinder reading (and an attitude to point it)
   double solve_s = 0.0, match_s = 0.0;
   double last_rms_px = 0.0;  // of the last solve
 };
@@ -144,16 +151,20 @@ class Mapper {
   // Blends every placed keyframe, oldest first, into `map` (map pixels u = (E - e0) / gsd,
   // v = (n0 - N) / gsd); frames that fail to blend are counted in *failed.
   // blend_ms (optional): per blended keyframe, its time (decode and blend).
+  // heights (optional): each map pixel drawn from its ground point at the fused height (a keyframe's
+  // own plane where the raster has none), so that relief does not displace it: an orthomosaic.
   Status compose(TileMap* map, const Eigen::Vector2d& origin_en, double gsd_m, int* failed = nullptr,
-                 std::vector<double>* blend_ms = nullptr) const;
+                 std::vector<double>* blend_ms = nullptr, const HeightMap* heights = nullptr) const;
 
   const std::vector<MapKeyframe>& keyframes() const { return keyframes_; }
   const std::vector<TiePoints>& ties() const { return ties_; }
   const MapperStats& stats() const { return stats_; }
   const MapperOptions& options() const { return options_; }
   // Where the map's seams meet: tie t's points where the map draws them from i and where it draws
-  // them from j (each keyframe on its plane), apart (median, in map pixels of j's ground size).
-  double tie_residual_px(size_t t) const;
+  // them from j, apart (median, in map pixels of j's ground size), each drawn at its own
+  // triangulated height (an orthomosaic over the measured surface). on_planes: each keyframe on its
+  // plane instead, which over relief is the overlap's parallax.
+  double tie_residual_px(size_t t, bool on_planes = false) const;
   // Kinds of ties: along a source's path within the window, a loop (the same source, beyond the
   // window), or between two sources.
   enum class TieKind { kSequential, kLoop, kCrossSource };
@@ -163,6 +174,13 @@ class Mapper {
   // keyframe k's ground (E, N) from its pixels, under its current pose, on its plane
   // z = ground_height_m.
   Eigen::Matrix3d ground_from_cam(size_t k) const;
+  // The rangefinder's readings registered onto the map (mapper_heights.cc): the camera centre
+  // interpolated between its source's keyframes (the map's placement, not the GPS), at the
+  // telemetry's altitude, plus the range along the airframe's down axis. None in kImages, whose
+  // map has no metric scale.
+  std::vector<HeightSample> range_samples() const;
+  // The ground points the ties triangulate that reproject within max_px in both keyframes.
+  std::vector<HeightSample> parallax_samples(double max_px = 2.0) const;
 
  private:
   struct SourceTrack;
@@ -180,6 +198,11 @@ class Mapper {
   bool check_against_telemetry(size_t a, size_t b, const Eigen::Matrix3d& b_from_a);
   double max_disagreement_deg() const { return std::max(25.0, 5.0 * options_.yaw_sigma_deg); }
   struct PairMatches;
+  void add_parallax_inliers(PairMatches& pm, double max_parallax_px, double shrink) const;
+  // Re-measures a tie's points in b to a fraction of a pixel (mapper_pairs.cc): the heights the map
+  // triangulates are only as good as the matches along the baseline.
+  void refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a);
+  const cv::Mat& grey_of(size_t k);
   PairMatches match_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force) const;
   // Matches keyframe a with b (search region around b_from_a_prior, or all against all) and keeps
   // the RANSAC inliers as a tie (i = a, j = b). False, and nothing kept, below min_inliers.
@@ -188,12 +211,23 @@ class Mapper {
   // Earlier keyframes whose footprints overlap keyframe k's, best first (an unplaced k: the newest
   // placed keyframes of other sources).
   std::vector<size_t> map_neighbours(size_t k, size_t predecessor) const;
-  // Solves the newest `window` keyframes (whole: every placed one) with at least min_iterations.
-  PoseGraphReport solve_window(bool whole, int min_iterations = 0);
-  void update_ground_heights(size_t first);
+  // Solves the newest `window` keyframes (whole: every placed one), and the keyframes in `also`,
+  // with at least min_iterations.
+  PoseGraphReport solve_window(bool whole, int min_iterations = 0, const std::vector<size_t>& also = {});
+  void update_ground_heights(const std::vector<size_t>& keyframes);
+
+  struct RangeReading {
+    int source = 0;
+    int64_t frame = 0;
+    double range_m = 0.0;
+    double altitude_m = 0.0;  // the telemetry's (NaN: none)
+    Attitude attitude;
+  };
 
   MapperOptions options_;
   LocalEnu enu_;
+  std::vector<RangeReading> readings_;
+  std::map<size_t, cv::Mat> grey_;  // the newest keyframes' grey images, for refine_tie
   std::vector<MapKeyframe> keyframes_;
   std::vector<TiePoints> ties_;
   std::vector<std::vector<size_t>> ties_of_;  // per keyframe, the ties it is in

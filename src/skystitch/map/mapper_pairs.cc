@@ -2,9 +2,15 @@
 // map, and blending the placed keyframes (mapper.h).
 #include <algorithm>
 #include <cmath>
+#include <optional>
+#include <set>
+#include <utility>
 
 #include <Eigen/Geometry>
+#include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
 #include <spdlog/spdlog.h>
 
 #include "skystitch/estimate/homography_estimator.h"
@@ -58,6 +64,157 @@ struct Mapper::PairMatches {
   RansacReport<Eigen::Matrix3d> ransac;
 };
 
+namespace {
+
+// Over relief a homography holds only for the ground near one height: matches off it move along
+// their epipolar lines by their parallax. Matches that a fundamental matrix (OpenCV's RANSAC, 1 px
+// per detection shrink) accepts, and that lie within max_parallax_px of the homography's
+// prediction, join the homography's inliers; a nearly flat pair (where a fundamental matrix is
+// not determined) keeps the homography's alone.
+void add_parallax_inliers_to(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
+                             RansacReport<Eigen::Matrix3d>* r, double max_parallax_px, double shrink) {
+  if (src.size() < 15 || max_parallax_px <= 0.0) return;
+  std::vector<cv::Point2f> a, b;
+  for (size_t i = 0; i < src.size(); ++i) {
+    a.emplace_back(static_cast<float>(src[i].x()), static_cast<float>(src[i].y()));
+    b.emplace_back(static_cast<float>(dst[i].x()), static_cast<float>(dst[i].y()));
+  }
+  std::vector<uchar> mask;
+  cv::Mat f;
+  try {
+    f = cv::findFundamentalMat(a, b, cv::FM_RANSAC, 1.0 * shrink, 0.999, mask);
+  } catch (const cv::Exception&) {
+    return;
+  }
+  if (f.rows != 3 || mask.size() != src.size()) return;
+  int added = 0;
+  std::vector<uint8_t> joined = r->inlier_mask;
+  for (size_t i = 0; i < src.size(); ++i) {
+    if (joined[i] || !mask[i]) continue;
+    const Eigen::Vector3d q = r->model * src[i].homogeneous();
+    if (!(std::abs(q.z()) > 1e-12) || (q.hnormalized() - dst[i]).norm() > max_parallax_px) continue;
+    joined[i] = 1;
+    ++added;
+  }
+  // Parallax worth the name: at least a tenth more inliers than the plane's.
+  if (added * 10 < r->inliers) return;
+  r->inlier_mask = std::move(joined);
+  r->inliers += added;
+}
+
+}  // namespace
+
+void Mapper::add_parallax_inliers(PairMatches& pm, double max_parallax_px, double shrink) const {
+  add_parallax_inliers_to(pm.src, pm.dst, &pm.ransac, max_parallax_px, shrink);
+}
+
+const cv::Mat& Mapper::grey_of(size_t k) {
+  auto it = grey_.find(k);
+  if (it != grey_.end()) return it->second;
+  cv::Mat grey;
+  try {
+    grey = cv::imdecode(keyframes_[k].jpeg, cv::IMREAD_GRAYSCALE);
+  } catch (const cv::Exception&) {
+  }
+  // An older keyframe (a loop) is decoded for this tie only.
+  static thread_local cv::Mat decoded;
+  decoded = grey;
+  return decoded;
+}
+
+namespace {
+
+// Points of `from` found again in `to` (to_from_from: the pair's homography): `to` warped onto
+// `from`, so that only the relief's parallax and the points' own error are left between them, then
+// a pyramidal Lucas-Kanade there and back; nullopt where the track fails, comes back more than
+// 0.25 px off, moves more than max_shift_px or ends within 10 px of the border.
+std::vector<std::optional<Eigen::Vector2d>> track_points(const cv::Mat& from, const cv::Mat& to,
+                                                         const Eigen::Matrix3d& to_from_from,
+                                                         const std::vector<Eigen::Vector2d>& points,
+                                                         double max_shift_px) {
+  std::vector<std::optional<Eigen::Vector2d>> out(points.size());
+  if (points.empty() || from.empty() || to.empty()) return out;
+  cv::Matx33d h;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) h(r, c) = to_from_from(r, c);
+  cv::Mat warped;
+  cv::warpPerspective(to, warped, h, from.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                      cv::BORDER_CONSTANT);
+  std::vector<cv::Point2f> start, tracked, back;
+  for (const Eigen::Vector2d& x : points)
+    start.emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()));
+  std::vector<uchar> ok, ok_back;
+  std::vector<float> err;
+  const cv::TermCriteria stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
+  // Two pyramid levels follow some 40 px of parallax; more would reach the black beyond `to`.
+  const int levels = 2;
+  cv::calcOpticalFlowPyrLK(from, warped, start, tracked, ok, err, cv::Size(21, 21), levels, stop);
+  cv::calcOpticalFlowPyrLK(warped, from, tracked, back, ok_back, err, cv::Size(21, 21), levels, stop);
+  for (size_t q = 0; q < start.size(); ++q) {
+    if (!ok[q] || !ok_back[q]) continue;
+    const Eigen::Vector2d s(start[q].x, start[q].y), t(tracked[q].x, tracked[q].y), bk(back[q].x, back[q].y);
+    if ((bk - s).norm() > 0.25 || (t - s).norm() > max_shift_px) continue;
+    if (t.x() < 10 || t.y() < 10 || t.x() > from.cols - 11 || t.y() > from.rows - 11) continue;
+    const Eigen::Vector3d q3 = to_from_from * t.homogeneous();
+    if (std::abs(q3.z()) < 1e-12) continue;
+    const Eigen::Vector2d in_to = q3.hnormalized();
+    if (in_to.x() < 10 || in_to.y() < 10 || in_to.x() > to.cols - 11 || in_to.y() > to.rows - 11) continue;
+    out[q] = in_to;
+  }
+  return out;
+}
+
+}  // namespace
+
+void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
+  if (tie->xi.size() < 8) return;
+  const size_t a = static_cast<size_t>(tie->i), b = static_cast<size_t>(tie->j);
+  const cv::Mat grey_a = grey_of(a).clone();
+  const cv::Mat grey_b = grey_of(b).clone();
+  if (grey_a.empty() || grey_b.empty()) return;
+  const auto found = track_points(grey_a, grey_b, b_from_a, tie->xi, options_.max_parallax_px);
+  TiePoints refined;
+  refined.i = tie->i;
+  refined.j = tie->j;
+  for (size_t q = 0; q < found.size(); ++q) {
+    if (!found[q]) continue;
+    refined.xi.push_back(tie->xi[q]);
+    refined.xj.push_back(*found[q]);
+  }
+  // Too few tracked (texture too weak for LK): the matched keypoints stay.
+  if (refined.xi.size() * 2 >= tie->xi.size() && refined.xi.size() >= 8) *tie = std::move(refined);
+
+  // The points b's earlier ties see, found again in a: one ground point seen three times.
+  const Eigen::Matrix3d a_from_b = b_from_a.inverse();
+  std::set<std::pair<int, int>> roots;
+  std::vector<Eigen::Vector2d> in_b;
+  std::vector<std::array<int, 2>> root_of;
+  for (const size_t t : ties_of_[b]) {
+    const TiePoints& other = ties_[t];
+    for (size_t m = 0; m < other.points.size(); ++m) {
+      const std::array<int, 2> root =
+          other.carried(m) ? other.same_as[m] : std::array<int, 2>{static_cast<int>(t), static_cast<int>(m)};
+      const Eigen::Vector2d x = static_cast<size_t>(other.i) == b ? other.xi[m] : other.xj[m];
+      const Eigen::Vector3d p = a_from_b * x.homogeneous();
+      if (!(p.z() > 1e-12)) continue;
+      const Eigen::Vector2d xa = p.hnormalized();
+      if (xa.x() < 16 || xa.y() < 16 || xa.x() > grey_a.cols - 17 || xa.y() > grey_a.rows - 17) continue;
+      if (!roots.insert({root[0], root[1]}).second) continue;
+      in_b.push_back(x);
+      root_of.push_back(root);
+    }
+  }
+  const auto carried = track_points(grey_b, grey_a, a_from_b, in_b, options_.max_parallax_px);
+  tie->same_as.assign(tie->xi.size(), {-1, -1});
+  for (size_t q = 0; q < carried.size(); ++q) {
+    if (!carried[q]) continue;
+    tie->xi.push_back(*carried[q]);
+    tie->xj.push_back(in_b[q]);
+    tie->same_as.push_back(root_of[q]);
+    tie->points.clear();  // seeded later: own points triangulated, carried ones their root's
+  }
+}
+
 Mapper::PairMatches Mapper::match_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior,
                                        bool brute_force) const {
   const FeatureSet& fa = keyframes_[a].features;
@@ -83,6 +240,7 @@ Mapper::PairMatches Mapper::match_pair(size_t a, size_t b, const Eigen::Matrix3d
   ro.random_seed = ransac_detail::mix(ro.random_seed, a * 1000003u + b);
   const HomographyEstimator estimator(&pm.src, &pm.dst);
   pm.ransac = ransac(estimator, ro);
+  if (pm.ransac.success) add_parallax_inliers(pm, options_.max_parallax_px, shrink);
   spdlog::debug("map: keyframes {}-{}: {} matches{}, {} inliers", a, b, pm.src.size(),
                 brute_force ? " (all pairs)" : "", pm.ransac.inliers);
   return pm;
@@ -98,7 +256,12 @@ bool Mapper::check_against_telemetry(size_t a, size_t b, const Eigen::Matrix3d& 
     return true;
   CameraPose implied;
   if (!pose_from_ground_homography(ka.camera_matrix, ground_from_cam(b) * b_from_a, &implied)) return false;
-  const double off_deg = Eigen::AngleAxisd(ka.prior.enu_from_cam.transpose() * implied.enu_from_cam).angle() *
+  // Heading only: over sloping ground the plane homography tilts the implied camera by the slope,
+  // which is no sign of a false match or a wrong compass.
+  const Eigen::Vector3d up_prior = ka.prior.enu_from_cam.col(1), up_implied = implied.enu_from_cam.col(1);
+  const double off_deg = std::abs(std::remainder(std::atan2(up_implied.x(), up_implied.y()) -
+                                                     std::atan2(up_prior.x(), up_prior.y()),
+                                                 2.0 * 3.14159265358979)) *
                          180.0 / 3.14159265358979;
   if (off_deg <= max_disagreement_deg()) return true;
   const double off_m = ka.prior.horizontal ? (implied.position.head<2>() - ka.prior.en).norm() : 1e9;
@@ -152,6 +315,7 @@ bool Mapper::tie_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior,
     tie.xi.push_back(src[i]);
     tie.xj.push_back(dst[i]);
   }
+  if (options_.refine_ties) refine_tie(&tie, r.model);
   ties_of_[a].push_back(ties_.size());
   ties_of_[b].push_back(ties_.size());
   ties_.push_back(std::move(tie));
@@ -200,17 +364,32 @@ std::vector<size_t> Mapper::map_neighbours(size_t k, size_t predecessor) const {
   return out;
 }
 
-double Mapper::tie_residual_px(size_t t) const {
+double Mapper::tie_residual_px(size_t t, bool on_planes) const {
   const TiePoints& tie = ties_[t];
-  const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
   const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
+  const double gsd = std::max(1e-9, (b.pose.p[2] - b.ground_height_m) / b.camera_matrix(0, 0));
+  // Pixel x of keyframe k drawn at height z: its ray met with the plane there.
+  auto drawn = [this](size_t k, const Eigen::Vector2d& x, double z) {
+    const MapKeyframe& kf = keyframes_[k];
+    const Eigen::Vector3d c = kf.pose.centre();
+    const Eigen::Vector3d ray = kf.pose.enu_from_cam() * kf.camera_matrix.inverse() * x.homogeneous();
+    if (!(ray.z() < -1e-9)) return Eigen::Vector2d(c.head<2>());
+    return Eigen::Vector2d((c + ray * ((c.z() - z) / -ray.z())).head<2>());
+  };
   const Eigen::Matrix3d ga = ground_from_cam(static_cast<size_t>(tie.i));
   const Eigen::Matrix3d gb = ground_from_cam(static_cast<size_t>(tie.j));
-  const double gsd = std::max(1e-9, (b.pose.p[2] - b.ground_height_m) / b.camera_matrix(0, 0));
   std::vector<double> r;
-  for (size_t m = 0; m < tie.xi.size(); ++m)
-    r.push_back((apply_homography(ga, tie.xi[m]) - apply_homography(gb, tie.xj[m])).norm() / gsd);
-  (void)a;
+  for (size_t m = 0; m < tie.xi.size(); ++m) {
+    if (on_planes || m >= tie.points.size()) {
+      r.push_back((apply_homography(ga, tie.xi[m]) - apply_homography(gb, tie.xj[m])).norm() / gsd);
+    } else {
+      const double z = tie.points[m][2];
+      r.push_back(
+          (drawn(static_cast<size_t>(tie.i), tie.xi[m], z) - drawn(static_cast<size_t>(tie.j), tie.xj[m], z))
+              .norm() /
+          gsd);
+    }
+  }
   return median(r);
 }
 
@@ -221,8 +400,19 @@ Mapper::TieKind Mapper::tie_kind(size_t t) const {
   return std::abs(tie.i - tie.j) > options_.window ? TieKind::kLoop : TieKind::kSequential;
 }
 
+namespace {
+
+// The largest distance of the raster's heights from `h` (m).
+double heights_span(const HeightMap& heights, double h) {
+  double lo = 0.0, hi = 0.0;
+  cv::minMaxIdx(heights.fused, &lo, &hi, nullptr, nullptr, heights.fused == heights.fused);
+  return std::max(std::abs(hi - h), std::abs(h - lo));
+}
+
+}  // namespace
+
 Status Mapper::compose(TileMap* map, const Eigen::Vector2d& origin_en, double gsd_m, int* failed,
-                       std::vector<double>* blend_ms) const {
+                       std::vector<double>* blend_ms, const HeightMap* heights) const {
   if (!(gsd_m > 0)) return Status::error("map: the map's ground sample distance must be positive");
   Eigen::Matrix3d map_from_ground;
   map_from_ground << 1.0 / gsd_m, 0, -origin_en.x() / gsd_m, 0, -1.0 / gsd_m, origin_en.y() / gsd_m, 0, 0, 1;
@@ -240,7 +430,34 @@ Status Mapper::compose(TileMap* map, const Eigen::Vector2d& origin_en, double gs
       ++bad;
       continue;
     }
-    Status s = map->blend(image, map_from_ground * ground_from_cam(k));
+    Status s;
+    if (heights) {
+      // Map pixel (u, v) is ground (e0 + u gsd, n0 - v gsd) at the raster's height; its pixel in k.
+      const Eigen::Matrix3d cam_from_enu = kf.camera_matrix * kf.pose.enu_from_cam().transpose();
+      const Eigen::Vector3d centre = kf.pose.centre();
+      auto lookup = [&](int64_t u0, int64_t v0, int side, cv::Mat* map_x, cv::Mat* map_y) {
+        for (int y = 0; y < side; ++y) {
+          float* mx = map_x->ptr<float>(y);
+          float* my = map_y->ptr<float>(y);
+          const double n = origin_en.y() - static_cast<double>(v0 + y) * gsd_m;
+          for (int x = 0; x < side; ++x) {
+            const double e = origin_en.x() + static_cast<double>(u0 + x) * gsd_m;
+            double h = heights->fused_at(e, n);
+            if (!std::isfinite(h)) h = kf.ground_height_m;
+            const Eigen::Vector3d q = cam_from_enu * (Eigen::Vector3d(e, n, h) - centre);
+            const bool seen = q.z() > 1e-6;
+            mx[x] = seen ? static_cast<float>(q.x() / q.z()) : -1e6f;
+            my[x] = seen ? static_cast<float>(q.y() / q.z()) : -1e6f;
+          }
+        }
+      };
+      // Relief displaces a pixel by at most its height's span over the altitude times its offset.
+      const double span = heights_span(*heights, kf.ground_height_m);
+      const double margin = span / std::max(kf.pose.centre().z() - kf.ground_height_m, 1.0) * kf.width;
+      s = map->blend(image, map_from_ground * ground_from_cam(k), lookup, margin);
+    } else {
+      s = map->blend(image, map_from_ground * ground_from_cam(k));
+    }
     if (!s) {
       // TileMap refuses a frame with "map blend: ..."; anything else is the map's own failure
       // (its memory bound, its spill directory), which stops the composition.

@@ -1,6 +1,8 @@
 #include "skystitch/map/pose_graph.h"
 
 #include <cmath>
+#include <set>
+#include <utility>
 
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
@@ -202,25 +204,44 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
     problem.AddParameterBlock((*poses)[s].p.data(), 6);
     if (!variable[s]) problem.SetParameterBlockConstant((*poses)[s].p.data());
   };
+  auto observe = [&](int k, const Eigen::Vector2d& x, double* point) {
+    touch(k);
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(
+                                 new Reprojection{camera_matrix[static_cast<size_t>(k)], x, inv_sigma}),
+                             &loss, (*poses)[static_cast<size_t>(k)].p.data(), point);
+    report.residuals += 2;
+  };
+  // Points of ties outside `use` that carried points share: their two views join the problem once.
+  std::set<std::pair<int, int>> roots_seen;
+  std::vector<char> in_use(ties->size(), 0);
+  for (size_t t : use) in_use[t] = 1;
   for (size_t t : use) {
     TiePoints& tie = (*ties)[t];
     if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
-    touch(tie.i);
-    touch(tie.j);
-    double* pi = (*poses)[static_cast<size_t>(tie.i)].p.data();
-    double* pj = (*poses)[static_cast<size_t>(tie.j)].p.data();
     for (size_t m = 0; m < tie.points.size(); ++m) {
+      if (tie.carried(m)) {
+        const auto [rt, rm] = tie.same_as[m];
+        TiePoints& root = (*ties)[static_cast<size_t>(rt)];
+        double* x = root.points[static_cast<size_t>(rm)].data();
+        observe(tie.i, tie.xi[m], x);  // its xj is the root's own view in j
+        const bool root_added = in_use[static_cast<size_t>(rt)] && (variable[static_cast<size_t>(root.i)] ||
+                                                                    variable[static_cast<size_t>(root.j)]);
+        if (!root_added && roots_seen.insert({rt, rm}).second) {
+          observe(root.i, root.xi[static_cast<size_t>(rm)], x);
+          observe(root.j, root.xj[static_cast<size_t>(rm)], x);
+          problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(
+                                       new PointHeight{1.0 / options.relief_sigma_m}),
+                                   nullptr, x);
+        }
+        continue;
+      }
       double* x = tie.points[m].data();
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(new Reprojection{
-                                   camera_matrix[static_cast<size_t>(tie.i)], tie.xi[m], inv_sigma}),
-                               &loss, pi, x);
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(new Reprojection{
-                                   camera_matrix[static_cast<size_t>(tie.j)], tie.xj[m], inv_sigma}),
-                               &loss, pj, x);
+      observe(tie.i, tie.xi[m], x);
+      observe(tie.j, tie.xj[m], x);
       problem.AddResidualBlock(
           new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(new PointHeight{1.0 / options.relief_sigma_m}),
           nullptr, x);
-      report.residuals += 5;
+      report.residuals += 1;
     }
   }
   for (size_t k = 0; k < poses->size(); ++k) {
@@ -238,6 +259,14 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
   ceres::Solve(so, &problem, &summary);
   report.converged = summary.termination_type == ceres::CONVERGENCE;
   report.iterations = static_cast<int>(summary.iterations.size());
+  // Carried points read their shared point back.
+  for (size_t t : use) {
+    TiePoints& tie = (*ties)[t];
+    for (size_t m = 0; m < tie.points.size(); ++m)
+      if (tie.carried(m))
+        tie.points[m] =
+            (*ties)[static_cast<size_t>(tie.same_as[m][0])].points[static_cast<size_t>(tie.same_as[m][1])];
+  }
   report.rms_px = tie_rms_px(*poses, camera_matrix, *ties, use, variable);
   report.seconds = watch.elapsed_s();
   return report;

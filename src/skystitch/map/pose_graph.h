@@ -45,11 +45,16 @@ struct PosePrior {
 };
 
 // Matches between keyframes i and j: xi[k] in i and xj[k] in j see ground point points[k].
+// A point carried over from an earlier tie of j (same_as[k] = {tie, point} of it, its xj[k] that
+// tie's observation in j) is that tie's point, not a new one: its xi[k] adds a third view of it,
+// which is what ties the scale of consecutive pairs together (same_as empty or {-1, -1}: its own).
 struct TiePoints {
   int i = 0;
   int j = 0;
   std::vector<Eigen::Vector2d> xi, xj;
   std::vector<std::array<double, 3>> points;  // ENU; started where xi's ray meets the ground
+  std::vector<std::array<int, 2>> same_as;
+  bool carried(size_t k) const { return k < same_as.size() && same_as[k][0] >= 0; }
 };
 
 struct PoseGraphOptions {

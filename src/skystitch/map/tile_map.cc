@@ -135,7 +135,29 @@ Result<TileMap::Tile*> TileMap::fetch(const TileKey& key, bool create) {
   return &it->second;
 }
 
+namespace {
+
+// A frame and its feather weight warped into the tile whose top-left map pixel is (u0, v0).
+void warp_tile(const cv::Mat& frame, const cv::Mat& feather, const Eigen::Matrix3d& map_from_cam, int64_t u0,
+               int64_t v0, int side, cv::Mat* colour, cv::Mat* weight) {
+  Eigen::Matrix3d tile_from_cam = map_from_cam;
+  tile_from_cam.row(0) -= static_cast<double>(u0) * map_from_cam.row(2);
+  tile_from_cam.row(1) -= static_cast<double>(v0) * map_from_cam.row(2);
+  cv::Matx33d m;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) m(r, c) = tile_from_cam(r, c);
+  cv::warpPerspective(frame, *colour, m, cv::Size(side, side), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  cv::warpPerspective(feather, *weight, m, cv::Size(side, side), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+}
+
+}  // namespace
+
 Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, int* tiles_touched) {
+  return blend(frame, map_from_cam, FrameLookup(), 0.0, tiles_touched);
+}
+
+Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, const FrameLookup& lookup,
+                      double margin_px, int* tiles_touched) {
   if (tiles_touched != nullptr) *tiles_touched = 0;
   if (frame.empty() || frame.type() != CV_8UC3)
     return Status::error("map blend: the frame is empty or not 8-bit BGR");
@@ -154,6 +176,7 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
   double u0 = 1e300, v0 = 1e300, u1 = -1e300, v1 = -1e300;
   for (const Eigen::Vector2d& p : quad)
     u0 = std::min(u0, p.x()), v0 = std::min(v0, p.y()), u1 = std::max(u1, p.x()), v1 = std::max(v1, p.y());
+  u0 -= margin_px, v0 -= margin_px, u1 += margin_px, v1 += margin_px;
   if (u1 - u0 > kMaxFootprintPx || v1 - v0 > kMaxFootprintPx)
     return Status::error("map blend: the footprint spans more than " + std::to_string(kMaxFootprintPx) +
                          " map px");
@@ -166,16 +189,18 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
   for (int64_t ty = floor_div(static_cast<int64_t>(std::floor(v0)), side); ty * side <= v1; ++ty) {
     for (int64_t tx = floor_div(static_cast<int64_t>(std::floor(u0)), side); tx * side <= u1; ++tx) {
       const double x0 = static_cast<double>(tx * side) - 0.5, y0 = static_cast<double>(ty * side) - 0.5;
-      if (polygon_area(clip_convex(quad, rectangle(x0, y0, x0 + side, y0 + side))) <= 0.0) continue;
-      Eigen::Matrix3d tile_from_cam = map_from_cam;
-      tile_from_cam.row(0) -= static_cast<double>(tx * side) * map_from_cam.row(2);
-      tile_from_cam.row(1) -= static_cast<double>(ty * side) * map_from_cam.row(2);
-      cv::Matx33d m;
-      for (int r = 0; r < 3; ++r)
-        for (int c = 0; c < 3; ++c) m(r, c) = tile_from_cam(r, c);
+      if (!lookup && polygon_area(clip_convex(quad, rectangle(x0, y0, x0 + side, y0 + side))) <= 0.0)
+        continue;
       cv::Mat colour, weight;
-      cv::warpPerspective(frame, colour, m, cv::Size(side, side), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-      cv::warpPerspective(feather, weight, m, cv::Size(side, side), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      if (lookup) {
+        // The caller's per-pixel positions in the frame (over relief: each map pixel's ground point).
+        cv::Mat map_x(side, side, CV_32F), map_y(side, side, CV_32F);
+        lookup(tx * side, ty * side, side, &map_x, &map_y);
+        cv::remap(frame, colour, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+        cv::remap(feather, weight, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+      } else {
+        warp_tile(frame, feather, map_from_cam, tx * side, ty * side, side, &colour, &weight);
+      }
       if (cv::countNonZero(weight) == 0) continue;
       auto fetched = fetch({tx, ty}, true);
       if (!fetched.ok()) {

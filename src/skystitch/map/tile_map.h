@@ -16,6 +16,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <list>
 #include <map>
 #include <string>
@@ -70,6 +71,13 @@ class TileMap {
   // is returned as well (the frame is then partly blended).
   // `tiles_touched` (optional): how many tiles it blended into.
   Status blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, int* tiles_touched = nullptr);
+  // The same, with the frame position of every map pixel given by `lookup` (called per tile with
+  // the tile's top-left map pixel and side; it fills CV_32F maps, negative or beyond the frame where
+  // the frame does not see the pixel): an orthorectified frame. map_from_cam still bounds the
+  // footprint, grown by margin_px on every side.
+  using FrameLookup = std::function<void(int64_t u0, int64_t v0, int side, cv::Mat* map_x, cv::Mat* map_y)>;
+  Status blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, const FrameLookup& lookup,
+               double margin_px, int* tiles_touched = nullptr);
 
   // The map over rect (map pixels, any position): colour CV_8UC3 and weight CV_8UC1 (0 where
   // nothing was mapped). Tiles not yet created read as empty; spilled ones are read back.
