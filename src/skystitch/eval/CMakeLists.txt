@@ -1,5 +1,5 @@
 skystitch_add_module(NAME eval
-  SOURCES stitch_eval.cc eval_report.cc map_eval.cc
+  SOURCES stitch_eval.cc eval_report.cc map_eval.cc height_eval.cc
   PUBLIC_LIBS skystitch_map skystitch_sim skystitch_io skystitch_sensor skystitch_geometry skystitch_util
     nlohmann_json::nlohmann_json
   PRIVATE_LIBS opencv_imgproc opencv_imgcodecs)

@@ -6,10 +6,16 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
+
+#include <Eigen/Dense>
 
 #include "skystitch/geometry/homography.h"
+#include "skystitch/geometry/rotation.h"
 #include "skystitch/io/recorded_scene.h"
+#include "skystitch/map/map_export.h"
 #include "skystitch/map/pose_graph.h"
+#include "skystitch/sim/terrain.h"
 #include "skystitch/sim/truth.h"
 #include "skystitch/util/statistics.h"
 
@@ -75,10 +81,13 @@ void point_statistics(const std::vector<double>& errors, double gsd_m, MapErrorS
 // "local": each keyframe's points after a similarity fitted to it and its neighbours along the
 // path (`reach` keyframes either side): how true the map is over a few footprints, which no GPS
 // can make it at the scale of the whole path.
-MapErrorStats measure_local(const std::vector<KeyframeGrid>& grids, int reach, double gsd_m) {
+// locals (optional): each keyframe's mapped centre and its local alignment.
+MapErrorStats measure_local(const std::vector<KeyframeGrid>& grids, int reach, double gsd_m,
+                            std::vector<std::pair<Eigen::Vector2d, Alignment>>* locals = nullptr) {
   MapErrorStats s;
   s.alignment = "local";
   std::vector<double> errors;
+  if (locals) locals->clear();
   for (size_t k = 0; k < grids.size(); ++k) {
     std::vector<KeyframeGrid> near;
     for (size_t n = k >= static_cast<size_t>(reach) ? k - reach : 0;
@@ -86,6 +95,7 @@ MapErrorStats measure_local(const std::vector<KeyframeGrid>& grids, int reach, d
       if (grids[n].source == grids[k].source) near.push_back(grids[n]);
     }
     const Alignment t = fit_similarity(near, true);
+    if (locals) locals->push_back({grids[k].mapped_centre, t});
     for (size_t i = 0; i < grids[k].mapped.size(); ++i)
       errors.push_back((apply_homography(t, grids[k].mapped[i]) - grids[k].truth[i]).norm());
   }
@@ -134,10 +144,64 @@ Result<nlohmann::json> read_json(const std::string& path) {
   }
 }
 
+// What the truth says of the ground beyond the cameras' poses: its relief and the cameras' mounting.
+struct TrueGround {
+  Terrain terrain;
+  Eigen::Matrix3d body_from_camera = default_body_from_camera();
+};
+
+Result<TrueGround> true_ground(const std::string& scene_dir) {
+  TrueGround g;
+  auto truth = read_scene_truth(scene_dir);
+  if (!truth.ok()) return truth.status();
+  try {
+    if (truth->contains("ground") && truth->at("ground").contains("relief")) {
+      auto t = Terrain::from_json(truth->at("ground").at("relief"));
+      if (!t.ok()) return t.status();
+      g.terrain = std::move(*t);
+    }
+    const nlohmann::json& m = truth->at("camera").at("body_from_camera");
+    for (int i = 0; i < 9; ++i) g.body_from_camera(i / 3, i % 3) = m.at(static_cast<size_t>(i)).get<double>();
+  } catch (const nlohmann::json::exception& e) {
+    return Status::error(std::string("scene_truth.json: ") + e.what());
+  }
+  return g;
+}
+
+// Where the map draws pixel x of a keyframe: its ray met with the keyframe's plane, or, where the
+// map was drawn over heights, with the height raster (fixed-point iteration from the plane).
+Eigen::Vector2d drawn_point(const Eigen::Matrix3d& k, const MapPose& pose, const Eigen::Vector2d& x,
+                            double plane_m, const GeoHeights* heights) {
+  const Eigen::Vector3d c = pose.centre();
+  const Eigen::Vector3d dir = pose.enu_from_cam() * k.inverse() * x.homogeneous();
+  if (!(dir.z() < -1e-9)) return c.head<2>();
+  double h = plane_m;
+  Eigen::Vector3d p = c + dir * ((c.z() - h) / -dir.z());
+  for (int i = 0; heights && i < 20; ++i) {
+    const double next = heights->at(p.x(), p.y());
+    if (!std::isfinite(next)) break;
+    h = 0.5 * (h + next);  // damped: converges where the slope times the ray's offset is below 1
+    p = c + dir * ((c.z() - h) / -dir.z());
+  }
+  return p.head<2>();
+}
+
+// The point the true camera sees at pixel x.
+Eigen::Vector2d true_point(const TruthSample& t, const Eigen::Matrix3d& k, const TrueGround& ground,
+                           const Eigen::Vector2d& x) {
+  if (ground.terrain.flat()) return apply_homography(t.ground_from_cam, x);
+  const Eigen::Vector3d dir =
+      enu_from_camera(t.attitude, ground.body_from_camera) * k.inverse() * x.homogeneous();
+  const auto hit = ground.terrain.intersect(t.position, dir);
+  return hit ? Eigen::Vector2d(hit->head<2>()) : apply_homography(t.ground_from_cam, x);
+}
+
 // Every placed keyframe's grid against the truth.
 Result<std::vector<KeyframeGrid>> grids_of(const std::string& scene_dir, const RecordedScene& scene,
                                            const nlohmann::json& map, int grid,
-                                           std::map<int, double>* path_length) {
+                                           std::map<int, double>* path_length, const GeoHeights* heights) {
+  auto ground = true_ground(scene_dir);
+  if (!ground.ok()) return ground.status();
   std::map<std::string, std::map<int64_t, TruthSample>> truth;
   std::map<std::string, int> index;
   for (size_t s = 0; s < scene.uavs().size(); ++s) index[scene.uavs()[s].id] = static_cast<int>(s);
@@ -166,9 +230,8 @@ Result<std::vector<KeyframeGrid>> grids_of(const std::string& scene_dir, const R
         for (int gx = 0; gx < grid; ++gx) {
           const Eigen::Vector2d x((gx + 0.5) * uav.calibration.intrinsics.width / grid,
                                   (gy + 0.5) * uav.calibration.intrinsics.height / grid);
-          const std::array<double, 3> p = ground_point(k, pose, x);
-          g.mapped.emplace_back(p[0], p[1]);
-          g.truth.push_back(apply_homography(row->second.ground_from_cam, x));
+          g.mapped.push_back(drawn_point(k, pose, x, f.value("ground_height_m", 0.0), heights));
+          g.truth.push_back(true_point(row->second, k, *ground, x));
         }
       }
       g.mapped_centre = pose.centre().head<2>();
@@ -224,6 +287,19 @@ nlohmann::json MapEvalReport::to_json() const {
                     {"end_error_share", s.end_error_share}});
   }
   j["alignments"] = std::move(list);
+  nlohmann::json heights = nlohmann::json::array();
+  for (const HeightErrorStats& h : this->heights) {
+    heights.push_back({{"raster", h.raster},
+                       {"cells", h.cells},
+                       {"rmse_m", h.rmse_m},
+                       {"median_abs_m", h.median_abs_m},
+                       {"georef_rmse_m", h.georef_rmse_m},
+                       {"under_path_cells", h.under_path},
+                       {"rmse_under_path_m", h.rmse_under_path_m},
+                       {"median_abs_under_path_m", h.median_abs_under_path_m},
+                       {"bias_under_path_m", h.bias_under_path_m}});
+  }
+  j["heights"] = std::move(heights);
   return j;
 }
 
@@ -236,7 +312,14 @@ Result<MapEvalReport> evaluate_map(const std::string& scene_dir, const std::stri
   if (!scene.ok()) return scene.status();
   MapEvalReport r;
   std::map<int, double> path_length;
-  auto grids = grids_of(scene_dir, *scene, *map, std::max(2, grid), &path_length);
+  std::optional<GeoHeights> heights;
+  if (map->value("drawn_on", "planes") == "heights") {
+    auto h = GeoHeights::open((fs::path(out_dir) / "heights.tif").string(), scene->info().reference);
+    if (!h.ok()) return h.status();
+    heights = std::move(*h);
+  }
+  auto grids =
+      grids_of(scene_dir, *scene, *map, std::max(2, grid), &path_length, heights ? &*heights : nullptr);
   if (!grids.ok()) return grids.status();
   if (grids->empty()) return Status::error(out_dir + "/map.json: no placed keyframe has a truth row");
   r.positioning = map->value("positioning", "");
@@ -255,8 +338,20 @@ Result<MapEvalReport> evaluate_map(const std::string& scene_dir, const std::stri
   r.alignments.push_back(
       measure(*grids, fit_similarity(first, true), "start-similarity", r.gsd_m, path_length));
   r.alignments.push_back(measure(*grids, fit_similarity(*grids, true), "similarity", r.gsd_m, path_length));
-  r.alignments.push_back(measure_local(*grids, 3, r.gsd_m));
+  std::vector<std::pair<Eigen::Vector2d, Alignment>> locals;
+  r.alignments.push_back(measure_local(*grids, 3, r.gsd_m, &locals));
   r.gps_error_median_m = gps_error_median_m(*grids);
+  // A height cell is compared with the relief where the map shows that ground: through the local
+  // alignment of the nearest keyframe (the map's own georeferencing error is reported above).
+  auto truth_from_map = [&locals](const Eigen::Vector2d& p) {
+    const std::pair<Eigen::Vector2d, Alignment>* best = nullptr;
+    for (const auto& l : locals)
+      if (!best || (l.first - p).squaredNorm() < (best->first - p).squaredNorm()) best = &l;
+    return best ? apply_homography(best->second, p) : p;
+  };
+  auto height_errors = evaluate_heights(scene_dir, out_dir, truth_from_map);
+  if (!height_errors.ok()) return height_errors.status();
+  r.heights = std::move(*height_errors);
   return r;
 }
 
@@ -276,6 +371,18 @@ std::string format_map_eval_table(const MapEvalReport& r) {
   for (const MapErrorStats& s : r.alignments) {
     std::snprintf(line, sizeof(line), "%-17s %9.3f %7.3f %12.2f %9.2f %7.2f %10.2f\n", s.alignment.c_str(),
                   s.median_m, s.p95_m, s.median_gsd, s.p95_gsd, s.end_error_m, 100.0 * s.end_error_share);
+    out += line;
+  }
+  if (!r.heights.empty())
+    out +=
+        "heights (m; where the map shows the ground, local alignment; georef: at the stated position)\n"
+        "raster                 cells  RMSE  med|e|  georef RMSE   under the path: cells  RMSE  med|e|  "
+        "bias\n";
+  for (const HeightErrorStats& h : r.heights) {
+    std::snprintf(line, sizeof(line), "%-20s %7lld %6.3f %6.3f %12.3f %23lld %6.3f %6.3f %6.3f\n",
+                  h.raster.c_str(), static_cast<long long>(h.cells), h.rmse_m, h.median_abs_m,
+                  h.georef_rmse_m, static_cast<long long>(h.under_path), h.rmse_under_path_m,
+                  h.median_abs_under_path_m, h.bias_under_path_m);
     out += line;
   }
   return out;

@@ -10,9 +10,11 @@
 // than the mean of its GPS errors, which the report gives beside it.
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 #include "skystitch/util/status.h"
@@ -30,6 +32,17 @@ struct MapErrorStats {
   double end_error_share = 0;  // end_error_m over that source's path length
 };
 
+// A height raster of the map (heights.tif, heights_ranger.tif, heights_parallax.tif) against the
+// simulated relief, where the map shows the ground (truth_from_map: the map's local alignment), over
+// all its cells and over those within under_path_m of the true flight path; georef_rmse_m compares
+// every cell with the relief at the position it states instead (the GPS's error included).
+struct HeightErrorStats {
+  std::string raster;
+  int64_t cells = 0, under_path = 0;
+  double rmse_m = 0, median_abs_m = 0, georef_rmse_m = 0;
+  double rmse_under_path_m = 0, median_abs_under_path_m = 0, bias_under_path_m = 0;
+};
+
 struct MapEvalReport {
   std::string positioning;
   double gsd_m = 0;
@@ -37,10 +50,14 @@ struct MapEvalReport {
   double path_length_m = 0;       // the longest source's, along its keyframes' true positions
   double gps_error_median_m = 0;  // the keyframes' GPS fixes against their true positions (0: no telemetry)
   std::vector<MapErrorStats> alignments;
+  std::vector<HeightErrorStats> heights;  // the rasters the map has
   const MapErrorStats* find(const std::string& alignment) const;
   nlohmann::json to_json() const;
 };
 
+Result<std::vector<HeightErrorStats>> evaluate_heights(
+    const std::string& scene_dir, const std::string& out_dir,
+    const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& truth_from_map, double under_path_m = 1.0);
 Result<MapEvalReport> evaluate_map(const std::string& scene_dir, const std::string& out_dir, int grid = 6);
 std::string format_map_eval_table(const MapEvalReport& report);
 

@@ -82,11 +82,12 @@ void add_mapper_options(CLI::App* sub, MapperOptions& m) {
 }  // namespace
 
 CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
-  CLI::App* sub =
-      app.add_subcommand("map",
-                         "Build one georeferenced map from a recorded scene of UAVs flying paths: "
-                         "OUT_DIR/map.tif (Cloud-Optimized "
-                         "GeoTIFF with alpha), map.png (preview), footprints.geojson and map.json.");
+  CLI::App* sub = app.add_subcommand(
+      "map",
+      "Build one georeferenced map from a recorded scene of UAVs flying paths: "
+      "OUT_DIR/map.tif (Cloud-Optimized "
+      "GeoTIFF with alpha), map.png (preview), footprints.geojson, heights.tif (with heights_ranger.tif, "
+      "heights_parallax.tif and heights.png) and map.json.");
   MapRunOptions& o = a.options;
   sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
   sub->add_option("--out", a.out_dir, "Output directory; its map files are replaced (path)")->required();
@@ -106,6 +107,24 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
       ->capture_default_str();
   sub->add_option("--threads", o.threads, "Worker threads, 0 = one per core (count)")
       ->check(Range(0, 256))
+      ->capture_default_str();
+  auto* h = sub->add_option_group("Heights", "The height map from the rangefinder and the images' parallax");
+  h->add_flag(
+      "--no-heights", [&o](int64_t) { o.heights = false; }, "Write no height rasters (flag)");
+  h->add_option("--height-gsd", o.height_map.gsd_m, "Cell size of the height rasters (m)")
+      ->check(Range(0.001, 1000.0))
+      ->capture_default_str();
+  h->add_option("--ranger-radius", o.height_map.ranger_radius_m,
+                "How far a rangefinder reading's height reaches in the raster (m)")
+      ->check(Range(0.001, 1000.0))
+      ->capture_default_str();
+  h->add_option("--parallax-radius", o.height_map.parallax_radius_m,
+                "How far a triangulated ground point's height reaches in the raster (m)")
+      ->check(Range(0.001, 1000.0))
+      ->capture_default_str();
+  h->add_option("--ranger-outlier", o.height_map.outlier_m,
+                "A reading this far from the images' height is flagged and left out of the fusion (m)")
+      ->check(Range(0.001, 1000.0))
       ->capture_default_str();
   sub->add_flag("--quiet", a.quiet, "No progress bar (flag)");
   sub->add_flag("--eval", a.eval, "Afterwards measure the map against a simulated scene's truth (flag)");

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -24,6 +25,7 @@ OptionProblems MapRunOptions::check() const {
       .nested("frames", frames.check())
       .nested("mapper", mapper.check())
       .nested("tiles", tiles.check())
+      .nested("height_map", height_map.check())
       .at_least("gsd_m", gsd_m, 0.0)
       .at_least("preview_max_px", preview_max_px, 16)
       .at_least("max_map_pixels", max_map_pixels, int64_t{1})
@@ -174,11 +176,16 @@ void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSum
   s->whole_solves = mapper.stats().whole_solves;
   s->rejected_pairs = mapper.stats().rejected_pairs;
   s->contradicting_pairs = mapper.stats().contradicting_pairs;
-  std::vector<double> seams[3];
-  for (size_t t = 0; t < mapper.ties().size(); ++t)
-    seams[static_cast<int>(mapper.tie_kind(t))].push_back(mapper.tie_residual_px(t));
+  std::vector<double> seams[3], parallax[3];
+  for (size_t t = 0; t < mapper.ties().size(); ++t) {
+    const int kind = static_cast<int>(mapper.tie_kind(t));
+    seams[kind].push_back(mapper.tie_residual_px(t));
+    parallax[kind].push_back(mapper.tie_residual_px(t, true));
+  }
   for (int kind = 0; kind < 3; ++kind) {
     s->seam_px[kind] = median(seams[kind]);
+    s->parallax_px[kind] = median(parallax[kind]);
+    s->parallax_p95_px[kind] = parallax[kind].empty() ? 0.0 : quantile(parallax[kind], 0.95);
     s->seam_ties[kind] = static_cast<int64_t>(seams[kind].size());
   }
   bucket_means(frame_ms, s->ms_per_frame);
@@ -230,12 +237,28 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
         {"frame", mapper.stats().telemetry_slide_frame}}},
       {"seam_residual_px",
        {{"sequential", s.seam_px[0]}, {"loop", s.seam_px[1]}, {"cross_source", s.seam_px[2]}}},
+      {"parallax_px",
+       {{"sequential", s.parallax_px[0]}, {"loop", s.parallax_px[1]}, {"cross_source", s.parallax_px[2]}}},
+      {"parallax_p95_px",
+       {{"sequential", s.parallax_p95_px[0]},
+        {"loop", s.parallax_p95_px[1]},
+        {"cross_source", s.parallax_p95_px[2]}}},
       {"seam_ties",
        {{"sequential", s.seam_ties[0]}, {"loop", s.seam_ties[1]}, {"cross_source", s.seam_ties[2]}}},
       {"ms_per_frame", {s.ms_per_frame[0], s.ms_per_frame[1], s.ms_per_frame[2]}},
       {"blend_ms_per_keyframe",
        {s.blend_ms_per_keyframe[0], s.blend_ms_per_keyframe[1], s.blend_ms_per_keyframe[2]}},
       {"tiles", {{"created", s.tiles}, {"spilled", s.tiles_spilled}, {"peak_bytes", s.peak_tile_bytes}}},
+      {"heights",
+       {{"range_samples", s.range_samples},
+        {"parallax_samples", s.parallax_samples},
+        {"cells", s.height_cells},
+        {"ranger_flagged", s.ranger_flagged},
+        {"ranger_minus_parallax_m", s.parallax_shift_m},
+        {"ranger_vs_parallax_median_m", s.ranger_vs_parallax_median_m},
+        {"ranger_vs_parallax_p95_m", s.ranger_vs_parallax_p95_m},
+        {"gsd_m", s.height_gsd_m}}},
+      {"drawn_on", s.orthorectified ? "heights" : "planes"},
       {"seconds", s.seconds}};
   nlohmann::json list = nlohmann::json::array();
   for (const MapKeyframe& kf : mapper.keyframes()) list.push_back(keyframe_json(kf, scene, enu));
@@ -244,6 +267,57 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
   out << j.dump(1) << "\n";
   if (!out) return Status::error(path + ": cannot write");
   return Status();
+}
+
+// The height rasters over the ENU box (e_min, n_min, e_max, n_max) of the keyframes' footprints.
+Result<HeightMap> make_heights(const Mapper& mapper, const Eigen::Vector4d& box, const MapRunOptions& o,
+                               MapSummary* s) {
+  const std::vector<HeightSample> ranger = mapper.range_samples();
+  const std::vector<HeightSample> parallax = mapper.parallax_samples();
+  s->range_samples = static_cast<int64_t>(ranger.size());
+  s->parallax_samples = static_cast<int64_t>(parallax.size());
+  auto heights = build_height_map(ranger, parallax, box, o.height_map);
+  if (!heights.ok()) return heights.status();
+  s->height_cells = cv::countNonZero(heights->fused == heights->fused);  // NaN != NaN
+  s->ranger_flagged = heights->ranger_flagged;
+  s->height_gsd_m = heights->gsd_m;
+  s->parallax_shift_m = heights->parallax_shift_m;
+  s->ranger_vs_parallax_median_m = heights->ranger_vs_parallax_median_m;
+  s->ranger_vs_parallax_p95_m = heights->ranger_vs_parallax_p95_m;
+  if (s->ranger_flagged > 0)
+    spdlog::warn(
+        "{} of {} rangefinder readings disagree with the images' heights by more than {:.2f} m: left out "
+        "of the fused heights",
+        s->ranger_flagged, ranger.size(), o.height_map.outlier_m);
+  return heights;
+}
+
+Status write_heights(const HeightMap& heights, const RecordedScene& scene, const std::string& out_dir,
+                     const MapRunOptions& o) {
+  const MapGeoref georef{scene.info().reference, heights.e0, heights.n0, heights.gsd_m};
+  const std::pair<const char*, const cv::Mat*> rasters[] = {{"heights.tif", &heights.fused},
+                                                            {"heights_ranger.tif", &heights.ranger},
+                                                            {"heights_parallax.tif", &heights.parallax}};
+  for (const auto& [name, raster] : rasters) {
+    if (Status st = write_height_geotiff((fs::path(out_dir) / name).string(), *raster, georef, o.crs); !st)
+      return st;
+  }
+  const std::string png = (fs::path(out_dir) / "heights.png").string();
+  if (!cv::imwrite(png, height_picture(heights.fused, o.preview_max_px, "height (m, ENU up)")))
+    return Status::error(png + ": cannot write");
+  return Status();
+}
+
+// The ENU box of the placed keyframes' footprints.
+Eigen::Vector4d footprint_box(const Mapper& mapper, const RecordedScene& scene) {
+  Eigen::Vector4d box(1e300, 1e300, -1e300, -1e300);
+  for (const FootprintFeature& f : footprints(mapper, scene)) {
+    for (const Eigen::Vector2d& p : f.enu) {
+      box[0] = std::min(box[0], p.x()), box[1] = std::min(box[1], p.y());
+      box[2] = std::max(box[2], p.x()), box[3] = std::max(box[3], p.y());
+    }
+  }
+  return box;
 }
 
 // Blends the keyframes, renders the map and writes its files.
@@ -256,7 +330,16 @@ Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::st
   const Eigen::Vector2d origin(0.0, 0.0);
   int failed = 0;
   std::vector<double> blend_ms;
-  if (Status st = mapper.compose(&tiles, origin, s->gsd_m, &failed, &blend_ms); !st) return st;
+  std::optional<HeightMap> heights;
+  if (o.heights) {
+    auto made = make_heights(mapper, footprint_box(mapper, scene), o, s);
+    if (!made.ok()) return made.status();
+    heights = std::move(*made);
+  }
+  // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.
+  const HeightMap* drawn_on = heights && o.orthorectify ? &*heights : nullptr;
+  s->orthorectified = drawn_on != nullptr;
+  if (Status st = mapper.compose(&tiles, origin, s->gsd_m, &failed, &blend_ms, drawn_on); !st) return st;
   bucket_means(blend_ms, s->blend_ms_per_keyframe);
   if (failed > 0) spdlog::warn("{} keyframes could not be blended (folded or damaged)", failed);
   const cv::Rect extent = tiles.extent();
@@ -289,6 +372,9 @@ Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::st
                                            LocalEnu(scene.info().reference), footprints(mapper, scene));
       !st)
     return st;
+  if (heights) {
+    if (Status st = write_heights(*heights, scene, out_dir, o); !st) return st;
+  }
   std::error_code ec;
   if (own_spill) fs::remove_all(to.spill_dir, ec);
   return write_json((fs::path(out_dir) / "map.json").string(), mapper, scene, *s, georef);
@@ -338,6 +424,11 @@ Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& ou
       summary.ties, summary.rejected_pairs, summary.contradicting_pairs, summary.loops, summary.rms_px,
       final_solve.seconds, summary.seam_px[0], summary.seam_ties[0], summary.seam_px[1], summary.seam_ties[1],
       summary.seam_px[2], summary.seam_ties[2]);
+  if (summary.parallax_px[0] > 2.0 * std::max(summary.seam_px[0], 0.1))
+    spdlog::info(
+        "the ground is not flat: drawn on planes its overlaps would part by {:.1f} px (median, p95 {:.1f}); "
+        "the map is drawn over the measured heights",
+        summary.parallax_px[0], summary.parallax_p95_px[0]);
   if (Status s = write_map(mapper, *scene, out_dir, o, &summary); !s) return s;
   summary.seconds = watch.elapsed_s();
   spdlog::info(

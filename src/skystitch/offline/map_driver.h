@@ -1,7 +1,9 @@
 // `skystitch map`: a recorded scene (docs/FORMATS.md) through the UAV side (features, flow) and the
 // mapper (map/mapper.h) into one accumulating map: OUT_DIR/map.tif (Cloud-Optimized GeoTIFF with
-// alpha), OUT_DIR/map.png (a preview), OUT_DIR/footprints.geojson and OUT_DIR/map.json (every
-// keyframe's placement and the run's figures), with a progress bar and a summary.
+// alpha), OUT_DIR/map.png (a preview), OUT_DIR/footprints.geojson, the height map (heights.tif fused,
+// heights_ranger.tif, heights_parallax.tif: Float32 COGs; heights.png with a legend) and
+// OUT_DIR/map.json (every keyframe's placement and the run's figures), with a progress bar and a
+// summary.
 #pragma once
 
 #include <atomic>
@@ -24,6 +26,9 @@ struct MapRunOptions {
   double gsd_m = 0.0;    // map pixel size; 0: the keyframes' median at their centres
   MapCrs crs = MapCrs::kUtm;
   bool geotiff = true;
+  bool heights = true;       // the height rasters (heights*.tif, heights.png)
+  bool orthorectify = true;  // keyframes drawn over the fused heights (else each on its own plane)
+  HeightMapOptions height_map;
   int preview_max_px = 4096;             // the preview's longer side at most
   int64_t max_map_pixels = 400'000'000;  // a larger map is refused (choose a coarser --gsd)
   int threads = 0;                       // 0: one per core
@@ -51,9 +56,18 @@ struct MapSummary {
   // Where the map's seams meet (Mapper::tie_residual_px), median over the ties of each kind, and
   // how many there are: along a path, loops closed, between sources (px; 0 where none).
   double seam_px[3] = {0, 0, 0};
+  // The overlaps' parallax: the same residual with each keyframe drawn on its own plane, as a map
+  // without heights would draw it (median and p95 over the ties of each kind; px).
+  double parallax_px[3] = {0, 0, 0}, parallax_p95_px[3] = {0, 0, 0};
   int64_t seam_ties[3] = {0, 0, 0};
   int64_t tiles = 0, tiles_spilled = 0;
   int64_t peak_tile_bytes = 0;
+  // The height map (height_map.h): samples of each source, cells with a height, the readings the
+  // parallax contradicts, and how far apart the two are at the readings (m).
+  int64_t range_samples = 0, parallax_samples = 0, height_cells = 0, ranger_flagged = 0;
+  double parallax_shift_m = 0.0, ranger_vs_parallax_median_m = 0.0, ranger_vs_parallax_p95_m = 0.0;
+  double height_gsd_m = 0.0;
+  bool orthorectified = false;  // the keyframes were drawn over the heights
   bool cancelled = false;
 };
 

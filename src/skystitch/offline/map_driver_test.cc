@@ -11,6 +11,7 @@
 #include "skystitch/eval/map_eval.h"
 #include "skystitch/geometry/camera.h"
 #include "skystitch/geometry/polygon.h"
+#include "skystitch/map/map_export.h"
 #include "skystitch/offline/importer.h"
 #include "skystitch/sim/testing.h"
 
@@ -99,6 +100,40 @@ TEST(MapDriver, AStripIsMappedTrueLocallyAndEndsWithinTheGpsError) {
   std::ifstream map_json(dir.file("gps") + "/map.json");
   const nlohmann::json mj = nlohmann::json::parse(map_json);
   EXPECT_LT(mj.at("telemetry_slide").at("m").get<double>(), 2.0);  // a simulated GPS agrees with the images
+}
+
+const HeightErrorStats& height_stats(const Mapped& m, const std::string& raster) {
+  static const HeightErrorStats none;
+  for (const HeightErrorStats& h : m.eval.heights)
+    if (h.raster == raster) return h;
+  ADD_FAILURE() << "no " << raster;
+  return none;
+}
+
+// A strip over hills (3 m of relief in 25 m waves) with a lidar: heights from the ranger and from the
+// images' parallax against the relief, and the map drawn over them, where drawn on planes the
+// overlaps would part by their parallax.
+TEST(MapDriver, AStripOverHillsIsMappedWithItsHeights) {
+  testing::TempDir dir("map_hills");
+  SimulatorOptions o = path_scene(PathShape::kLine, 24.0, 5.0);
+  o.ground.relief = {ReliefShape::kHills, 3.0, 25.0};
+  o.rangefinder.kind = RangefinderKind::kLidar;
+  testing::simulate(o, dir.file("scene"));
+  const Mapped gps = map_and_eval(dir.file("scene"), dir.file("gps"), quiet_map(Positioning::kGps));
+  EXPECT_TRUE(gps.summary.orthorectified);
+  EXPECT_GE(gps.summary.range_samples, 40);
+  EXPECT_GE(gps.summary.parallax_samples, 1000);
+  EXPECT_LE(height_stats(gps, "heights_ranger.tif").rmse_under_path_m, 0.3);
+  EXPECT_LE(height_stats(gps, "heights_parallax.tif").rmse_under_path_m, 0.3);
+  EXPECT_LE(height_stats(gps, "heights.tif").rmse_under_path_m, 0.3);
+  EXPECT_GE(height_stats(gps, "heights_ranger.tif").under_path, 200);
+  EXPECT_GT(gps.summary.parallax_px[0], 3.0 * gps.summary.seam_px[0]);
+  EXPECT_LE(gps.summary.seam_px[0], 1.0);
+  EXPECT_LE(stats(gps, "local").median_gsd,
+            1.5);  // measured 0.88 (640 x 512; 500 m at 1280 x 1024: bench/map_strip.sh)
+  auto heights = read_height_samples(dir.file("gps") + "/heights.tif");
+  ASSERT_TRUE(heights.ok()) << heights.status().message();
+  EXPECT_GT(heights->size(), 10000u);
 }
 
 // A three-strip lawnmower survey: the strips tie to each other (loops closed) and meet within 2 px.
