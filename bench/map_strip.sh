@@ -2,7 +2,9 @@
 # Issue 15's strip check: a simulated 500 m strip at 20 m (5 m/s for 100 s, 4 frames/s, the default
 # wind and GPS errors), mapped with GPS, GPS-denied and images only, each measured against the
 # truth (`skystitch eval` of the map: median/p95 error in m and GSD under each alignment, the end
-# error as a share of the path). Usage: bench/map_strip.sh [WORK_DIR] [extra simulate options...]
+# error as a share of the path, and the height rasters against the relief under the path).
+# Usage: bench/map_strip.sh [WORK_DIR] [extra simulate options...]
+# Over hills, with a lidar: bench/map_strip.sh /tmp/hills --terrain hills --relief-height 3 --rangefinder lidar
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work=${1:-/tmp/skystitch_map_strip}
