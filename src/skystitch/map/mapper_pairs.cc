@@ -451,9 +451,11 @@ Status Mapper::compose(TileMap* map, const Eigen::Vector2d& origin_en, double gs
           }
         }
       };
-      // Relief displaces a pixel by at most its height's span over the altitude times its offset.
+      // Relief displaces a pixel on the ground by at most the heights' span from its plane times its
+      // ray's slope (at the image corner, half the diagonal over f): the footprint's margin, map px.
       const double span = heights_span(*heights, kf.ground_height_m);
-      const double margin = span / std::max(kf.pose.centre().z() - kf.ground_height_m, 1.0) * kf.width;
+      const double slope = 0.5 * std::hypot(kf.width, kf.height) / kf.camera_matrix(0, 0);
+      const double margin = span * slope / gsd_m + 2.0;
       s = map->blend(image, map_from_ground * ground_from_cam(k), lookup, margin);
     } else {
       s = map->blend(image, map_from_ground * ground_from_cam(k));
