@@ -332,9 +332,12 @@ Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::st
   std::vector<double> blend_ms;
   std::optional<HeightMap> heights;
   if (o.heights) {
+    // A map too large for its height raster keeps its orthomosaic, drawn on planes.
     auto made = make_heights(mapper, footprint_box(mapper, scene), o, s);
-    if (!made.ok()) return made.status();
-    heights = std::move(*made);
+    if (made.ok())
+      heights = std::move(*made);
+    else
+      spdlog::warn("{}; the map is drawn without heights", made.status().message());
   }
   // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.
   const HeightMap* drawn_on = heights && o.orthorectify ? &*heights : nullptr;
