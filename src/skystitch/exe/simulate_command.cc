@@ -14,8 +14,6 @@ namespace {
 
 using CLI::Range;
 
-constexpr EnumName<bool> kSurfaceNames[] = {{false, "texture"}, {true, "uniform"}};
-
 void add_formation_options(CLI::App* sub, FormationOptions& f) {
   auto* grid =
       sub->add_option_group("Formation", "Hover grid (default), or --path for UAVs flying a flight plan "
@@ -91,15 +89,20 @@ void add_camera_and_ground_options(CLI::App* sub, SimulatorOptions& o) {
   ground->add_option("--texture-gsd", o.ground.texture_gsd_m, "Ground size of one texture pixel (m/px)")
       ->check(Range(1e-4, 10.0))
       ->capture_default_str();
-  add_enum_option(ground, "--surface", o.ground.uniform, kSurfaceNames,
-                  "'texture', or 'uniform' for textureless ground of its mean colour (name)");
+  add_enum_option(
+      ground, "--surface", o.ground.surface, kSurfaceNames,
+      "'texture', 'uniform' for textureless ground of its mean colour, or 'repeat' for one patch of "
+      "it repeated (repetitive ground) (name)");
+  ground->add_option("--repeat-size", o.ground.repeat_m, "--surface repeat: the repeated patch's side (m)")
+      ->check(Range(0.05, 1000.0))
+      ->capture_default_str();
   // --terrain once named the surface (texture|uniform); those values still mean what they did, on flat ground.
   ground
       ->add_option_function<std::string>(
           "--terrain",
           [&o](const std::string& v) {
             if (v == "texture" || v == "uniform") {
-              o.ground.uniform = v == "uniform";
+              o.ground.surface = v == "uniform" ? Surface::kUniform : Surface::kTexture;
               o.ground.relief.shape = ReliefShape::kFlat;
             } else {
               o.ground.relief.shape = enum_map(kReliefShapeNames).at(v);

@@ -95,7 +95,7 @@ TEST(Stitch, TexturelessGroundGivesEveryFramePriorOnly) {
   testing::TempDir dir("uniform");
   SimulatorOptions o = grid_scene(1, 2, 0.6, 0.5);
   o.camera.width = 320, o.camera.height = 256;
-  o.ground.uniform = true;
+  o.ground.surface = Surface::kUniform;
   simulate(o, (dir.path() / "scene").string());
   auto summary = stitch_scene((dir.path() / "scene").string(), (dir.path() / "out").string(), quiet_run());
   ASSERT_TRUE(summary.ok()) << summary.status().message();

@@ -255,7 +255,16 @@ Result<GroundTexture> GroundTexture::load(const GroundOptions& options, const Ei
   }
   if (image.empty()) return Status::error(options.texture_path + ": cannot read the ground texture image");
   if (image.cols < 16 || image.rows < 16) return Status::error(options.texture_path + ": texture is smaller than 16x16");
-  if (options.uniform) image.setTo(cv::mean(image));
+  if (options.surface == Surface::kUniform) image.setTo(cv::mean(image));
+  if (options.surface == Surface::kRepeat) {
+    const int side = std::clamp(static_cast<int>(std::lround(options.repeat_m / options.texture_gsd_m)), 8,
+                                std::min(image.cols, image.rows));
+    const cv::Mat patch =
+        image(cv::Rect((image.cols - side) / 2, (image.rows - side) / 2, side, side)).clone();
+    cv::Mat tiled;
+    cv::repeat(patch, image.rows / side + 1, image.cols / side + 1, tiled);
+    image = tiled(cv::Rect(0, 0, image.cols, image.rows)).clone();
+  }
   g.bgr_ = image;
   g.gsd_m_ = options.texture_gsd_m;
   bool mirror = options.tiling == GroundTiling::kMirror;

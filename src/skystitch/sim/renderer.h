@@ -78,7 +78,7 @@ void sample_texture(const MipTexture& texture, const Eigen::Matrix3d& tex_from_i
 // The ground: a north-up texture centred on the ENU origin.
 class GroundTexture {
  public:
-  // Loads options.texture_path; with options.uniform the texture becomes its mean colour.
+  // Loads options.texture_path; options.surface may make it its mean colour or one patch repeated.
   // `coverage` (e_min, n_min, e_max, n_max of the ground the cameras see) decides GroundTiling::kAuto:
   // mirrored when it leaves the texture; without it kAuto is kNone.
   static Result<GroundTexture> load(const GroundOptions& options, const Eigen::Vector4d* coverage = nullptr);

@@ -199,7 +199,9 @@ OptionProblems PhotometricOptions::check() const {
 
 OptionProblems GroundOptions::check() const {
   return OptionProblems()
-      .require(texture_gsd_m > 1e-4 && texture_gsd_m <= 10.0, "texture_gsd_m", texture_gsd_m, "must be in (0.0001, 10]")
+      .require(texture_gsd_m > 1e-4 && texture_gsd_m <= 10.0, "texture_gsd_m", texture_gsd_m,
+               "must be in (0.0001, 10]")
+      .in_range("repeat_m", repeat_m, 0.05, 1000.0)
       .in_range("objects", objects, 0, 100)
       .in_range("object_speed_mps", object_speed_mps, 0.0, 50.0)
       .in_range("relief.height_m", relief.height_m, 0.0, 100.0)

@@ -114,11 +114,18 @@ enum class GroundTiling { kAuto, kNone, kMirror };
 inline constexpr EnumName<GroundTiling> kGroundTilingNames[] = {
     {GroundTiling::kAuto, "auto"}, {GroundTiling::kNone, "none"}, {GroundTiling::kMirror, "mirror"}};
 
+// What the texture shows: the image, its mean colour (textureless ground), or one patch of it
+// repeated edge to edge (repetitive ground: tiled roofs, crop rows, where features look alike).
+enum class Surface { kTexture, kUniform, kRepeat };
+inline constexpr EnumName<Surface> kSurfaceNames[] = {
+    {Surface::kTexture, "texture"}, {Surface::kUniform, "uniform"}, {Surface::kRepeat, "repeat"}};
+
 // The ground and what moves on it.
 struct GroundOptions {
   std::string texture_path;       // image used as the ground texture, centred on the reference, north up
   double texture_gsd_m = 0.017;   // ground size of one texture pixel (the bundled photo: 1.7 cm)
-  bool uniform = false;           // textureless ground: the texture's mean colour everywhere in its extent
+  Surface surface = Surface::kTexture;
+  double repeat_m = 2.0;  // kRepeat: the side of the repeated patch (m, on the ground)
   GroundTiling tiling = GroundTiling::kAuto;
   ReliefOptions relief;           // the height field (terrain.h): flat, hills or steps
   int objects = 0;                // moving objects (flat textured patches, 2 m x 1 m)

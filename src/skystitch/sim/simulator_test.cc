@@ -345,7 +345,7 @@ TEST(Simulator, SameSeedSameBytesOtherSeedOtherScene) {
 TEST(Simulator, UniformTerrainIsTextureless) {
   TempDir dir("sim_uniform");
   SimulatorOptions o = one_uav_options(320, 256, false);
-  o.ground.uniform = true;
+  o.ground.surface = Surface::kUniform;
   o.seconds = 0.25;
   ASSERT_TRUE(simulate_scene(o, dir.path().string(), quiet_run()).ok());
   auto reader = VideoReader::open(dir.file("uav00.mp4"));
