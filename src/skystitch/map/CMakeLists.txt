@@ -4,5 +4,6 @@ skystitch_add_module(NAME map
     skystitch_match skystitch_estimate opencv_core Eigen3::Eigen
   PRIVATE_LIBS opencv_imgproc opencv_imgcodecs opencv_calib3d opencv_video Ceres::ceres GDAL::GDAL spdlog::spdlog)
 
-skystitch_add_test(NAME map_test SOURCES tile_map_test.cc height_map_test.cc LIBS skystitch_map skystitch_geometry opencv_imgproc)
+skystitch_add_test(NAME map_test SOURCES tile_map_test.cc height_map_test.cc map_export_test.cc
+  LIBS skystitch_map skystitch_geometry opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json)
 skystitch_add_test(NAME pose_graph_test SOURCES pose_graph_test.cc LIBS skystitch_map)

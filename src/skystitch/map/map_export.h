@@ -38,6 +38,17 @@ struct MapGeoref {
 Status write_geotiff(const std::string& path, const cv::Mat& colour, const cv::Mat& weight,
                      const MapGeoref& georef, MapCrs crs, int* epsg = nullptr);
 
+// Writes the map as an XYZ tile folder (the slippy-map scheme of OpenStreetMap and Leaflet:
+// dir/z/x/y.png, 256 px RGBA tiles in Web Mercator, EPSG:3857, y counted from the north) from the
+// zoom whose pixel is closest to the map's GSD down to the zoom where one tile holds it all, fully
+// transparent tiles left out, and dir/tiles.json (TileJSON 3.0.0: zooms, bounds, centre).
+struct XyzTilesReport {
+  int min_zoom = 0, max_zoom = 0;
+  int64_t tiles = 0;
+};
+Result<XyzTilesReport> write_xyz_tiles(const std::string& dir, const cv::Mat& colour, const cv::Mat& weight,
+                                       const MapGeoref& georef);
+
 // Writes heights (CV_32F, NaN where there is none; ENU up, metres) as a one-band Float32 COG with
 // NaN as nodata, the values heights above the WGS84 ellipsoid (up plus the reference's height).
 Status write_height_geotiff(const std::string& path, const cv::Mat& heights, const MapGeoref& georef,
