@@ -59,6 +59,7 @@ OptionProblems MapperOptions::check() const {
       .at_least("window", window, 2)
       .at_least("map_neighbours", map_neighbours, 0)
       .above("loop_seam_px", loop_seam_px, 0.0)
+      .above("reject_px", reject_px, 0.0)
       .require(min_neighbour_overlap > 0.0 && min_neighbour_overlap < 1.0, "min_neighbour_overlap",
                min_neighbour_overlap, "must be in (0, 1)")
       .at_least("max_points_per_tie", max_points_per_tie, 8)
@@ -88,7 +89,8 @@ void Mapper::update_ground_heights(const std::vector<size_t>& keyframes) {
   for (size_t k : keyframes) {
     std::vector<double> z;
     for (size_t t : ties_of_[k]) {
-      for (const std::array<double, 3>& p : ties_[t].points) z.push_back(p[2]);
+      for (size_t q = 0; q < ties_[t].points.size(); ++q)
+        if (!ties_[t].is_rejected(q)) z.push_back(ties_[t].points[q][2]);
     }
     if (!z.empty()) keyframes_[k].ground_height_m = median(z);
   }
@@ -220,6 +222,7 @@ Result<bool> Mapper::add(const MapFrameInput& f) {
   kf.has_telemetry = f.has_telemetry;
   kf.telemetry = f.telemetry;
   kf.prior = prior_for(f);
+  kf.terrain = f.terrain;
   kf.features = *f.features;
   cv::imencode(".jpg", *f.image, kf.jpeg,
                {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(options_.jpeg_quality)});
@@ -312,7 +315,36 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
     }
     solve_window(false, 0, std::vector<size_t>(region.begin(), region.end()));
   }
+  reject_outliers(ties_of_[k]);
   stats_.solve_s += solve_watch.elapsed_s();
+}
+
+int64_t Mapper::reject_outliers(const std::vector<size_t>& ties) {
+  int64_t rejected = 0;
+  for (size_t t : ties) {
+    TiePoints& tie = ties_[t];
+    const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
+    const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
+    if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
+    std::vector<double> r(tie.points.size(), 0.0);
+    for (size_t q = 0; q < tie.points.size(); ++q) {
+      const Eigen::Vector3d p(tie.points[q][0], tie.points[q][1], tie.points[q][2]);
+      r[q] = std::max((reproject(a.camera_matrix, a.pose, p) - tie.xi[q]).norm(),
+                      (reproject(b.camera_matrix, b.pose, p) - tie.xj[q]).norm());
+      if (!std::isfinite(r[q])) r[q] = 1e9;
+    }
+    if (r.empty()) continue;
+    const double shrink = std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
+    const double limit = std::max(options_.reject_px * shrink, 4.0 * median(r));
+    tie.rejected.resize(tie.points.size(), 0);
+    for (size_t q = 0; q < r.size(); ++q) {
+      if (tie.rejected[q] || r[q] <= limit) continue;
+      tie.rejected[q] = 1;
+      ++rejected;
+    }
+  }
+  stats_.rejected_points += rejected;
+  return rejected;
 }
 
 // Keyframe k placed through b_from_k, a homography to a placed keyframe b.
@@ -429,7 +461,10 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::
 
 PoseGraphReport Mapper::finish() {
   const Stopwatch watch;
-  const PoseGraphReport r = solve_window(true, 100);
+  PoseGraphReport r = solve_window(true, 100);
+  std::vector<size_t> all(ties_.size());
+  for (size_t t = 0; t < all.size(); ++t) all[t] = t;
+  if (reject_outliers(all) > 0) r = solve_window(true, 100);
   stats_.solve_s += watch.elapsed_s();
   return r;
 }

@@ -26,6 +26,7 @@
 
 #include "skystitch/estimate/ransac.h"
 #include "skystitch/feature/feature_set.h"
+#include "skystitch/feature/terrain_class.h"
 #include "skystitch/geo/wgs84.h"
 #include "skystitch/map/height_map.h"
 #include "skystitch/map/pose_graph.h"
@@ -52,6 +53,9 @@ struct MapperOptions {
   int max_points_per_tie = 100;         // matches kept per pair (spread over the overlap)
   int min_inliers = 25;                 // fewer RANSAC inliers: the pair is not used
   double max_parallax_px = 80.0;        // relief: matches this far off the pair's homography may still tie
+  // After a solve, a tie point whose reprojection stays beyond the larger of this (px per detection
+  // shrink) and 4 x its tie's median is left out of later solves (a false match, a stray track).
+  double reject_px = 4.0;
   bool refine_ties = true;              // re-measure tie points by Lucas-Kanade (sub-pixel heights)
   bool ranger_on_map_altitude =
       true;  // a range reading hangs from the map's camera height, not the telemetry's
@@ -95,6 +99,7 @@ struct MapKeyframe {
   int map_ties = 0;               // ties to earlier keyframes other than the predecessor
   bool attitude_flagged = false;  // its images and GPS agreed against its reported heading
   double attitude_disagreement_deg = 0.0;
+  TerrainMeasure terrain;  // what its frame showed (MapFrameInput::terrain)
   FeatureSet features;
   std::vector<uint8_t> jpeg;
 };
@@ -116,6 +121,7 @@ struct MapperStats {
   int64_t telemetry_fallbacks = 0;
   int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
   int64_t range_readings = 0;  // frames with a rangefinder reading (and an attitude to point it)
+  int64_t rejected_points = 0;  // tie points left out of the solves (MapperOptions::reject_px)
   double solve_s = 0.0, match_s = 0.0;
   double last_rms_px = 0.0;  // of the last solve
 };
@@ -134,6 +140,7 @@ struct MapFrameInput {
   Eigen::Matrix3d body_from_camera = Eigen::Matrix3d::Identity();
   bool flow_valid = false;  // now_from_prev holds cam_now_from_cam_prev (prev: frame - 1 of this source)
   Eigen::Matrix3d now_from_prev = Eigen::Matrix3d::Identity();
+  TerrainMeasure terrain;  // the frame's ground kind (feature/terrain_class.h), kept with its keyframe
 };
 
 class Mapper {
@@ -179,6 +186,15 @@ class Mapper {
   // telemetry's altitude, plus the range along the airframe's down axis. None in kImages, whose
   // map has no metric scale.
   std::vector<HeightSample> range_samples() const;
+  // Every tie observation's reprojection error under the current poses and points (px): a point's
+  // own two views, and the third views that carried points add; median, p95, max and the share
+  // beyond 3 px of each.
+  struct ReprojectionStats {
+    int64_t own = 0, carried = 0, rejected = 0;  // observations of each; points left out
+    double own_median_px = 0, own_p95_px = 0, own_max_px = 0, own_beyond_3px = 0;
+    double carried_median_px = 0, carried_p95_px = 0, carried_max_px = 0, carried_beyond_3px = 0;
+  };
+  ReprojectionStats reprojection_stats() const;
   // The ground points the ties triangulate that reproject within max_px in both keyframes.
   std::vector<HeightSample> parallax_samples(double max_px = 2.0) const;
 
@@ -215,6 +231,8 @@ class Mapper {
   // with at least min_iterations.
   PoseGraphReport solve_window(bool whole, int min_iterations = 0, const std::vector<size_t>& also = {});
   void update_ground_heights(const std::vector<size_t>& keyframes);
+  // Marks the points of `ties` that stay far off their tie after a solve (reject_px); how many.
+  int64_t reject_outliers(const std::vector<size_t>& ties);
 
   struct RangeReading {
     int source = 0;

@@ -6,6 +6,7 @@
 
 #include "skystitch/geometry/rotation.h"
 #include "skystitch/map/mapper.h"
+#include "skystitch/util/statistics.h"
 
 namespace skystitch {
 
@@ -53,7 +54,7 @@ std::vector<HeightSample> Mapper::parallax_samples(double max_px) const {
     const MapKeyframe& b = keyframes_[static_cast<size_t>(t.j)];
     if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
     for (size_t q = 0; q < t.points.size(); ++q) {
-      if (t.carried(q)) continue;  // its root gives it
+      if (t.carried(q) || t.is_rejected(q)) continue;  // its root gives it; left out
       const Eigen::Vector3d p(t.points[q][0], t.points[q][1], t.points[q][2]);
       if (!p.allFinite()) continue;
       if ((reproject(a.camera_matrix, a.pose, p) - t.xi[q]).norm() > max_px ||
@@ -63,6 +64,46 @@ std::vector<HeightSample> Mapper::parallax_samples(double max_px) const {
     }
   }
   return out;
+}
+
+Mapper::ReprojectionStats Mapper::reprojection_stats() const {
+  std::vector<double> own, carried;
+  int64_t rejected = 0;
+  for (const TiePoints& t : ties_) {
+    const MapKeyframe& a = keyframes_[static_cast<size_t>(t.i)];
+    const MapKeyframe& b = keyframes_[static_cast<size_t>(t.j)];
+    if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
+    for (size_t q = 0; q < t.points.size(); ++q) {
+      if (t.is_rejected(q)) {
+        ++rejected;
+        continue;
+      }
+      const Eigen::Vector3d p(t.points[q][0], t.points[q][1], t.points[q][2]);
+      if (!p.allFinite()) continue;
+      const double ra = (reproject(a.camera_matrix, a.pose, p) - t.xi[q]).norm();
+      if (t.carried(q)) {
+        carried.push_back(ra);
+        continue;
+      }
+      own.push_back(ra);
+      own.push_back((reproject(b.camera_matrix, b.pose, p) - t.xj[q]).norm());
+    }
+  }
+  ReprojectionStats s;
+  s.rejected = rejected;
+  auto fill = [](std::vector<double>& v, int64_t* n, double* med, double* p95, double* mx, double* beyond) {
+    *n = static_cast<int64_t>(v.size());
+    if (v.empty()) return;
+    *mx = *std::max_element(v.begin(), v.end());
+    *beyond = static_cast<double>(std::count_if(v.begin(), v.end(), [](double x) { return x > 3.0; })) /
+              static_cast<double>(v.size());
+    *med = median(v);
+    *p95 = quantile(v, 0.95);
+  };
+  fill(own, &s.own, &s.own_median_px, &s.own_p95_px, &s.own_max_px, &s.own_beyond_3px);
+  fill(carried, &s.carried, &s.carried_median_px, &s.carried_p95_px, &s.carried_max_px,
+       &s.carried_beyond_3px);
+  return s;
 }
 
 }  // namespace skystitch

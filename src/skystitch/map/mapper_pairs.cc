@@ -192,6 +192,7 @@ void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
   for (const size_t t : ties_of_[b]) {
     const TiePoints& other = ties_[t];
     for (size_t m = 0; m < other.points.size(); ++m) {
+      if (other.is_rejected(m)) continue;
       const std::array<int, 2> root =
           other.carried(m) ? other.same_as[m] : std::array<int, 2>{static_cast<int>(t), static_cast<int>(m)};
       const Eigen::Vector2d x = static_cast<size_t>(other.i) == b ? other.xi[m] : other.xj[m];
@@ -380,6 +381,7 @@ double Mapper::tie_residual_px(size_t t, bool on_planes) const {
   const Eigen::Matrix3d gb = ground_from_cam(static_cast<size_t>(tie.j));
   std::vector<double> r;
   for (size_t m = 0; m < tie.xi.size(); ++m) {
+    if (tie.is_rejected(m)) continue;
     if (on_planes || m >= tie.points.size()) {
       r.push_back((apply_homography(ga, tie.xi[m]) - apply_homography(gb, tie.xj[m])).norm() / gsd);
     } else {

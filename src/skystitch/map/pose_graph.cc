@@ -133,6 +133,7 @@ double tie_rms_px(const std::vector<MapPose>& poses, const std::vector<Eigen::Ma
     const TiePoints& tie = ties[t];
     if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
     for (size_t m = 0; m < tie.points.size(); ++m) {
+      if (tie.is_rejected(m)) continue;
       const Eigen::Vector3d x(tie.points[m][0], tie.points[m][1], tie.points[m][2]);
       sum += (reproject(k[static_cast<size_t>(tie.i)], poses[static_cast<size_t>(tie.i)], x) - tie.xi[m])
                  .squaredNorm();
@@ -219,9 +220,11 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
     TiePoints& tie = (*ties)[t];
     if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
     for (size_t m = 0; m < tie.points.size(); ++m) {
+      if (tie.is_rejected(m)) continue;
       if (tie.carried(m)) {
         const auto [rt, rm] = tie.same_as[m];
         TiePoints& root = (*ties)[static_cast<size_t>(rt)];
+        if (root.is_rejected(static_cast<size_t>(rm))) continue;
         double* x = root.points[static_cast<size_t>(rm)].data();
         observe(tie.i, tie.xi[m], x);  // its xj is the root's own view in j
         const bool root_added = in_use[static_cast<size_t>(rt)] && (variable[static_cast<size_t>(root.i)] ||

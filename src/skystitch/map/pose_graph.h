@@ -11,6 +11,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <vector>
 
 #include <Eigen/Core>
@@ -54,7 +55,11 @@ struct TiePoints {
   std::vector<Eigen::Vector2d> xi, xj;
   std::vector<std::array<double, 3>> points;  // ENU; started where xi's ray meets the ground
   std::vector<std::array<int, 2>> same_as;
+  // Points the solve leaves out: their reprojection stayed far off their tie's after a solve (a
+  // false match or a track gone astray; Mapper::reject_outliers). Empty: none.
+  std::vector<uint8_t> rejected;
   bool carried(size_t k) const { return k < same_as.size() && same_as[k][0] >= 0; }
+  bool is_rejected(size_t k) const { return k < rejected.size() && rejected[k] != 0; }
 };
 
 struct PoseGraphOptions {
@@ -84,7 +89,8 @@ Eigen::Vector2d reproject(const Eigen::Matrix3d& camera_matrix, const MapPose& p
                           const Eigen::Vector3d& point);
 
 // Moves poses[k] with variable[k], and the points of the ties named in `use` (indices into *ties)
-// that touch a variable pose. camera_matrix[k]: keyframe k's K (pixel_from_cam). A pose not
+// that touch a variable pose; rejected points (and carried points whose root is rejected) are left
+// out. camera_matrix[k]: keyframe k's K (pixel_from_cam). A pose not
 // variable stays as it is; a variable pose without a prior must be tied to a fixed one (gauge).
 PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<PosePrior>& priors,
                                  const std::vector<Eigen::Matrix3d>& camera_matrix,
