@@ -86,8 +86,8 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
       "map",
       "Build one georeferenced map from a recorded scene of UAVs flying paths: "
       "OUT_DIR/map.tif (Cloud-Optimized "
-      "GeoTIFF with alpha), map.png (preview), footprints.geojson, heights.tif (with heights_ranger.tif, "
-      "heights_parallax.tif and heights.png) and map.json.");
+      "GeoTIFF with alpha), map.png (preview), xyz/ (XYZ web tiles), footprints.geojson, heights.tif (with "
+      "heights_ranger.tif, heights_parallax.tif and heights.png), frames.jsonl, terrain.png and map.json.");
   MapRunOptions& o = a.options;
   sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
   sub->add_option("--out", a.out_dir, "Output directory; its map files are replaced (path)")->required();
@@ -102,6 +102,8 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
   sub->add_option("--max-memory", a.max_memory,
                   "Map tiles kept in memory, e.g. 512M or 2G; older ones are spilled to disk (bytes)")
       ->capture_default_str();
+  sub->add_flag(
+      "--no-xyz", [&o](int64_t) { o.xyz_tiles = false; }, "Write no XYZ tile folder (OUT_DIR/xyz) (flag)");
   sub->add_option("--tile", o.tiles.tile_px, "Side of a map tile (px)")
       ->check(Range(16, 8192))
       ->capture_default_str();

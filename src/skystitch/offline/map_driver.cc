@@ -12,6 +12,7 @@
 
 #include "skystitch/feature/feature_set.h"
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/offline/map_terrain.h"
 #include "skystitch/util/progress.h"
 #include "skystitch/util/statistics.h"
 #include "skystitch/util/timer.h"
@@ -26,6 +27,7 @@ OptionProblems MapRunOptions::check() const {
       .nested("mapper", mapper.check())
       .nested("tiles", tiles.check())
       .nested("height_map", height_map.check())
+      .nested("terrain", terrain.check())
       .at_least("gsd_m", gsd_m, 0.0)
       .at_least("preview_max_px", preview_max_px, 16)
       .at_least("max_map_pixels", max_map_pixels, int64_t{1})
@@ -56,9 +58,9 @@ Result<MapFrameInput> mapper_input(const FramePacket& p, int source, const Camer
   return in;
 }
 
-// Feeds every frame of the scene to the mapper; per frame its time (ms).
+// Feeds every frame of the scene to the mapper; per frame its time (ms) and its record.
 Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, const MapRunOptions& o,
-            std::vector<double>* frame_ms, MapSummary* summary) {
+            std::vector<double>* frame_ms, std::vector<MapFrameRecord>* records, MapSummary* summary) {
   ProgressBar bar("map", frames.instants(), "frames", o.progress);
   bool warned = false;
   const LocalEnu enu(scene.info().reference);
@@ -77,6 +79,7 @@ Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, con
       const Stopwatch watch;
       auto in =
           mapper_input(*set.packets[s], static_cast<int>(s), scene.uavs()[s].calibration, enu, &features);
+      if (in.ok()) in->terrain = measure_terrain(set.packets[s]->image, features, o.terrain);
       Result<bool> added = in.ok() ? mapper.add(*in) : Result<bool>(in.status());
       if (!added.ok()) {
         ++summary->dropped;
@@ -87,6 +90,15 @@ Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, con
         continue;
       }
       frame_ms->push_back(watch.elapsed_ms());
+      MapFrameRecord r{in->source, in->frame, in->t_us, -1, *added, in->terrain, frame_ms->back()};
+      for (size_t k = mapper.keyframes().size(); k-- > 0;) {
+        if (mapper.keyframes()[k].source == in->source) {
+          r.keyframe = static_cast<long>(k);
+          break;
+        }
+      }
+      ++summary->terrain_frames[static_cast<int>(in->terrain.terrain)];
+      records->push_back(r);
     }
     bar.advance();
   }
@@ -111,7 +123,8 @@ nlohmann::json keyframe_json(const MapKeyframe& kf, const RecordedScene& scene, 
                       {"pose", kf.pose.p},
                       {"predecessor_inliers", kf.predecessor_inliers},
                       {"map_ties", kf.map_ties},
-                      {"ground_height_m", kf.ground_height_m}};
+                      {"ground_height_m", kf.ground_height_m},
+                      {"terrain", enum_name(kTerrainClassNames, kf.terrain.terrain)}};
   if (kf.attitude_flagged) j["attitude_disagreement_deg"] = kf.attitude_disagreement_deg;
   // Images and telemetry check each other: how far the placement is from the GPS fix.
   if (kf.has_telemetry) {
@@ -136,7 +149,8 @@ std::vector<FootprintFeature> footprints(const Mapper& mapper, const RecordedSce
     f.properties_json = nlohmann::json({{"source", scene.uavs()[static_cast<size_t>(kf.source)].id},
                                         {"frame", kf.frame},
                                         {"t_us", kf.t_us},
-                                        {"state", enum_name(kKeyframeStateNames, kf.state)}})
+                                        {"state", enum_name(kKeyframeStateNames, kf.state)},
+                                        {"terrain", enum_name(kTerrainClassNames, kf.terrain.terrain)}})
                             .dump();
     out.push_back(std::move(f));
   }
@@ -168,6 +182,9 @@ void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSum
     s->registered += kf.state == KeyframeState::kRegistered;
     s->telemetry += kf.state == KeyframeState::kTelemetry;
     s->unplaced += kf.state == KeyframeState::kUnplaced;
+    const int c = static_cast<int>(kf.terrain.terrain);
+    ++s->terrain_keyframes[c];
+    s->terrain_fallbacks[c] += kf.state != KeyframeState::kRegistered;
   }
   s->keyframes = static_cast<int64_t>(mapper.keyframes().size());
   s->ties = mapper.stats().ties;
@@ -259,6 +276,9 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
         {"ranger_vs_parallax_p95_m", s.ranger_vs_parallax_p95_m},
         {"gsd_m", s.height_gsd_m}}},
       {"drawn_on", s.orthorectified ? "heights" : "planes"},
+      {"terrain", terrain_json(s.terrain_frames, s.terrain_keyframes, s.terrain_fallbacks)},
+      {"reprojection_px", reprojection_json(mapper.reprojection_stats())},
+      {"xyz", {{"tiles", s.xyz.tiles}, {"min_zoom", s.xyz.min_zoom}, {"max_zoom", s.xyz.max_zoom}}},
       {"seconds", s.seconds}};
   nlohmann::json list = nlohmann::json::array();
   for (const MapKeyframe& kf : mapper.keyframes()) list.push_back(keyframe_json(kf, scene, enu));
@@ -322,7 +342,7 @@ Eigen::Vector4d footprint_box(const Mapper& mapper, const RecordedScene& scene) 
 
 // Blends the keyframes, renders the map and writes its files.
 Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::string& out_dir,
-                 const MapRunOptions& o, MapSummary* s) {
+                 const MapRunOptions& o, const std::vector<MapFrameRecord>& records, MapSummary* s) {
   TileMapOptions to = o.tiles;
   const bool own_spill = to.spill_dir.empty();
   if (own_spill) to.spill_dir = (fs::path(out_dir) / "tiles.spill").string();
@@ -371,6 +391,21 @@ Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::st
   if (Status st = write_preview((fs::path(out_dir) / "map.png").string(), colour, weight, o.preview_max_px);
       !st)
     return st;
+  if (o.xyz_tiles) {
+    const fs::path xyz = fs::path(out_dir) / "xyz";
+    std::error_code ec;
+    fs::remove_all(xyz, ec);
+    auto written = write_xyz_tiles(xyz.string(), colour, weight, georef);
+    if (!written.ok()) return written.status();
+    s->xyz = *written;
+  }
+  if (Status st = write_terrain_picture((fs::path(out_dir) / "terrain.png").string(), colour, weight, georef,
+                                        mapper, o.preview_max_px);
+      !st)
+    return st;
+  if (Status st = write_frames_jsonl((fs::path(out_dir) / "frames.jsonl").string(), records, mapper, scene);
+      !st)
+    return st;
   if (Status st = write_footprints_geojson((fs::path(out_dir) / "footprints.geojson").string(),
                                            LocalEnu(scene.info().reference), footprints(mapper, scene));
       !st)
@@ -405,7 +440,8 @@ Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& ou
   Mapper mapper(o.mapper, LocalEnu(scene->info().reference));
   MapSummary summary;
   std::vector<double> frame_ms;
-  if (Status s = feed(**frames, *scene, mapper, o, &frame_ms, &summary); !s) return s;
+  std::vector<MapFrameRecord> records;
+  if (Status s = feed(**frames, *scene, mapper, o, &frame_ms, &records, &summary); !s) return s;
   summary.source_frames = (*frames)->source_frames();
   const PoseGraphReport final_solve = mapper.finish();
   summary.rms_px = final_solve.rms_px;
@@ -432,7 +468,13 @@ Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& ou
         "the ground is not flat: drawn on planes its overlaps would part by {:.1f} px (median, p95 {:.1f}); "
         "the map is drawn over the measured heights",
         summary.parallax_px[0], summary.parallax_p95_px[0]);
-  if (Status s = write_map(mapper, *scene, out_dir, o, &summary); !s) return s;
+  if (summary.terrain_keyframes[0] + summary.terrain_keyframes[1] > 0)
+    spdlog::info(
+        "terrain: {} homogeneous and {} repetitive keyframes of {} ({} and {} of them not tied to the map); "
+        "frames.jsonl, terrain.png",
+        summary.terrain_keyframes[0], summary.terrain_keyframes[1], summary.keyframes,
+        summary.terrain_fallbacks[0], summary.terrain_fallbacks[1]);
+  if (Status s = write_map(mapper, *scene, out_dir, o, records, &summary); !s) return s;
   summary.seconds = watch.elapsed_s();
   spdlog::info(
       "wrote {}x{} px at {:.2f} cm/px to {} (EPSG:{}) in {:.1f} s; mapper {:.1f}/{:.1f}/{:.1f} ms per frame "

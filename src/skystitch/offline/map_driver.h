@@ -1,9 +1,10 @@
 // `skystitch map`: a recorded scene (docs/FORMATS.md) through the UAV side (features, flow) and the
 // mapper (map/mapper.h) into one accumulating map: OUT_DIR/map.tif (Cloud-Optimized GeoTIFF with
 // alpha), OUT_DIR/map.png (a preview), OUT_DIR/footprints.geojson, the height map (heights.tif fused,
-// heights_ranger.tif, heights_parallax.tif: Float32 COGs; heights.png with a legend) and
-// OUT_DIR/map.json (every keyframe's placement and the run's figures), with a progress bar and a
-// summary.
+// heights_ranger.tif, heights_parallax.tif: Float32 COGs; heights.png with a legend),
+// OUT_DIR/frames.jsonl (every frame's terrain class and how it was placed), OUT_DIR/terrain.png (the
+// classes on the map) and OUT_DIR/map.json (every keyframe's placement and the run's figures), with
+// a progress bar and a summary.
 #pragma once
 
 #include <atomic>
@@ -26,9 +27,11 @@ struct MapRunOptions {
   double gsd_m = 0.0;    // map pixel size; 0: the keyframes' median at their centres
   MapCrs crs = MapCrs::kUtm;
   bool geotiff = true;
+  bool xyz_tiles = true;     // OUT_DIR/xyz: the XYZ tile folder (map_export.h)
   bool heights = true;       // the height rasters (heights*.tif, heights.png)
   bool orthorectify = true;  // keyframes drawn over the fused heights (else each on its own plane)
   HeightMapOptions height_map;
+  TerrainOptions terrain;                // each frame's ground kind (frames.jsonl, terrain.png)
   int preview_max_px = 4096;             // the preview's longer side at most
   int64_t max_map_pixels = 400'000'000;  // a larger map is refused (choose a coarser --gsd)
   int threads = 0;                       // 0: one per core
@@ -60,6 +63,7 @@ struct MapSummary {
   // without heights would draw it (median and p95 over the ties of each kind; px).
   double parallax_px[3] = {0, 0, 0}, parallax_p95_px[3] = {0, 0, 0};
   int64_t seam_ties[3] = {0, 0, 0};
+  XyzTilesReport xyz;  // the XYZ tile folder's zooms and tiles (none written: 0 tiles)
   int64_t tiles = 0, tiles_spilled = 0;
   int64_t peak_tile_bytes = 0;
   // The height map (height_map.h): samples of each source, cells with a height, the readings the
@@ -68,6 +72,9 @@ struct MapSummary {
   double parallax_shift_m = 0.0, ranger_vs_parallax_median_m = 0.0, ranger_vs_parallax_p95_m = 0.0;
   double height_gsd_m = 0.0;
   bool orthorectified = false;  // the keyframes were drawn over the heights
+  // Frames and keyframes of each terrain class (TerrainClass order), and the keyframes of each that
+  // no tie placed (their telemetry did, or nothing).
+  int64_t terrain_frames[3] = {0, 0, 0}, terrain_keyframes[3] = {0, 0, 0}, terrain_fallbacks[3] = {0, 0, 0};
   bool cancelled = false;
 };
 

@@ -56,6 +56,19 @@ Mapped map_and_eval(const std::string& scene, const std::string& out, const MapR
   return m;
 }
 
+std::vector<nlohmann::json> read_jsonl(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+int count_where(const std::vector<nlohmann::json>& rows, const std::string& key, const std::string& value) {
+  int n = 0;
+  for (const nlohmann::json& r : rows) n += r.value(key, std::string()) == value;
+  return n;
+}
+
 const MapErrorStats& stats(const Mapped& m, const std::string& alignment) {
   static const MapErrorStats none;
   const MapErrorStats* s = m.eval.find(alignment);
@@ -100,6 +113,40 @@ TEST(MapDriver, AStripIsMappedTrueLocallyAndEndsWithinTheGpsError) {
   std::ifstream map_json(dir.file("gps") + "/map.json");
   const nlohmann::json mj = nlohmann::json::parse(map_json);
   EXPECT_LT(mj.at("telemetry_slide").at("m").get<double>(), 2.0);  // a simulated GPS agrees with the images
+  // Every frame classed (the bundled photo: heterogeneous), the map cut into web tiles.
+  const std::vector<nlohmann::json> frames = read_jsonl(dir.file("gps") + "/frames.jsonl");
+  EXPECT_EQ(static_cast<int64_t>(frames.size()), gps.summary.source_frames);
+  EXPECT_GE(count_where(frames, "terrain", "heterogeneous"), static_cast<int>(0.95 * frames.size()));
+  EXPECT_EQ(mj.at("terrain").at("heterogeneous").at("keyframes").get<int64_t>(), gps.summary.keyframes);
+  EXPECT_GT(gps.summary.xyz.tiles, 4);
+  EXPECT_TRUE(fs::exists(dir.file("gps") + "/xyz/tiles.json"));
+  EXPECT_TRUE(fs::exists(dir.file("gps") + "/terrain.png"));
+}
+
+// Ground of one patch repeated is classed repetitive, blank ground homogeneous; with nothing to tie,
+// blank ground's keyframes are placed by their telemetry, and frames.jsonl and terrain.png say so.
+TEST(MapDriver, RepetitiveAndBlankGroundAreClassedAndBlankFallsBackToTelemetry) {
+  testing::TempDir dir("map_terrain");
+  for (const Surface surface : {Surface::kRepeat, Surface::kUniform}) {
+    SimulatorOptions o = path_scene(PathShape::kLine, 8.0, 4.0);
+    o.camera.width = 320;
+    o.camera.height = 256;
+    o.ground.surface = surface;
+    const std::string name = enum_name(kSurfaceNames, surface);
+    testing::simulate(o, dir.file(name));
+    auto s = map_scene(dir.file(name), dir.file(name + "_map"), quiet_map(Positioning::kGps));
+    ASSERT_TRUE(s.ok()) << s.status().message();
+    const std::vector<nlohmann::json> frames = read_jsonl(dir.file(name + "_map/frames.jsonl"));
+    ASSERT_EQ(static_cast<int64_t>(frames.size()), s->source_frames);
+    if (surface == Surface::kRepeat) {
+      EXPECT_GE(count_where(frames, "terrain", "repetitive"), static_cast<int>(0.9 * frames.size()));
+    } else {
+      EXPECT_EQ(count_where(frames, "terrain", "homogeneous"), static_cast<int>(frames.size()));
+      EXPECT_EQ(count_where(frames, "placement", "telemetry"), static_cast<int>(frames.size()));
+      EXPECT_EQ(s->terrain_fallbacks[static_cast<int>(TerrainClass::kHomogeneous)], s->keyframes);
+    }
+    EXPECT_TRUE(fs::exists(dir.file(name + "_map/terrain.png")));
+  }
 }
 
 const HeightErrorStats& height_stats(const Mapped& m, const std::string& raster) {
