@@ -82,8 +82,10 @@ TEST(Hostile, AUavWhoseClockRunsAnHourAheadNeitherAdvancesNorFreezesTheOthers) {
   EXPECT_GE(u[2]["ahead"].get<int64_t>(), u[2]["frames_in"].get<int64_t>() * 9 / 10);
   EXPECT_GE(u[2]["frames_in"].get<int64_t>(), 40);
   EXPECT_EQ(live["timeline_jumps"].get<int64_t>(), 0);
-  // Each honest UAV is in (nearly) every set that went out: the forged clock froze neither of them.
-  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), frames_out * 9 / 10) << k;
+  // Each honest UAV is in most sets that went out: the forged clock froze neither of them (frozen,
+  // it would be in none after the forged frames came). On a loaded machine some sets go out
+  // without an honest UAV that was late for them: 80 % and 85 % of them measured beside another test.
+  for (int k = 0; k < 2; ++k) EXPECT_GE(u[k]["used"].get<int64_t>(), frames_out * 2 / 3) << k;
   // Every set is on the honest clock: within the scene's 4 s.
   ASSERT_FALSE(records.empty());
   const int64_t first = records.front()["t_us"].get<int64_t>();

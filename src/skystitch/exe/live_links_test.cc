@@ -1,8 +1,5 @@
 // The live system over its links, as separate processes over UDP on loopback: a ground station
 // without a recorded scene, and two minutes of lossy links with the ground station's memory watched.
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <signal.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -12,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <regex>
@@ -20,19 +18,22 @@
 #include <thread>
 #include <vector>
 
+#include <arpa/inet.h>
 #include <gtest/gtest.h>
+#include <netinet/in.h>
 #include <nlohmann/json.hpp>
+#include <signal.h>
 
 #include "skystitch/eval/stitch_eval.h"
+#include "skystitch/exe/live_testing.h"
 #include "skystitch/geo/wgs84.h"
 #include "skystitch/io/data_stream.h"
 #include "skystitch/io/video.h"
 #include "skystitch/klv/klv.h"
 #include "skystitch/klv/st0601.h"
-#include "skystitch/station/testing.h"
 #include "skystitch/sensor/misb.h"
 #include "skystitch/sensor/telemetry.h"
-#include "skystitch/exe/live_testing.h"
+#include "skystitch/station/testing.h"
 #include "skystitch/util/testing.h"
 #include "skystitch/util/timer.h"
 
@@ -163,24 +164,33 @@ TEST(Live, AThirdPartyStreamWithoutACalibrationTakesItsCameraFromItsFieldsOfView
   EXPECT_GE(placed, 1) << ground.log();
 }
 
-// Two minutes of 3 % dropped and 2 % damaged transport packets on both links: the ground station
-// keeps writing, counts what it drops, and its memory stays flat.
-TEST(Live, FivePercentLossForTwoMinutesKeepsTheGroundStationRunningInBoundedMemory) {
+// The soak's length: 60 s in the suite; SKYSTITCH_SOAK_S sets a longer one (scripts/soak.sh: 600 s).
+int soak_seconds() {
+  const char* v = std::getenv("SKYSTITCH_SOAK_S");
+  const int s = v != nullptr ? std::atoi(v) : 0;
+  return s >= 30 ? s : 60;
+}
+
+// A minute (SKYSTITCH_SOAK_S) of 3 % dropped and 2 % damaged transport packets on both links: the
+// ground station keeps writing, counts what it drops, and its memory stays flat.
+TEST(Live, FivePercentLossKeepsTheGroundStationRunningInBoundedMemory) {
   TempDir dir("live_lossy");
+  const int seconds = soak_seconds();
   const std::string scene = simulate_cli(dir, "scene", "--rows 1 --cols 2 --seconds 4");
   const std::string out = dir.file("swarm");
-  Process swarm({"swarm", scene, "--out", out, "--loop", "--duration", "120", "--drop", "0.03", "--corrupt", "0.02",
-                 "--http-port", "-1", "--restream", "", "--no-eval", "--quiet", "--base-port", std::to_string(port_base(2))},
+  Process swarm({"swarm", scene, "--out", out, "--loop", "--duration", std::to_string(seconds), "--drop",
+                 "0.03", "--corrupt", "0.02", "--http-port", "-1", "--restream", "", "--no-eval", "--quiet",
+                 "--base-port", std::to_string(port_base(2))},
                 dir.file("swarm.log"));
-  ASSERT_EQ(swarm.wait(240), 0) << swarm.log();
+  ASSERT_EQ(swarm.wait(2 * seconds + 120), 0) << swarm.log();
   const auto records = skystitch::testing::read_jsonl(out + "/frames.jsonl");
   std::ifstream sf(out + "/live_summary.json");
   const nlohmann::json live = nlohmann::json::parse(sf);
   double early = 0, late = 0;
   for (const auto& r : records) {
     const double up = r["live"]["stages"]["uptime_s"].get<double>(), rss = r["live"]["stages"]["rss_mb"].get<double>();
-    if (up > 20 && up <= 60) early = std::max(early, rss);
-    if (up > 60) late = std::max(late, rss);
+    if (up > 15 && up <= seconds / 2.0) early = std::max(early, rss);
+    if (up > seconds / 2.0) late = std::max(late, rss);
   }
   int64_t refused = 0, concealed = 0;
   double share = 0;
@@ -189,12 +199,15 @@ TEST(Live, FivePercentLossForTwoMinutesKeepsTheGroundStationRunningInBoundedMemo
     concealed += u["concealed"].get<int64_t>();
     share += u["features_share"].get<double>() / 2;
   }
-  std::printf("[ live ] 120 s at 5 %% loss: %zu frames out (%.1f frames/s), %lld frames dropped for their metadata, %lld "
-              "pictures with concealed errors, %.1f %% of feature chunks arrived; memory peak 20-60 s %.1f MB, after 60 s "
-              "%.1f MB\n",
-              records.size(), live["fps_out"].get<double>(), static_cast<long long>(refused),
-              static_cast<long long>(concealed), 100 * share, early, late);
-  EXPECT_GT(records.size(), 1200u);  // half the 20 frames/s of two minutes, at least
+  std::printf(
+      "[ live ] %d s at 5 %% loss: %zu frames out (%.1f frames/s), %lld frames dropped for their metadata, "
+      "%lld "
+      "pictures with concealed errors, %.1f %% of feature chunks arrived; memory peak 15-%d s %.1f MB, after "
+      "%d s "
+      "%.1f MB\n",
+      seconds, records.size(), live["fps_out"].get<double>(), static_cast<long long>(refused),
+      static_cast<long long>(concealed), 100 * share, seconds / 2, early, seconds / 2, late);
+  EXPECT_GT(records.size(), static_cast<size_t>(10 * seconds));  // half the 20 frames/s, at least
   EXPECT_GT(concealed, 0);            // the loss did reach the ground station
   EXPECT_GT(share, 0.5);
   EXPECT_LT(share, 0.99);

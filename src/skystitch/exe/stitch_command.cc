@@ -249,6 +249,9 @@ CLI::App* add_stitch_command(CLI::App& app, StitchCommandArgs& a) {
               "modes always do); it is recorded in frames.jsonl (flag)");
 
   add_station_options(sub, &o.station, &o.canvas, &o.frames.sync_tolerance_ms, &o.crf);
+  sub->add_flag(
+      "--no-video", [&o](int64_t) { o.video = false; },
+      "Write frames.jsonl only, no panorama.mp4 (an evaluation run: the placements are the same) (flag)");
   return sub;
 }
 

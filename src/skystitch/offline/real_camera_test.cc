@@ -69,10 +69,10 @@ class TelemetryCheckScene : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     dir_ = std::make_unique<testing::TempDir>("telemetry_check");
-    simulate(grid_scene(2, 3, 0.8, 1.0), clean());
+    clean_ = testing::shared_scene("telemetry_check_2x3", grid_scene(2, 3, 0.8, 1.0));
   }
   static void TearDownTestSuite() { dir_.reset(); }
-  static std::string clean() { return (dir_->path() / "clean").string(); }
+  static std::string clean() { return clean_; }
   static std::string copy(const std::string& name) {
     const std::string to = (dir_->path() / name).string();
     fs::copy(clean(), to, fs::copy_options::recursive);
@@ -80,8 +80,10 @@ class TelemetryCheckScene : public ::testing::Test {
   }
   static std::string out(const std::string& name) { return (dir_->path() / ("out_" + name)).string(); }
   static std::unique_ptr<testing::TempDir> dir_;
+  static std::string clean_;
 };
 std::unique_ptr<testing::TempDir> TelemetryCheckScene::dir_;
+std::string TelemetryCheckScene::clean_;
 
 // uav04's compass reads 180 degrees off (what the Brighton survey's second strip does): its pairs'
 // priors point the wrong way, so the search region finds nothing and the prior-free retry matches

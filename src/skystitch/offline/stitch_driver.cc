@@ -144,9 +144,11 @@ Result<FrameOutputs> open_outputs(const std::string& out_dir, const Canvas& canv
   vo.gop = vo.fps;
   vo.threads = 0;
   FrameOutputs outputs({"encode"});
-  auto recording = open_recording_sink((fs::path(out_dir) / "panorama.mp4").string(), canvas, vo);
-  if (!recording.ok()) return recording.status();
-  outputs.add(std::move(*recording));
+  if (o.video) {
+    auto recording = open_recording_sink((fs::path(out_dir) / "panorama.mp4").string(), canvas, vo);
+    if (!recording.ok()) return recording.status();
+    outputs.add(std::move(*recording));
+  }
   auto jsonl = open_jsonl_sink((fs::path(out_dir) / "frames.jsonl").string());
   if (!jsonl.ok()) return jsonl.status();
   outputs.add(std::move(*jsonl));

@@ -1,5 +1,6 @@
 // `skystitch stitch`: a recorded scene (docs/FORMATS.md) through the UAV side and the ground
-// station into OUT_DIR/panorama.mp4 and OUT_DIR/frames.jsonl, with a progress bar and a summary.
+// station into OUT_DIR/panorama.mp4 (unless video is off) and OUT_DIR/frames.jsonl, with a progress bar and a
+// summary.
 #pragma once
 
 #include <atomic>
@@ -21,6 +22,7 @@ struct StitchRunOptions {
   int threads = 0;                // worker threads, 0: one per core
   int crf = 20;                   // panorama video quality (x264 CRF)
   std::string preset = "veryfast";
+  bool video = true;  // write panorama.mp4 (false: frames.jsonl only, for evaluations)
   bool progress = true;
   const std::atomic<bool>* cancel = nullptr;
   OptionProblems check() const;

@@ -53,14 +53,16 @@ class WindScene : public ::testing::Test {
     dir_ = std::make_unique<testing::TempDir>("temporal_wind");
     SimulatorOptions o = grid_scene(2, 3, 0.8, 1.5);
     o.motion.wind_deg = 3.0;
-    simulate(o, scene());
+    scene_ = testing::shared_scene("wind_2x3", o);
   }
   static void TearDownTestSuite() { dir_.reset(); }
-  static std::string scene() { return (dir_->path() / "scene").string(); }
+  static std::string scene() { return scene_; }
   static std::string out(const std::string& name) { return (dir_->path() / name).string(); }
   static std::unique_ptr<testing::TempDir> dir_;
+  static std::string scene_;
 };
 std::unique_ptr<testing::TempDir> WindScene::dir_;
+std::string WindScene::scene_;
 
 // The paper's per-frame stitching (ORB + RANSAC, no sub-pixel stage) against the same with fusion:
 // the bounds, one third of the jitter at no more than 10 % more median error.

@@ -27,8 +27,10 @@ struct StitchRun {
   std::vector<nlohmann::json> frames;
 };
 
-inline StitchRun stitch_and_eval(const std::string& scene, const std::string& out, const StitchRunOptions& o) {
+// The evaluation reads frames.jsonl only: no panorama.mp4 is encoded.
+inline StitchRun stitch_and_eval(const std::string& scene, const std::string& out, StitchRunOptions o) {
   StitchRun run;
+  o.video = false;
   auto summary = stitch_scene(scene, out, o);
   EXPECT_TRUE(summary.ok()) << summary.status().message();
   if (!summary.ok()) return run;
