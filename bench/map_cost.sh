@@ -16,4 +16,10 @@ if [[ ! -f $work/scene/scene.json ]]; then
 fi
 /usr/bin/time -v "$bin" map "$work/scene" --out "$work/map" --max-memory "$memory" --quiet 2>&1 |
   grep -E "keyframes of|wrote|Maximum resident"
-jq '{keyframes, loops, whole_solves, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px}' "$work/map/map.json"
+jq '{keyframes, loops, whole_solves, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px, rms_px,
+  reprojection_px}' "$work/map/map.json"
+# Frames 1-100 fly the first strip alone, later ones also tie to the strip beside them: like is
+# compared with like per tenth of the survey (a strip each), whose cost must not grow along it.
+jq -s 'length as $n | [to_entries[] | {tenth: (.key * 10 / $n | floor), ms: .value.mapper_ms}]
+  | group_by(.tenth) | map({tenth: .[0].tenth, frames: length, mean_ms: (map(.ms) | add / length),
+  median_ms: (map(.ms) | sort | .[length / 2 | floor])})' "$work/map/frames.jsonl"

@@ -8,6 +8,7 @@
 // system.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -48,6 +49,22 @@ struct XyzTilesReport {
 };
 Result<XyzTilesReport> write_xyz_tiles(const std::string& dir, const cv::Mat& colour, const cv::Mat& weight,
                                        const MapGeoref& georef);
+
+// A map too large to hold whole, handed over in rows: rows(y0, n, &colour, &weight) fills rows
+// y0 .. y0 + n - 1 of a width x height map (CV_8UC3 BGR; CV_8UC1, 0 where nothing was mapped).
+using MapRows = std::function<Status(int y0, int n, cv::Mat* colour, cv::Mat* weight)>;
+// Writes it as a tiled RGBA GeoTIFF in the map's local system, band of rows by band of rows (memory
+// stays within one band and GDAL's cache): the stage the outputs below are made from.
+Status write_local_geotiff(const std::string& path, int width, int height, const MapRows& rows,
+                           const MapGeoref& georef);
+// From such a file (map_raster.cc): the COG in `crs` (as write_geotiff), the XYZ tiles (as
+// write_xyz_tiles, one row of tiles at a time, lower zooms from the tiles written), and a preview at
+// most max_px on its longer side (colour and weight averaged over its pixels).
+Status write_geotiff_from(const std::string& path, const std::string& local_path, const MapGeoref& georef,
+                          MapCrs crs, int* epsg = nullptr);
+Result<XyzTilesReport> write_xyz_tiles_from(const std::string& dir, const std::string& local_path,
+                                            const MapGeoref& georef);
+Status read_local_preview(const std::string& local_path, int max_px, cv::Mat* colour, cv::Mat* weight);
 
 // Writes heights (CV_32F, NaN where there is none; ENU up, metres) as a one-band Float32 COG with
 // NaN as nodata, the values heights above the WGS84 ellipsoid (up plus the reference's height).

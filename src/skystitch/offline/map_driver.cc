@@ -12,6 +12,7 @@
 
 #include "skystitch/feature/feature_set.h"
 #include "skystitch/geometry/rotation.h"
+#include "skystitch/offline/map_outputs.h"
 #include "skystitch/offline/map_terrain.h"
 #include "skystitch/util/progress.h"
 #include "skystitch/util/statistics.h"
@@ -155,24 +156,6 @@ std::vector<FootprintFeature> footprints(const Mapper& mapper, const RecordedSce
     out.push_back(std::move(f));
   }
   return out;
-}
-
-// The preview: the map shrunk to preview_max_px, transparent where nothing was mapped.
-Status write_preview(const std::string& path, const cv::Mat& colour, const cv::Mat& weight, int max_px) {
-  cv::Mat bgra;
-  cv::cvtColor(colour, bgra, cv::COLOR_BGR2BGRA);
-  std::vector<cv::Mat> ch;
-  cv::split(bgra, ch);
-  ch[3] = weight > 0;
-  cv::merge(ch, bgra);
-  const double s = std::min(1.0, static_cast<double>(max_px) / std::max(bgra.cols, bgra.rows));
-  if (s < 1.0) cv::resize(bgra, bgra, cv::Size(), s, s, cv::INTER_AREA);
-  try {
-    if (!cv::imwrite(path, bgra)) return Status::error(path + ": cannot write the preview");
-  } catch (const cv::Exception& e) {
-    return Status::error(path + ": cannot write the preview: " + e.what());
-  }
-  return Status();
 }
 
 void bucket_means(const std::vector<double>& v, double out[3]);
@@ -370,39 +353,11 @@ Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::st
   if (static_cast<int64_t>(extent.width) * extent.height > o.max_map_pixels)
     return Status::error(fmt::format("map: {}x{} px at {:.3f} m/px exceeds {} px: choose a coarser --gsd",
                                      extent.width, extent.height, s->gsd_m, o.max_map_pixels));
-  cv::Mat colour, weight;
-  if (Status st = tiles.render(extent, &colour, &weight); !st) return st;
   s->tiles = tiles.stats().tiles;
+  MapGeoref georef;
+  if (Status st = write_rasters(tiles, extent, mapper, scene, out_dir, o, s, &georef); !st) return st;
   s->tiles_spilled = tiles.stats().spilled;
   s->peak_tile_bytes = tiles.stats().peak_resident_bytes;
-  cv::Rect used = cv::boundingRect(weight > 0);
-  colour = colour(used).clone();
-  weight = weight(used).clone();
-  s->width = colour.cols;
-  s->height = colour.rows;
-  MapGeoref georef{scene.info().reference, origin.x() + (extent.x + used.x) * s->gsd_m,
-                   origin.y() - (extent.y + used.y) * s->gsd_m, s->gsd_m};
-  if (o.geotiff) {
-    if (Status st =
-            write_geotiff((fs::path(out_dir) / "map.tif").string(), colour, weight, georef, o.crs, &s->epsg);
-        !st)
-      return st;
-  }
-  if (Status st = write_preview((fs::path(out_dir) / "map.png").string(), colour, weight, o.preview_max_px);
-      !st)
-    return st;
-  if (o.xyz_tiles) {
-    const fs::path xyz = fs::path(out_dir) / "xyz";
-    std::error_code ec;
-    fs::remove_all(xyz, ec);
-    auto written = write_xyz_tiles(xyz.string(), colour, weight, georef);
-    if (!written.ok()) return written.status();
-    s->xyz = *written;
-  }
-  if (Status st = write_terrain_picture((fs::path(out_dir) / "terrain.png").string(), colour, weight, georef,
-                                        mapper, o.preview_max_px);
-      !st)
-    return st;
   if (Status st = write_frames_jsonl((fs::path(out_dir) / "frames.jsonl").string(), records, mapper, scene);
       !st)
     return st;

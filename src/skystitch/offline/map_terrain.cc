@@ -75,17 +75,21 @@ Status write_terrain_picture(const std::string& path, const cv::Mat& colour, con
   cv::Mat out;
   cv::addWeighted(base, 0.55, fill, 0.45, 0.0, out);
   cv::polylines(out, fallbacks, true, kFallbackColour, std::max(1, out.cols / 600), cv::LINE_AA);
-  // The legend, top left.
+  // The legend, top left, in proportion to the picture.
+  const double f = std::max(1.0, std::max(out.cols, out.rows) / 1000.0);
+  const int line = static_cast<int>(18 * f);
+  cv::rectangle(out, cv::Rect(4, 4, static_cast<int>(190 * f), 4 * line + static_cast<int>(8 * f)),
+                cv::Scalar(255, 255, 255), cv::FILLED);
   const char* labels[4] = {"homogeneous", "repetitive", "heterogeneous", "placed by telemetry"};
-  const int line = 18;
-  cv::rectangle(out, cv::Rect(4, 4, 190, 4 * line + 8), cv::Scalar(255, 255, 255), cv::FILLED);
   for (int i = 0; i < 4; ++i) {
-    const cv::Rect swatch(10, 10 + i * line, 14, 12);
+    const cv::Rect swatch(static_cast<int>(10 * f), static_cast<int>(10 * f) + i * line,
+                          static_cast<int>(14 * f), static_cast<int>(12 * f));
     if (i < 3)
       cv::rectangle(out, swatch, kClassColour[i], cv::FILLED);
     else
-      cv::rectangle(out, swatch, kFallbackColour, 2);
-    cv::putText(out, labels[i], {30, 21 + i * line}, cv::FONT_HERSHEY_SIMPLEX, 0.45, cv::Scalar(0, 0, 0), 1,
+      cv::rectangle(out, swatch, kFallbackColour, std::max(1, static_cast<int>(2 * f)));
+    cv::putText(out, labels[i], {static_cast<int>(30 * f), static_cast<int>(21 * f) + i * line},
+                cv::FONT_HERSHEY_SIMPLEX, 0.45 * f, cv::Scalar(0, 0, 0), std::max(1, static_cast<int>(f)),
                 cv::LINE_AA);
   }
   try {
