@@ -319,7 +319,7 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
   stats_.solve_s += solve_watch.elapsed_s();
 }
 
-int64_t Mapper::reject_outliers(const std::vector<size_t>& ties) {
+int64_t Mapper::reject_outliers(const std::vector<size_t>& ties, bool whole_ties) {
   int64_t rejected = 0;
   for (size_t t : ties) {
     TiePoints& tie = ties_[t];
@@ -335,7 +335,10 @@ int64_t Mapper::reject_outliers(const std::vector<size_t>& ties) {
     }
     if (r.empty()) continue;
     const double shrink = std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
-    const double limit = std::max(options_.reject_px * shrink, 4.0 * median(r));
+    // After the whole graph's solve, a tie it cannot fit as a whole is a false match.
+    const double limit = whole_ties && median(r) > options_.reject_px * shrink
+                             ? 0.0
+                             : std::max(options_.reject_px * shrink, 4.0 * median(r));
     tie.rejected.resize(tie.points.size(), 0);
     for (size_t q = 0; q < r.size(); ++q) {
       if (tie.rejected[q] || r[q] <= limit) continue;
@@ -464,7 +467,7 @@ PoseGraphReport Mapper::finish() {
   PoseGraphReport r = solve_window(true, 100);
   std::vector<size_t> all(ties_.size());
   for (size_t t = 0; t < all.size(); ++t) all[t] = t;
-  if (reject_outliers(all) > 0) r = solve_window(true, 100);
+  if (reject_outliers(all, true) > 0) r = solve_window(true, 100);
   stats_.solve_s += watch.elapsed_s();
   return r;
 }

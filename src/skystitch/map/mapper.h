@@ -232,7 +232,9 @@ class Mapper {
   PoseGraphReport solve_window(bool whole, int min_iterations = 0, const std::vector<size_t>& also = {});
   void update_ground_heights(const std::vector<size_t>& keyframes);
   // Marks the points of `ties` that stay far off their tie after a solve (reject_px); how many.
-  int64_t reject_outliers(const std::vector<size_t>& ties);
+  // whole_ties (after the whole graph's solve): also every point of a tie whose median stays beyond
+  // reject_px.
+  int64_t reject_outliers(const std::vector<size_t>& ties, bool whole_ties = false);
 
   struct RangeReading {
     int source = 0;

@@ -265,6 +265,15 @@ bool Mapper::check_against_telemetry(size_t a, size_t b, const Eigen::Matrix3d& 
                                                  2.0 * 3.14159265358979)) *
                          180.0 / 3.14159265358979;
   if (off_deg <= max_disagreement_deg()) return true;
+  // Two image pairs disagree: a's tie to its predecessor (matched first) agreed with its heading, so
+  // this one is the false match (repetitive or mirrored ground), not the compass.
+  if (ka.predecessor_inliers > 0) {
+    spdlog::debug(
+        "map: keyframes {}-{}: the pair turns {} {:.0f} deg from the heading its predecessor's tie "
+        "agrees with: not tied",
+        a, b, a, off_deg);
+    return false;
+  }
   const double off_m = ka.prior.horizontal ? (implied.position.head<2>() - ka.prior.en).norm() : 1e9;
   if (off_m > std::max(10.0, 3.0 * ka.prior.sigma_horizontal_m)) {
     spdlog::debug(
