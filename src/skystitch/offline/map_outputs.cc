@@ -58,6 +58,14 @@ Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mappe
   *georef = MapGeoref{scene.info().reference, (extent.x + used->x) * s->gsd_m,
                       -(extent.y + used->y) * s->gsd_m, s->gsd_m};
   const std::string local = (fs::path(out_dir) / "map.local.tif").string();
+  // The intermediate file goes whether the outputs are made or not.
+  struct RemoveOnExit {
+    std::string path;
+    ~RemoveOnExit() {
+      std::error_code ec;
+      fs::remove(path, ec);
+    }
+  } remove_local{local};
   const cv::Point at = extent.tl() + used->tl();
   auto rows = [&](int y0, int n, cv::Mat* colour, cv::Mat* weight) {
     return tiles.render(cv::Rect(at.x, at.y + y0, used->width, n), colour, weight);
@@ -88,7 +96,6 @@ Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mappe
     if (!written.ok()) return written.status();
     s->xyz = *written;
   }
-  fs::remove(local, ec);
   return Status();
 }
 
