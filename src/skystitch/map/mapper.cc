@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <limits>
 #include <set>
 
 #include <Eigen/Dense>
@@ -319,6 +320,23 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
   stats_.solve_s += solve_watch.elapsed_s();
 }
 
+long Mapper::last_keyframe_of(int source) const {
+  if (source < 0 || static_cast<size_t>(source) >= tracks_.size() || !tracks_[static_cast<size_t>(source)])
+    return -1;
+  return tracks_[static_cast<size_t>(source)]->last_keyframe;
+}
+
+std::pair<double, double> Mapper::point_errors_px(const TiePoints& tie, size_t q) const {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const Eigen::Vector3d p(tie.points[q][0], tie.points[q][1], tie.points[q][2]);
+  if (!p.allFinite()) return {kInf, kInf};
+  const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
+  const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
+  const double ra = (reproject(a.camera_matrix, a.pose, p) - tie.xi[q]).norm();
+  const double rb = (reproject(b.camera_matrix, b.pose, p) - tie.xj[q]).norm();
+  return {std::isfinite(ra) ? ra : kInf, std::isfinite(rb) ? rb : kInf};
+}
+
 int64_t Mapper::reject_outliers(const std::vector<size_t>& ties, bool whole_ties) {
   int64_t rejected = 0;
   for (size_t t : ties) {
@@ -328,10 +346,8 @@ int64_t Mapper::reject_outliers(const std::vector<size_t>& ties, bool whole_ties
     if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
     std::vector<double> r(tie.points.size(), 0.0);
     for (size_t q = 0; q < tie.points.size(); ++q) {
-      const Eigen::Vector3d p(tie.points[q][0], tie.points[q][1], tie.points[q][2]);
-      r[q] = std::max((reproject(a.camera_matrix, a.pose, p) - tie.xi[q]).norm(),
-                      (reproject(b.camera_matrix, b.pose, p) - tie.xj[q]).norm());
-      if (!std::isfinite(r[q])) r[q] = 1e9;
+      const auto [ra, rb] = point_errors_px(tie, q);
+      r[q] = std::isfinite(ra) && std::isfinite(rb) ? std::max(ra, rb) : 1e9;
     }
     if (r.empty()) continue;
     const double shrink = std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});

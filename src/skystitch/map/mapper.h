@@ -19,6 +19,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -167,6 +168,8 @@ class Mapper {
   const std::vector<TiePoints>& ties() const { return ties_; }
   const MapperStats& stats() const { return stats_; }
   const MapperOptions& options() const { return options_; }
+  // The newest keyframe of `source` (-1: none yet).
+  long last_keyframe_of(int source) const;
   // Where the map's seams meet: tie t's points where the map draws them from i and where it draws
   // them from j, apart (median, in map pixels of j's ground size), each drawn at its own
   // triangulated height (an orthomosaic over the measured surface). on_planes: each keyframe on its
@@ -231,6 +234,9 @@ class Mapper {
   // with at least min_iterations.
   PoseGraphReport solve_window(bool whole, int min_iterations = 0, const std::vector<size_t>& also = {});
   void update_ground_heights(const std::vector<size_t>& keyframes);
+  // Tie point q's reprojection errors in the tie's keyframes i and j under the current poses (px; a
+  // non-finite point or projection: infinity).
+  std::pair<double, double> point_errors_px(const TiePoints& tie, size_t q) const;
   // Marks the points of `ties` that stay far off their tie after a solve (reject_px); how many.
   // whole_ties (after the whole graph's solve): also every point of a tie whose median stays beyond
   // reject_px.

@@ -55,12 +55,9 @@ std::vector<HeightSample> Mapper::parallax_samples(double max_px) const {
     if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
     for (size_t q = 0; q < t.points.size(); ++q) {
       if (t.carried(q) || t.is_rejected(q)) continue;  // its root gives it; left out
-      const Eigen::Vector3d p(t.points[q][0], t.points[q][1], t.points[q][2]);
-      if (!p.allFinite()) continue;
-      if ((reproject(a.camera_matrix, a.pose, p) - t.xi[q]).norm() > max_px ||
-          (reproject(b.camera_matrix, b.pose, p) - t.xj[q]).norm() > max_px)
-        continue;
-      out.push_back({p.head<2>(), p.z()});
+      const auto [ra, rb] = point_errors_px(t, q);
+      if (!(ra <= max_px && rb <= max_px)) continue;
+      out.push_back({Eigen::Vector2d(t.points[q][0], t.points[q][1]), t.points[q][2]});
     }
   }
   return out;
@@ -80,13 +77,13 @@ Mapper::ReprojectionStats Mapper::reprojection_stats() const {
       }
       const Eigen::Vector3d p(t.points[q][0], t.points[q][1], t.points[q][2]);
       if (!p.allFinite()) continue;
-      const double ra = (reproject(a.camera_matrix, a.pose, p) - t.xi[q]).norm();
+      const auto [ra, rb] = point_errors_px(t, q);
       if (t.carried(q)) {
         carried.push_back(ra);
         continue;
       }
       own.push_back(ra);
-      own.push_back((reproject(b.camera_matrix, b.pose, p) - t.xj[q]).norm());
+      own.push_back(rb);
     }
   }
   ReprojectionStats s;

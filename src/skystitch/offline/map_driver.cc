@@ -91,13 +91,8 @@ Status feed(SceneFrames& frames, const RecordedScene& scene, Mapper& mapper, con
         continue;
       }
       frame_ms->push_back(watch.elapsed_ms());
-      MapFrameRecord r{in->source, in->frame, in->t_us, -1, *added, in->terrain, frame_ms->back()};
-      for (size_t k = mapper.keyframes().size(); k-- > 0;) {
-        if (mapper.keyframes()[k].source == in->source) {
-          r.keyframe = static_cast<long>(k);
-          break;
-        }
-      }
+      const MapFrameRecord r{in->source, in->frame,   in->t_us,        mapper.last_keyframe_of(in->source),
+                             *added,     in->terrain, frame_ms->back()};
       ++summary->terrain_frames[static_cast<int>(in->terrain.terrain)];
       records->push_back(r);
     }

@@ -14,16 +14,11 @@ namespace fs = std::filesystem;
 
 namespace {
 
-// The preview: the map shrunk to preview_max_px, transparent where nothing was mapped.
-Status write_preview(const std::string& path, const cv::Mat& colour, const cv::Mat& weight, int max_px) {
+// The preview (already shrunk by read_local_preview), transparent where nothing was mapped.
+Status write_preview(const std::string& path, const cv::Mat& colour, const cv::Mat& weight) {
   cv::Mat bgra;
   cv::cvtColor(colour, bgra, cv::COLOR_BGR2BGRA);
-  std::vector<cv::Mat> ch;
-  cv::split(bgra, ch);
-  ch[3] = weight > 0;
-  cv::merge(ch, bgra);
-  const double s = std::min(1.0, static_cast<double>(max_px) / std::max(bgra.cols, bgra.rows));
-  if (s < 1.0) cv::resize(bgra, bgra, cv::Size(), s, s, cv::INTER_AREA);
+  cv::insertChannel(weight > 0, bgra, 3);
   try {
     if (!cv::imwrite(path, bgra)) return Status::error(path + ": cannot write the preview");
   } catch (const cv::Exception& e) {
@@ -80,9 +75,7 @@ Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mappe
   }
   cv::Mat colour, weight;
   if (Status st = read_local_preview(local, o.preview_max_px, &colour, &weight); !st) return st;
-  if (Status st = write_preview((fs::path(out_dir) / "map.png").string(), colour, weight, o.preview_max_px);
-      !st)
-    return st;
+  if (Status st = write_preview((fs::path(out_dir) / "map.png").string(), colour, weight); !st) return st;
   MapGeoref preview = *georef;
   preview.gsd_m *= static_cast<double>(used->width) / colour.cols;
   if (Status st = write_terrain_picture((fs::path(out_dir) / "terrain.png").string(), colour, weight, preview,
