@@ -255,6 +255,30 @@ TEST(Cli, StitchAndEvalRefuseBadInputWithAClearMessage) {
   }
 }
 
+// `eval` of a map's directory measures the map (its frames.jsonl, written before map.json, once made
+// eval take it for a stitch and fail on it); a stitch written into that directory afterwards is
+// measured as a stitch.
+TEST(Cli, EvalMeasuresAMapAndAStitchWrittenOverItLater) {
+  skystitch::testing::TempDir dir("cli_map_eval");
+  const std::string scene = dir.file("scene"), out = dir.file("out");
+  ASSERT_EQ(
+      run_binary("simulate --path --seconds 4 --speed 4 --fps 4 --width 320 --height 256 --quiet --out " +
+                 scene)
+          .exit_code,
+      0);
+  const CommandResult map = run_binary("map " + scene + " --out " + out + " --quiet --no-xyz");
+  ASSERT_EQ(map.exit_code, 0) << map.output;
+  const CommandResult map_eval = run_binary("eval " + scene + " " + out);
+  ASSERT_EQ(map_eval.exit_code, 0) << map_eval.output;
+  EXPECT_NE(map_eval.output.find("map of "), std::string::npos) << map_eval.output;
+  EXPECT_TRUE(std::filesystem::exists(out + "/map_eval.json"));
+  ASSERT_EQ(run_binary("stitch " + scene + " --out " + out + " --no-video --quiet").exit_code, 0);
+  const CommandResult stitch_eval = run_binary("eval " + scene + " " + out);
+  ASSERT_EQ(stitch_eval.exit_code, 0) << stitch_eval.output;
+  EXPECT_EQ(stitch_eval.output.find("map of "), std::string::npos) << stitch_eval.output;
+  EXPECT_TRUE(std::filesystem::exists(out + "/eval.json"));
+}
+
 // Scene files that crashed the binary (a frame rate that made the frame period 0, a truncated
 // calibration that OpenCV's parser threw on) are now errors naming the file and field.
 TEST(Cli, DamagedSceneFilesAreClearErrorsNotCrashes) {

@@ -301,9 +301,13 @@ CLI::App* add_eval_command(CLI::App& app, EvalCommandArgs& a) {
 
 int run_eval_command(EvalCommandArgs& a) {
   if (const OptionProblems p = a.options.check(); !p) return report_option_problems("eval", p);
-  // The output of `skystitch map`: the map against the truth.
-  if (std::filesystem::exists(std::filesystem::path(a.out_dir) / "map.json") &&
-      !std::filesystem::exists(std::filesystem::path(a.out_dir) / "frames.jsonl"))
+  // The output of `skystitch map` (its map.json, written after its frames.jsonl): the map against the
+  // truth. A stitch written into that directory later leaves a newer frames.jsonl.
+  namespace fs = std::filesystem;
+  const fs::path map_json = fs::path(a.out_dir) / "map.json", frames = fs::path(a.out_dir) / "frames.jsonl";
+  std::error_code ec;
+  if (fs::exists(map_json, ec) &&
+      (!fs::exists(frames, ec) || fs::last_write_time(frames, ec) <= fs::last_write_time(map_json, ec)))
     return print_map_eval(a.scene_dir, a.out_dir);
   return print_eval(a.scene_dir, a.out_dir, a.json_path, a.options);
 }
