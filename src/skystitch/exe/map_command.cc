@@ -124,6 +124,16 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
                 "How far a triangulated ground point's height reaches in the raster (m)")
       ->check(Range(0.001, 1000.0))
       ->capture_default_str();
+  h->add_option(
+       "--dense-points", o.height_map.dense_points,
+       "Corners tracked between each pair of tied keyframes for the parallax heights, 0 = the ties' matches "
+       "only (count)")
+      ->check(Range(0, 100000))
+      ->capture_default_str();
+  h->add_option("--point-outlier", o.height_map.point_outlier_m,
+                "A triangulated point this far from the plane through its neighbours is left out (m)")
+      ->check(Range(0.001, 1000.0))
+      ->capture_default_str();
   h->add_option("--ranger-outlier", o.height_map.outlier_m,
                 "A reading this far from the images' height is flagged and left out of the fusion (m)")
       ->check(Range(0.001, 1000.0))

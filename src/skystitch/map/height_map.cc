@@ -1,9 +1,11 @@
 #include "skystitch/map/height_map.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Dense>
 #include <fmt/format.h>
 #include <opencv2/imgproc.hpp>
 
@@ -53,6 +55,163 @@ cv::Mat interpolate(const std::vector<HeightSample>& samples, const std::vector<
   return out;
 }
 
+// Point samples bucketed by raster row, each row's sorted by column: the samples near a cell.
+class SampleGrid {
+ public:
+  struct At {
+    int row, col;
+    float u, v, h;  // offset from its cell's centre (m: east, north), height
+  };
+  SampleGrid(const std::vector<HeightSample>& samples, double e0, double n0, double gsd, cv::Size size)
+      : gsd_(gsd), size_(size), rows_(static_cast<size_t>(size.height)) {
+    for (const HeightSample& s : samples) {
+      if (!std::isfinite(s.height_m) || !s.en.allFinite()) continue;
+      const double x = (s.en.x() - e0) / gsd, y = (n0 - s.en.y()) / gsd;
+      if (!(x >= 0 && y >= 0 && x < size.width && y < size.height)) continue;
+      const int c = static_cast<int>(x), r = static_cast<int>(y);
+      rows_[static_cast<size_t>(r)].push_back({r, c, static_cast<float>((x - c - 0.5) * gsd),
+                                               static_cast<float>((r + 0.5 - y) * gsd),
+                                               static_cast<float>(s.height_m)});
+    }
+    for (auto& row : rows_)
+      std::sort(row.begin(), row.end(), [](const At& a, const At& b) { return a.col < b.col; });
+  }
+  const std::vector<std::vector<At>>& rows() const { return rows_; }
+  // f(sample, u, v) for every sample within `reach` cells of cell (r, c), (u, v) its offset from
+  // that cell's centre (m).
+  template <typename F>
+  void near(int r, int c, int reach, F&& f) const {
+    for (int rr = std::max(0, r - reach); rr <= std::min(size_.height - 1, r + reach); ++rr) {
+      const std::vector<At>& row = rows_[static_cast<size_t>(rr)];
+      auto it =
+          std::lower_bound(row.begin(), row.end(), c - reach, [](const At& x, int v) { return x.col < v; });
+      for (; it != row.end() && it->col <= c + reach; ++it)
+        f(*it, (it->col - c) * gsd_ + it->u, (r - rr) * gsd_ + it->v);
+    }
+  }
+
+ private:
+  double gsd_;
+  cv::Size size_;
+  std::vector<std::vector<At>> rows_;
+};
+
+// A Gaussian-weighted plane through samples: accumulated normal equations.
+struct PlaneFit {
+  Eigen::Matrix3d a = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d b = Eigen::Vector3d::Zero();
+  double lo = std::numeric_limits<double>::infinity(), hi = -std::numeric_limits<double>::infinity();
+  void add(double u, double v, double h, double w) {
+    const Eigen::Vector3d x(1.0, u, v);
+    a.noalias() += w * x * x.transpose();
+    b.noalias() += w * h * x;
+    lo = std::min(lo, h);
+    hi = std::max(hi, h);
+  }
+  double weight() const { return a(0, 0); }
+  // The plane (height at the origin, east and north slopes); a slope the samples do not determine
+  // (all on a line) stays near 0.
+  Eigen::Vector3d solve() const {
+    Eigen::Matrix3d ridged = a;
+    ridged(1, 1) += 1e-6 * a(0, 0);
+    ridged(2, 2) += 1e-6 * a(0, 0);
+    return ridged.ldlt().solve(b);
+  }
+  double mean() const { return b[0] / a(0, 0); }
+  // The plane's height at the origin; the weighted mean where the samples spread too little about
+  // their centroid in some direction (m^2, min_spread) or the plane leaves their range of heights.
+  double at_origin(double min_spread) const {
+    const Eigen::Vector2d centroid = a.block<2, 1>(1, 0) / a(0, 0);
+    const Eigen::Matrix2d spread = a.block<2, 2>(1, 1) / a(0, 0) - centroid * centroid.transpose();
+    if (Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(spread).eigenvalues()[0] < min_spread) return mean();
+    const Eigen::Vector3d plane = solve();
+    return std::isfinite(plane[0]) && plane[0] >= lo && plane[0] <= hi ? plane[0] : mean();
+  }
+};
+
+// Samples that contradict their neighbours: a plane fitted through the others within `radius_m`
+// (at least 6 of them), a sample farther from it than max(floor_m, 3.5 robust sigmas of the
+// neighbours' own distances from it) is left out. A match slipped along its epipolar line keeps a
+// small reprojection error and gives a wrong height; its neighbours give it away.
+std::vector<HeightSample> without_outliers(const std::vector<HeightSample>& samples, double e0, double n0,
+                                           double gsd, cv::Size size, double radius_m, double floor_m,
+                                           int64_t* dropped) {
+  const SampleGrid grid(samples, e0, n0, gsd, size);
+  const int reach = static_cast<int>(std::ceil(radius_m / gsd));
+  const double r2 = radius_m * radius_m;
+  std::vector<HeightSample> out;
+  out.reserve(samples.size());
+  std::vector<std::array<double, 3>> near;
+  for (const auto& row : grid.rows()) {
+    for (const SampleGrid::At& s : row) {
+      near.clear();
+      PlaneFit fit;
+      grid.near(s.row, s.col, reach, [&](const SampleGrid::At& o, double u, double v) {
+        u -= s.u;
+        v -= s.v;
+        if (&o == &s || u * u + v * v > r2) return;
+        near.push_back({u, v, o.h});
+        fit.add(u, v, o.h, 1.0);
+      });
+      const double e_m = e0 + (s.col + 0.5) * gsd + s.u, n_m = n0 - (s.row + 0.5) * gsd + s.v;
+      if (near.size() >= 6) {
+        // The plane through all neighbours, then through those within its limit (strays among
+        // the neighbours pull the first).
+        Eigen::Vector3d plane = fit.solve();
+        double limit = 0.0;
+        std::vector<double> residuals;
+        for (int pass = 0; pass < 2 && plane.allFinite(); ++pass) {
+          residuals.clear();
+          for (const auto& q : near)
+            residuals.push_back(std::abs(q[2] - plane[0] - plane[1] * q[0] - plane[2] * q[1]));
+          limit = std::max(floor_m, 3.5 * 1.4826 * median(residuals));
+          if (pass == 1) break;
+          PlaneFit inliers;
+          for (size_t q = 0; q < near.size(); ++q)
+            if (residuals[q] <= limit) inliers.add(near[q][0], near[q][1], near[q][2], 1.0);
+          if (inliers.weight() >= 6) plane = inliers.solve();
+        }
+        if (plane.allFinite() && std::abs(s.h - plane[0]) > limit) {
+          ++*dropped;
+          continue;
+        }
+      }
+      out.push_back({Eigen::Vector2d(e_m, n_m), s.h});
+    }
+  }
+  return out;
+}
+
+// First-order normalised convolution (a plane fitted per cell by Gaussian-weighted least squares over
+// the samples within three sigmas, sigma = radius / 2): where the samples beside a cell lie mostly on
+// one side of it, as they do on a slope between textured patches, the plane's value at the cell's
+// centre is free of the bias a weighted mean has there (slope times the offset of the samples'
+// centroid). Cells whose samples are too few, or too nearly on a line, for a plane, and planes whose
+// value leaves the range of the heights they were fitted to, keep the weighted mean. NaN where the
+// summed weight is below what a lone sample contributes a radius away.
+cv::Mat interpolate_planes(const std::vector<HeightSample>& samples, double e0, double n0, double gsd,
+                           cv::Size size, double radius_m) {
+  const double sigma_m = std::max(0.5 * gsd, 0.5 * radius_m);
+  const int reach = static_cast<int>(std::ceil(3.0 * sigma_m / gsd));
+  const SampleGrid grid(samples, e0, n0, gsd, size);
+  const double floor = std::exp(-2.0), inv_two_var = 1.0 / (2.0 * sigma_m * sigma_m);
+  cv::Mat out(size, CV_32F, cv::Scalar(kNoHeight));
+  for (int r = 0; r < size.height; ++r) {
+    float* o = out.ptr<float>(r);
+    for (int c = 0; c < size.width; ++c) {
+      PlaneFit fit;
+      grid.near(r, c, reach, [&](const SampleGrid::At& s, double u, double v) {
+        const double w = std::exp(-(u * u + v * v) * inv_two_var);
+        if (w >= 1e-4) fit.add(u, v, s.h, w);
+      });
+      if (!(fit.weight() >= floor)) continue;
+      o[c] = static_cast<float>(fit.weight() >= 3.0 * floor ? fit.at_origin(0.04 * sigma_m * sigma_m)
+                                                            : fit.mean());
+    }
+  }
+  return out;
+}
+
 double bilinear(const cv::Mat& m, double x, double y) {
   const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
   if (x0 < 0 || y0 < 0 || x0 + 1 >= m.cols || y0 + 1 >= m.rows) {
@@ -74,7 +233,9 @@ OptionProblems HeightMapOptions::check() const {
       .above_at_most("parallax_radius_m", parallax_radius_m, 0.0, 1000.0)
       .above_at_most("ranger_sigma_m", ranger_sigma_m, 0.0, 100.0)
       .above_at_most("parallax_sigma_m", parallax_sigma_m, 0.0, 100.0)
-      .above_at_most("outlier_m", outlier_m, 0.0, 1000.0);
+      .above_at_most("outlier_m", outlier_m, 0.0, 1000.0)
+      .above_at_most("point_outlier_m", point_outlier_m, 0.0, 1000.0)
+      .in_range("dense_points", dense_points, 0, 100000);
 }
 
 double HeightMap::fused_at(double e, double n) const {
@@ -96,8 +257,11 @@ Result<HeightMap> build_height_map(const std::vector<HeightSample>& ranger,
   const cv::Size size(static_cast<int>(cols), static_cast<int>(rows));
   m.ranger_samples = static_cast<int64_t>(ranger.size());
   m.parallax_samples = static_cast<int64_t>(parallax.size());
+  // Readings along a flight line do not determine a plane across it: the ranger's heights are means.
   m.ranger = interpolate(ranger, {}, m.e0, m.n0, o.gsd_m, size, o.ranger_radius_m);
-  m.parallax = interpolate(parallax, {}, m.e0, m.n0, o.gsd_m, size, o.parallax_radius_m);
+  const std::vector<HeightSample> points = without_outliers(
+      parallax, m.e0, m.n0, o.gsd_m, size, o.parallax_radius_m, o.point_outlier_m, &m.parallax_outliers);
+  m.parallax = interpolate_planes(points, m.e0, m.n0, o.gsd_m, size, o.parallax_radius_m);
 
   // The readings against the parallax heights where they fall: the shift between the two, and the
   // readings the images contradict.
@@ -130,9 +294,10 @@ Result<HeightMap> build_height_map(const std::vector<HeightSample>& ranger,
   const cv::Mat ranger_trusted = interpolate(trusted, {}, m.e0, m.n0, o.gsd_m, size, o.ranger_radius_m);
 
   // Holes between the triangulated points (weak texture, the overlap's edge) are filled from wider
-  // interpolations of them, 4 and 16 radii, so that the map draws every pixel over some height.
-  cv::Mat wide = interpolate(parallax, {}, m.e0, m.n0, o.gsd_m, size, 4.0 * o.parallax_radius_m);
-  const cv::Mat widest = interpolate(parallax, {}, m.e0, m.n0, o.gsd_m, size, 16.0 * o.parallax_radius_m);
+  // interpolations of them, 4 and 16 radii, so that the map draws every pixel over some height
+  // (means: a plane over 4 radii strays where it extrapolates beyond the points' edge).
+  cv::Mat wide = interpolate(points, {}, m.e0, m.n0, o.gsd_m, size, 4.0 * o.parallax_radius_m);
+  const cv::Mat widest = interpolate(points, {}, m.e0, m.n0, o.gsd_m, size, 16.0 * o.parallax_radius_m);
   for (int r = 0; r < size.height; ++r) {
     float* w = wide.ptr<float>(r);
     const float* x = widest.ptr<float>(r);

@@ -4,8 +4,10 @@
 //    frame's camera centre, placed by the map, plus the range along the airframe's down axis), its
 //    height the flight altitude minus the range's vertical part.
 //  - Motion parallax: the ground points the pose graph triangulates from the keyframes' matches.
-// Interpolation is a normalised convolution (a Gaussian of `radius_m` over the samples' weights and
-// weighted heights; cells with too little weight near them stay NaN). Both hang from the map's camera
+// Interpolation is a first-order normalised convolution: per cell, a plane fitted to the samples
+// by Gaussian-weighted least squares (sigma radius_m / 2), free of the bias a weighted mean has on a
+// slope where the samples lie to one side; cells with too little weight near them stay NaN. A
+// triangulated point its neighbours contradict is left out first. Both hang from the map's camera
 // heights, so they share one datum: the fused raster is their inverse-variance mean. Where both
 // exist they check each other: their median difference is reported, and a reading farther than
 // `outlier_m` from the parallax (after that difference) is flagged and left out of the fusion.
@@ -33,8 +35,14 @@ struct HeightMapOptions {
   double ranger_radius_m = 0.75;   // interpolation reach of a range reading
   double parallax_radius_m = 1.0;  // of a triangulated point
   double ranger_sigma_m = 0.15;    // weights of the fusion (the ranger's first echo reads crests high)
-  double parallax_sigma_m = 0.1;
+  double parallax_sigma_m = 0.05;  // dense parallax points: 0.06 m RMSE under a hills strip, the ranger 0.13
   double outlier_m = 0.75;  // a reading this far from the parallax height is flagged
+  // A triangulated point this far from the plane through its neighbours (within parallax_radius_m;
+  // or 3.5 robust sigmas of theirs, if more) is left out: a match slipped along its epipolar line.
+  double point_outlier_m = 0.1;
+  // Corners tracked per tie for the parallax heights beside its own matched points (0: those only;
+  // Mapper::dense_parallax_samples).
+  int dense_points = 1500;
   int64_t max_cells = 100'000'000;
   OptionProblems check() const;
 };
@@ -45,6 +53,7 @@ struct HeightMap {
   cv::Mat ranger, parallax, fused;  // CV_32F
   int64_t ranger_samples = 0, parallax_samples = 0;
   int64_t ranger_flagged = 0;                // readings the parallax contradicts
+  int64_t parallax_outliers = 0;             // triangulated points their neighbours contradict
   double parallax_shift_m = 0.0;             // ranger minus parallax at the readings, median (not applied)
   double ranger_vs_parallax_median_m = 0.0;  // |ranger - parallax| at the readings, median
   double ranger_vs_parallax_p95_m = 0.0;

@@ -73,6 +73,53 @@ TEST(HeightMap, InterpolatesFusesAndChecksItsTwoSources) {
   EXPECT_FALSE(build_height_map(ranger, parallax, {0.0, 0.0, 1e6, 1e6}, o).ok());  // too many cells
 }
 
+// On a slope whose points come in patches (texture between bare ground), a cell beside a patch is
+// where the patch's plane passes, not the patch's mean height; and points slipped along their
+// epipolar lines (a tenth of them, 0.3-0.8 m off) are found by their neighbours and left out.
+TEST(HeightMap, PlanesFollowSlopesBesidePatchesAndStrayPointsAreLeftOut) {
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  const auto slope = [](double e, double n) { return 0.4 * e - 0.2 * n; };
+  std::vector<HeightSample> points;
+  int strays = 0;
+  // 1 m patches on a 2 m lattice: every other metre bare.
+  for (double pe = 0.0; pe < 30.0; pe += 2.0) {
+    for (double pn = -10.0; pn < 10.0; pn += 2.0) {
+      for (int k = 0; k < 40; ++k) {
+        const Eigen::Vector2d p(pe + unit(rng), pn + unit(rng));
+        double h = slope(p.x(), p.y()) + noise(rng);
+        if (unit(rng) < 0.1) {
+          h += (unit(rng) < 0.5 ? -1.0 : 1.0) * (0.3 + 0.5 * unit(rng));
+          ++strays;
+        }
+        points.push_back({p, h});
+      }
+    }
+  }
+  HeightMapOptions o;
+  o.gsd_m = 0.25;
+  auto m = build_height_map({}, points, {0.0, -10.0, 30.0, 10.0}, o);
+  ASSERT_TRUE(m.ok()) << m.status().message();
+  EXPECT_GE(m->parallax_outliers, strays * 9 / 10);
+  EXPECT_LE(m->parallax_outliers, strays * 12 / 10);
+  // Cells of the bare metres, away from the box's edge: within 2 cm (a weighted mean of the patch
+  // beside them is off by the slope times half a metre, 10-20 cm).
+  double worst = 0.0;
+  int cells = 0;
+  for (int r = 8; r < m->parallax.rows - 8; ++r) {
+    for (int c = 8; c < m->parallax.cols - 8; ++c) {
+      const double e = m->e0 + (c + 0.5) * m->gsd_m, n = m->n0 - (r + 0.5) * m->gsd_m;
+      const float h = m->parallax.at<float>(r, c);
+      if (std::fmod(e, 2.0) < 1.2 || !std::isfinite(h)) continue;  // in (or at the edge of) a patch
+      worst = std::max(worst, std::abs(h - slope(e, n)));
+      ++cells;
+    }
+  }
+  EXPECT_GT(cells, 1500);
+  EXPECT_LT(worst, 0.02);
+}
+
 // The float GeoTIFF reads back with its heights where they were, through UTM.
 TEST(HeightMap, TheHeightGeotiffReadsBackAtItsPoints) {
   const testing::TempDir dir("height_tif");

@@ -36,6 +36,7 @@
 #include "skystitch/sensor/telemetry.h"
 #include "skystitch/util/enum_names.h"
 #include "skystitch/util/status.h"
+#include "skystitch/util/thread_pool.h"
 
 namespace skystitch {
 
@@ -200,6 +201,13 @@ class Mapper {
   ReprojectionStats reprojection_stats() const;
   // The ground points the ties triangulate that reproject within max_px in both keyframes.
   std::vector<HeightSample> parallax_samples(double max_px = 2.0) const;
+  // Denser ones for the height map (mapper_dense.cc), after the final solve: per tie kept, up to
+  // `corners` corners of its older keyframe tracked into the other (Lucas-Kanade over the pair's
+  // homography, there and back) and triangulated under the solved poses; kept where the rays cross
+  // at 2 degrees or more, within 3 relief sigmas of the keyframe's plane, and reproject within
+  // max_px (per detection shrink) in both. Not in the solve: heights only.
+  std::vector<HeightSample> dense_parallax_samples(int corners, double max_px = 1.0,
+                                                   ThreadPool* pool = nullptr) const;
 
  private:
   struct SourceTrack;

@@ -18,6 +18,7 @@
 #include "skystitch/geometry/homography.h"
 #include "skystitch/geometry/polygon.h"
 #include "skystitch/map/mapper.h"
+#include "skystitch/map/point_tracks.h"
 #include "skystitch/util/statistics.h"
 #include "skystitch/util/timer.h"
 
@@ -122,12 +123,6 @@ const cv::Mat& Mapper::grey_of(size_t k) {
   return decoded;
 }
 
-namespace {
-
-// Points of `from` found again in `to` (to_from_from: the pair's homography): `to` warped onto
-// `from`, so that only the relief's parallax and the points' own error are left between them, then
-// a pyramidal Lucas-Kanade there and back; nullopt where the track fails, comes back more than
-// 0.25 px off, moves more than max_shift_px or ends within 10 px of the border.
 std::vector<std::optional<Eigen::Vector2d>> track_points(const cv::Mat& from, const cv::Mat& to,
                                                          const Eigen::Matrix3d& to_from_from,
                                                          const std::vector<Eigen::Vector2d>& points,
@@ -163,8 +158,6 @@ std::vector<std::optional<Eigen::Vector2d>> track_points(const cv::Mat& from, co
   }
   return out;
 }
-
-}  // namespace
 
 void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
   if (tie->xi.size() < 8) return;

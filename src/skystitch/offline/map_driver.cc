@@ -247,6 +247,8 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
       {"heights",
        {{"range_samples", s.range_samples},
         {"parallax_samples", s.parallax_samples},
+        {"parallax_tie_points", s.tie_points},
+        {"parallax_outliers", s.parallax_outliers},
         {"cells", s.height_cells},
         {"ranger_flagged", s.ranger_flagged},
         {"ranger_minus_parallax_m", s.parallax_shift_m},
@@ -269,15 +271,27 @@ Status write_json(const std::string& path, const Mapper& mapper, const RecordedS
 
 // The height rasters over the ENU box (e_min, n_min, e_max, n_max) of the keyframes' footprints.
 Result<HeightMap> make_heights(const Mapper& mapper, const Eigen::Vector4d& box, const MapRunOptions& o,
-                               MapSummary* s) {
+                               MapSummary* s, ThreadPool* pool) {
   const std::vector<HeightSample> ranger = mapper.range_samples();
-  const std::vector<HeightSample> parallax = mapper.parallax_samples();
+  std::vector<HeightSample> parallax = mapper.parallax_samples();
+  s->tie_points = static_cast<int64_t>(parallax.size());
+  if (o.height_map.dense_points > 0) {
+    Stopwatch watch;
+    const std::vector<HeightSample> dense =
+        mapper.dense_parallax_samples(o.height_map.dense_points, 1.0, pool);
+    parallax.insert(parallax.end(), dense.begin(), dense.end());
+    spdlog::info(
+        "dense parallax: {} ground points tracked between tied keyframes, beside the ties' own {}, in {:.1f} "
+        "s",
+        dense.size(), s->tie_points, watch.elapsed_s());
+  }
   s->range_samples = static_cast<int64_t>(ranger.size());
   s->parallax_samples = static_cast<int64_t>(parallax.size());
   auto heights = build_height_map(ranger, parallax, box, o.height_map);
   if (!heights.ok()) return heights.status();
   s->height_cells = cv::countNonZero(heights->fused == heights->fused);  // NaN != NaN
   s->ranger_flagged = heights->ranger_flagged;
+  s->parallax_outliers = heights->parallax_outliers;
   s->height_gsd_m = heights->gsd_m;
   s->parallax_shift_m = heights->parallax_shift_m;
   s->ranger_vs_parallax_median_m = heights->ranger_vs_parallax_median_m;
@@ -320,7 +334,8 @@ Eigen::Vector4d footprint_box(const Mapper& mapper, const RecordedScene& scene) 
 
 // Blends the keyframes, renders the map and writes its files.
 Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::string& out_dir,
-                 const MapRunOptions& o, const std::vector<MapFrameRecord>& records, MapSummary* s) {
+                 const MapRunOptions& o, const std::vector<MapFrameRecord>& records, MapSummary* s,
+                 ThreadPool* pool) {
   TileMapOptions to = o.tiles;
   const bool own_spill = to.spill_dir.empty();
   if (own_spill) to.spill_dir = (fs::path(out_dir) / "tiles.spill").string();
@@ -331,7 +346,7 @@ Status write_map(const Mapper& mapper, const RecordedScene& scene, const std::st
   std::optional<HeightMap> heights;
   if (o.heights) {
     // A map too large for its height raster keeps its orthomosaic, drawn on planes.
-    auto made = make_heights(mapper, footprint_box(mapper, scene), o, s);
+    auto made = make_heights(mapper, footprint_box(mapper, scene), o, s, pool);
     if (made.ok())
       heights = std::move(*made);
     else
@@ -424,7 +439,7 @@ Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& ou
         "frames.jsonl, terrain.png",
         summary.terrain_keyframes[0], summary.terrain_keyframes[1], summary.keyframes,
         summary.terrain_fallbacks[0], summary.terrain_fallbacks[1]);
-  if (Status s = write_map(mapper, *scene, out_dir, o, records, &summary); !s) return s;
+  if (Status s = write_map(mapper, *scene, out_dir, o, records, &summary, &pool); !s) return s;
   summary.seconds = watch.elapsed_s();
   spdlog::info(
       "wrote {}x{} px at {:.2f} cm/px to {} (EPSG:{}) in {:.1f} s; mapper {:.1f}/{:.1f}/{:.1f} ms per frame "

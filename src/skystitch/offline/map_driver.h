@@ -69,6 +69,8 @@ struct MapSummary {
   // The height map (height_map.h): samples of each source, cells with a height, the readings the
   // parallax contradicts, and how far apart the two are at the readings (m).
   int64_t range_samples = 0, parallax_samples = 0, height_cells = 0, ranger_flagged = 0;
+  int64_t tie_points = 0;         // of parallax_samples, the ties' own (the rest tracked densely)
+  int64_t parallax_outliers = 0;  // of parallax_samples, left out: their neighbours contradict them
   double parallax_shift_m = 0.0, ranger_vs_parallax_median_m = 0.0, ranger_vs_parallax_p95_m = 0.0;
   double height_gsd_m = 0.0;
   bool orthorectified = false;  // the keyframes were drawn over the heights

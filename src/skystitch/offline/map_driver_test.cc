@@ -176,8 +176,11 @@ TEST(MapDriver, AStripOverHillsIsMappedWithItsHeights) {
   EXPECT_GE(height_stats(gps, "heights_ranger.tif").under_path, 200);
   EXPECT_GT(gps.summary.parallax_px[0], 3.0 * gps.summary.seam_px[0]);
   EXPECT_LE(gps.summary.seam_px[0], 1.0);
-  EXPECT_LE(stats(gps, "local").median_gsd,
-            1.5);  // measured 0.88 (640 x 512; 500 m at 1280 x 1024: bench/map_strip.sh)
+  // Measured 0.45 and 4.13 GSD (0.88 and more before the dense parallax points and the planes; the
+  // p95 is the path's ends, seen once; 500 m at 1280 x 1024, bench/map_strip.sh: 0.27 and 1.61).
+  EXPECT_LE(stats(gps, "local").median_gsd, 1.0);
+  EXPECT_LE(stats(gps, "local").p95_gsd, 6.0);
+  EXPECT_GT(gps.summary.parallax_samples, 3 * gps.summary.tie_points);  // the dense points
   auto heights = read_height_samples(dir.file("gps") + "/heights.tif");
   ASSERT_TRUE(heights.ok()) << heights.status().message();
   EXPECT_GT(heights->size(), 10000u);

@@ -1,0 +1,89 @@
+// Dense parallax heights (mapper.h): many more ground points than the ties' matches, tracked
+// between the tied keyframes after the final solve and triangulated under its poses.
+#include <algorithm>
+#include <cmath>
+#include <optional>
+
+#include <Eigen/Geometry>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "skystitch/map/mapper.h"
+#include "skystitch/map/point_tracks.h"
+
+namespace skystitch {
+
+namespace {
+
+// Where the rays of x_a in a and x_b in b pass closest; nullopt where they meet behind a camera,
+// cross at under min_angle_rad or miss each other by more than a pixel's worth at their range.
+std::optional<Eigen::Vector3d> meet(const MapKeyframe& a, const Eigen::Vector2d& x_a, const MapKeyframe& b,
+                                    const Eigen::Vector2d& x_b, double min_angle_rad) {
+  const Eigen::Vector3d ca = a.pose.centre(), cb = b.pose.centre();
+  const Eigen::Vector3d da =
+      (a.pose.enu_from_cam() * a.camera_matrix.inverse() * x_a.homogeneous()).normalized();
+  const Eigen::Vector3d db =
+      (b.pose.enu_from_cam() * b.camera_matrix.inverse() * x_b.homogeneous()).normalized();
+  const double ab = da.dot(db), d = 1.0 - ab * ab;
+  if (!(d > std::pow(std::sin(min_angle_rad), 2))) return std::nullopt;
+  const Eigen::Vector3d w = ca - cb;
+  const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
+  if (!(ta > 0.0 && tb > 0.0)) return std::nullopt;
+  return Eigen::Vector3d(0.5 * (ca + ta * da + cb + tb * db));
+}
+
+cv::Mat grey(const MapKeyframe& k) {
+  try {
+    return cv::imdecode(k.jpeg, cv::IMREAD_GRAYSCALE);
+  } catch (const cv::Exception&) {
+    return cv::Mat();
+  }
+}
+
+}  // namespace
+
+std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max_px, ThreadPool* pool) const {
+  // Each pair of keyframes once, from the ties the solve kept.
+  std::vector<size_t> ties;
+  for (size_t t = 0; t < ties_.size(); ++t) {
+    const TiePoints& tie = ties_[t];
+    const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
+    const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
+    if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
+    size_t kept = 0;
+    for (size_t q = 0; q < tie.points.size(); ++q) kept += !tie.is_rejected(q);
+    if (kept >= 20) ties.push_back(t);
+  }
+  std::vector<std::vector<HeightSample>> found(ties.size());
+  parallel_for(pool, ties.size(), [&](size_t n) {
+    const TiePoints& tie = ties_[ties[n]];
+    const size_t i = static_cast<size_t>(tie.i), j = static_cast<size_t>(tie.j);
+    const MapKeyframe &a = keyframes_[i], &b = keyframes_[j];
+    const cv::Mat grey_a = grey(a), grey_b = grey(b);
+    if (grey_a.empty() || grey_b.empty()) return;
+    std::vector<cv::Point2f> at;
+    cv::Mat mask(grey_a.size(), CV_8U, cv::Scalar(0));
+    const int border = std::min(16, std::min(grey_a.cols, grey_a.rows) / 4);
+    mask(cv::Rect(border, border, grey_a.cols - 2 * border, grey_a.rows - 2 * border)).setTo(255);
+    const double spacing = std::sqrt(static_cast<double>(grey_a.total()) / std::max(1, corners));
+    cv::goodFeaturesToTrack(grey_a, at, corners, 0.002, std::max(3.0, 0.5 * spacing), mask, 5);
+    std::vector<Eigen::Vector2d> points;
+    for (const cv::Point2f& p : at) points.emplace_back(p.x, p.y);
+    const Eigen::Matrix3d b_from_a = ground_from_cam(j).inverse() * ground_from_cam(i);
+    const auto in_b = track_points(grey_a, grey_b, b_from_a, points, options_.max_parallax_px);
+    const double shrink = std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
+    for (size_t q = 0; q < points.size(); ++q) {
+      if (!in_b[q]) continue;
+      const auto p = meet(a, points[q], b, *in_b[q], 2.0 * M_PI / 180.0);
+      if (!p || std::abs(p->z() - a.ground_height_m) > 3.0 * options_.graph.relief_sigma_m) continue;
+      const double ra = (reproject(a.camera_matrix, a.pose, *p) - points[q]).norm();
+      const double rb = (reproject(b.camera_matrix, b.pose, *p) - *in_b[q]).norm();
+      if (ra <= max_px * shrink && rb <= max_px * shrink) found[n].push_back({p->head<2>(), p->z()});
+    }
+  });
+  std::vector<HeightSample> out;
+  for (auto& f : found) out.insert(out.end(), f.begin(), f.end());
+  return out;
+}
+
+}  // namespace skystitch
