@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The live soak beyond the suite's minute: the swarm under 3 % dropped and 2 % damaged packets for
+# The live soak beyond the suite's 40 s: the swarm under 3 % dropped and 2 % damaged packets for
 # SECONDS (default 600), its memory after the first half against the second's, through the suite's
 # own test (Live.FivePercentLossKeepsTheGroundStationRunningInBoundedMemory). Build first.
 # Usage: scripts/soak.sh [SECONDS]

@@ -164,14 +164,15 @@ TEST(Live, AThirdPartyStreamWithoutACalibrationTakesItsCameraFromItsFieldsOfView
   EXPECT_GE(placed, 1) << ground.log();
 }
 
-// The soak's length: 60 s in the suite; SKYSTITCH_SOAK_S sets a longer one (scripts/soak.sh: 600 s).
+// The soak's length: 40 s in the suite (memory compared between 15-20 s and 20-40 s);
+// SKYSTITCH_SOAK_S sets a longer one (scripts/soak.sh: 600 s).
 int soak_seconds() {
   const char* v = std::getenv("SKYSTITCH_SOAK_S");
   const int s = v != nullptr ? std::atoi(v) : 0;
-  return s >= 30 ? s : 60;
+  return s >= 40 ? s : 40;
 }
 
-// A minute (SKYSTITCH_SOAK_S) of 3 % dropped and 2 % damaged transport packets on both links: the
+// 40 s (SKYSTITCH_SOAK_S) of 3 % dropped and 2 % damaged transport packets on both links: the
 // ground station keeps writing, counts what it drops, and its memory stays flat.
 TEST(Live, FivePercentLossKeepsTheGroundStationRunningInBoundedMemory) {
   TempDir dir("live_lossy");

@@ -11,12 +11,12 @@
 namespace skystitch {
 namespace {
 
-constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+constexpr double kNoValue = std::numeric_limits<double>::quiet_NaN();
 
 std::optional<Geodetic> geodetic(const std::optional<double>& lat, const std::optional<double>& lon,
                                  const std::optional<double>& alt) {
   if (!lat || !lon) return std::nullopt;
-  return Geodetic{*lat, *lon, alt.value_or(kNaN)};
+  return Geodetic{*lat, *lon, alt.value_or(kNoValue)};
 }
 
 }  // namespace
@@ -111,11 +111,11 @@ TelemetrySample telemetry_from_view(const MisbView& view, int64_t frame, int64_t
   TelemetrySample s;
   s.frame = frame;
   s.t_us = t_us;
-  s.lat_deg = view.sensor ? view.sensor->lat_deg : kNaN;
-  s.lon_deg = view.sensor ? view.sensor->lon_deg : kNaN;
+  s.lat_deg = view.sensor ? view.sensor->lat_deg : kNoValue;
+  s.lon_deg = view.sensor ? view.sensor->lon_deg : kNoValue;
   const std::optional<double> ground = ground_elevation(view);
-  s.alt_agl_m = view.sensor && ground ? view.sensor->alt_m - *ground : kNaN;
-  s.attitude = view.platform ? *view.platform : Attitude{kNaN, kNaN, kNaN};
+  s.alt_agl_m = view.sensor && ground ? view.sensor->alt_m - *ground : kNoValue;
+  s.attitude = view.platform ? *view.platform : Attitude{kNoValue, kNoValue, kNoValue};
   if (view.pointing) {
     s.gimbal = {GimbalMode::kAbsolute, view.pointing->roll_deg, view.pointing->pitch_deg,
                 wrap_degrees_360(view.pointing->yaw_deg)};
