@@ -91,6 +91,17 @@ CLI::App* add_ground_command(CLI::App& app, GroundCommandArgs& a) {
   sub->add_option("--jpeg-quality", o.jpeg_quality, "Browser view JPEG quality (quality, 1..100)")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
+  sub->add_option(
+         "--map", o.map.dir,
+         "Also build the map that accumulates (as `skystitch map` does) into this directory: "
+         "map_live.jpg and the browser view's /map.jpg while running, the map's files at the end (path)")
+      ->default_str("none");
+  sub->add_option("--map-preview-every", o.map.preview_every,
+                  "Keyframes between two pictures of the map so far (count)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  add_enum_option(sub, "--map-positioning", o.map.map.mapper.positioning, kPositioningNames,
+                  "The map's positioning: 'gps', 'gps-denied' or 'images' (name)");
   sub->add_flag("--quiet", a.quiet, "No periodic progress lines (flag)");
   add_station_options(sub, &o.station, &o.canvas, &o.sync_tolerance_ms, &o.crf);
   return sub;
@@ -179,6 +190,9 @@ CLI::App* add_swarm_command(CLI::App& app, SwarmCommandArgs& a) {
                   "stage and blending see these pictures (CRF)")
       ->check(CLI::Range(0, 51))
       ->capture_default_str();
+  sub->add_option("--map", a.map_dir,
+                  "The ground station also maps into this directory (ground --map) (path)")
+      ->default_str("none");
   sub->add_flag("--loop", a.loop, "Nodes replay the scene until stopped (soak runs; with --duration) (flag)");
   sub->add_flag("--no-eval", a.no_eval, "Skip the evaluation against the scene's truth (flag)");
   sub->add_flag("--quiet", a.quiet, "Fewer progress lines (flag)");
@@ -229,6 +243,7 @@ std::vector<std::string> ground_argv(const SwarmCommandArgs& a, const SceneInfo&
   ground.insert(ground.end(), {"--missing-after", silence_s, "--stream-timeout", silence_s, "--max-wait",
                                fixed(std::max(250.0, 2000 * period_wall_s), 1)});
   if (a.quiet) ground.push_back("--quiet");
+  if (!a.map_dir.empty()) ground.insert(ground.end(), {"--map", a.map_dir});
   for (size_t k = 0; k < scene.uavs.size(); ++k)
     ground.push_back("--stream=" + scene.uavs[k].id + "=udp://127.0.0.1:" + std::to_string(a.base_port + static_cast<int>(k)));
   return ground;

@@ -28,6 +28,7 @@ struct SwarmCommandArgs {
   int http_port = 8080;
   std::string http_bind = "127.0.0.1";
   std::string restream = "udp://127.0.0.1:5599";
+  std::string map_dir;  // --map: the ground station also maps into it
   double speed = 1.0;
   double start_delay_s = 2.0;
   double duration_s = 0.0;

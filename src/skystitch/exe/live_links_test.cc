@@ -1,5 +1,6 @@
 // The live system over its links, as separate processes over UDP on loopback: a ground station
-// without a recorded scene, and two minutes of lossy links with the ground station's memory watched.
+// without a recorded scene, a station that maps what it receives, and lossy links with the ground
+// station's memory watched.
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -162,6 +163,48 @@ TEST(Live, AThirdPartyStreamWithoutACalibrationTakesItsCameraFromItsFieldsOfView
     ++placed;
   }
   EXPECT_GE(placed, 1) << ground.log();
+}
+
+// `ground --map` through the swarm: one UAV flying a strip streams to a ground station that maps
+// what it receives; while it runs the map so far is written (map_live.jpg, the view's /map.jpg),
+// at the end the map's files, which `eval` measures against the truth as it does an offline map.
+TEST(Live, AGroundStationMapsAStripAsItFliesAndWritesTheMapAtTheEnd) {
+  TempDir dir("live_map");
+  const std::string scene = simulate_cli(dir, "scene", "--path --seconds 10 --speed 4 --fps 4");
+  const std::string out = dir.file("swarm"), map = dir.file("map");
+  Process swarm({"swarm", scene, "--out", out, "--map", map, "--http-port", "-1", "--restream", "",
+                 "--no-eval", "--quiet", "--base-port", std::to_string(port_base(3))},
+                dir.file("swarm.log"));
+  ASSERT_EQ(swarm.wait(300), 0) << swarm.log();
+  std::ifstream sf(out + "/live_summary.json");
+  const nlohmann::json live = nlohmann::json::parse(sf);
+  ASSERT_TRUE(live.contains("map")) << live.dump(1);
+  const nlohmann::json& m = live["map"];
+  std::printf(
+      "[ live map ] %lld frame sets queued, %lld dropped, %lld keyframes (%lld registered), %lld previews\n",
+      static_cast<long long>(m["sets_queued"].get<int64_t>()),
+      static_cast<long long>(m["sets_dropped"].get<int64_t>()),
+      static_cast<long long>(m["keyframes"].get<int64_t>()),
+      static_cast<long long>(m["registered"].get<int64_t>()),
+      static_cast<long long>(m["previews"].get<int64_t>()));
+  EXPECT_TRUE(m["written"].get<bool>());
+  EXPECT_GE(m["sets_queued"].get<int64_t>(), 30);  // of 40 frames, some lost to the start
+  EXPECT_GE(m["keyframes"].get<int64_t>(), 5);
+  EXPECT_GE(m["registered"].get<int64_t>(), m["keyframes"].get<int64_t>() - 1);
+  EXPECT_GE(m["previews"].get<int64_t>(), 1);
+  EXPECT_GT(fs::file_size(map + "/map_live.jpg"), 1000u);
+  for (const char* f : {"map.tif", "map.json", "footprints.geojson", "heights.tif"})
+    EXPECT_TRUE(fs::exists(map + "/" + f)) << f;
+  int code = 0;
+  const std::string eval = run_capture(std::string(SKYSTITCH_BINARY) + " eval " + scene + " " + map, &code);
+  ASSERT_EQ(code, 0) << eval;
+  std::printf("%s", eval.c_str());
+  std::ifstream ef(map + "/map_eval.json");
+  const nlohmann::json e = nlohmann::json::parse(ef);
+  double local_median_gsd = 1e9;
+  for (const auto& a : e["alignments"])
+    if (a["alignment"] == "local") local_median_gsd = a["median_gsd"].get<double>();
+  EXPECT_LT(local_median_gsd, 1.5);  // the link's H.264 pictures, not the scene's own
 }
 
 // The soak's length: 40 s in the suite (memory compared between 15-20 s and 20-40 s);

@@ -1,5 +1,5 @@
 skystitch_add_module(NAME live
-  SOURCES frame_set_sync.cc receiver.cc stream_config.cc live_stats.cc live_station.cc uav_stream.cc node_frames.cc
+  SOURCES frame_set_sync.cc receiver.cc stream_config.cc live_stats.cc live_station.cc uav_stream.cc node_frames.cc map_sink.cc
   PUBLIC_LIBS skystitch_net skystitch_station skystitch_io skystitch_util nlohmann_json::nlohmann_json
   PRIVATE_LIBS spdlog::spdlog Threads::Threads)
 

@@ -30,7 +30,8 @@ namespace fs = std::filesystem;
 
 OptionProblems LiveGroundOptions::check() const {
   return OptionProblems()
-      .require(!streams.empty() && streams.size() <= 250, "streams", streams.size(), "must list 1 to 250 streams")
+      .require(!streams.empty() && streams.size() <= 250, "streams", streams.size(),
+               "must list 1 to 250 streams")
       .nested("station", station.check())
       .nested("canvas", canvas.check())
       .at_least("live_margin_m", live_margin_m, 0.0)
@@ -48,7 +49,8 @@ OptionProblems LiveGroundOptions::check() const {
       .at_least("duration_s", duration_s, 0.0)
       .at_least("max_frames", max_frames, int64_t{0})
       .in_range("crf", crf, 0, 51)
-      .at_least("threads", threads, 0);
+      .at_least("threads", threads, 0)
+      .nested("map", map.dir.empty() ? OptionProblems() : map.check());
 }
 
 namespace {
@@ -333,6 +335,13 @@ Status LiveRun::open_outputs() {
   auto jsonl = open_jsonl_sink((fs::path(o_.out_dir) / "frames.jsonl").string());
   if (!jsonl.ok()) return jsonl.status();
   outputs_->add(std::move(*jsonl));
+  if (!o_.map.dir.empty()) {
+    auto map = open_map_sink(MapSources{setup_.reference, setup_.setups}, o_.map, view_.get(), &summary_.map);
+    if (!map.ok()) return map.status();
+    outputs_->add(std::move(*map));
+    spdlog::info("mapping into {}: the map so far in map_live.jpg{}, its files when the run ends", o_.map.dir,
+                 view_ ? " and the browser view's /map.jpg" : "");
+  }
   // Last: its picture (JPEG) goes with the others, its status after the record is on disk.
   if (view_) outputs_->add(make_view_sink(view_.get(), o_.jpeg_quality));
   return Status();

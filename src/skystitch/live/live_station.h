@@ -10,6 +10,8 @@
 //   the re-stream              the panorama as MPEG-TS over UDP, its KLV an ST 0601 set with the
 //                              panorama's corner coordinates (tags 82-89)
 //   the browser view           net/http_view.h
+//   --map DIR                  the map that accumulates (live/map_sink.h): DIR/map_live.jpg and the
+//                              view's /map.jpg while it runs, the map's files when it ends
 // Frames that cannot be used (metadata refused by its checksums, pictures before the first key
 // frame of a stream joined mid-GOP, late, off the grid, ahead of the timeline, duplicates, queue
 // overflows) are dropped and counted per UAV.
@@ -20,6 +22,7 @@
 #include <string>
 #include <vector>
 
+#include "skystitch/live/map_sink.h"
 #include "skystitch/live/receiver.h"
 #include "skystitch/station/ground_station.h"
 #include "skystitch/util/options.h"
@@ -45,6 +48,7 @@ struct LiveGroundOptions {
   int queue_frames = 32;          // per UAV: received frames waiting for the pipeline
   double stream_timeout_s = 1.0;  // a stream with no data this long is closed and reopened
   std::string out_dir;
+  LiveMapOptions map;             // map.dir empty: no map
   std::string restream;           // udp://HOST:PORT for the panorama; empty: none
   std::string http_bind = "127.0.0.1";
   int http_port = 8080;           // -1: no browser view; 0: any free port
@@ -90,6 +94,7 @@ struct LiveGroundSummary {
   double peak_rss_mb = 0.0;
   std::string http_url;
   std::vector<LiveUavSummary> uavs;
+  LiveMapReport map;  // with --map
   bool cancelled = false;
 };
 

@@ -79,20 +79,22 @@ void HttpView::route() {
     no_store(res);
     res.set_content(status_, "application/json");
   });
-  s.Get("/frame.jpg", [this](const httplib::Request&, httplib::Response& res) {
-    std::shared_ptr<const std::vector<uint8_t>> jpeg;
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      jpeg = jpeg_;
-    }
-    no_store(res);
-    if (!jpeg) {
-      res.status = 503;
-      res.set_content("no panorama yet\n", "text/plain");
-      return;
-    }
-    res.set_content(reinterpret_cast<const char*>(jpeg->data()), jpeg->size(), "image/jpeg");
-  });
+  for (const bool map : {false, true}) {
+    s.Get(map ? "/map.jpg" : "/frame.jpg", [this, map](const httplib::Request&, httplib::Response& res) {
+      std::shared_ptr<const std::vector<uint8_t>> jpeg;
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        jpeg = map ? map_jpeg_ : jpeg_;
+      }
+      no_store(res);
+      if (!jpeg) {
+        res.status = 503;
+        res.set_content(map ? "no map yet\n" : "no panorama yet\n", "text/plain");
+        return;
+      }
+      res.set_content(reinterpret_cast<const char*>(jpeg->data()), jpeg->size(), "image/jpeg");
+    });
+  }
   s.Get("/stream.mjpg", [this](const httplib::Request&, httplib::Response& res) {
     no_store(res);
     if (streams_.fetch_add(1) >= options_.max_clients / 2) {
@@ -147,6 +149,11 @@ void HttpView::publish_frame(std::vector<uint8_t> jpeg) {
     ++frame_number_;
   }
   changed_.notify_all();
+}
+
+void HttpView::publish_map(std::vector<uint8_t> jpeg) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  map_jpeg_ = std::make_shared<const std::vector<uint8_t>>(std::move(jpeg));
 }
 
 void HttpView::publish_status(std::string json) {

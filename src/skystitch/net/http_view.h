@@ -3,6 +3,7 @@
 //   /frame.jpg    the latest panorama as JPEG (503 until the first one)
 //   /stream.mjpg  the panorama as MJPEG (multipart/x-mixed-replace), one part per new frame
 //   /status.json  the status the ground station last published (per UAV and per stage)
+//   /map.jpg      with `ground --map`: the map as it grows, coarse (503 until its first keyframe)
 // It binds to 127.0.0.1 unless told otherwise: the panorama of a surveillance flight is not for the
 // whole network by default. Each connection serves one request with read and write timeouts; at
 // most `max_clients` connections are served at once, and MJPEG streams may hold at most half of
@@ -50,6 +51,7 @@ class HttpView {
 
   void publish_frame(std::vector<uint8_t> jpeg);  // wakes MJPEG clients
   void publish_status(std::string json);
+  void publish_map(std::vector<uint8_t> jpeg);
   int64_t requests() const { return requests_.load(); }
   void stop();  // ends every stream and the server; also done on destruction
 
@@ -67,7 +69,7 @@ class HttpView {
   std::atomic<int> streams_{0};
   std::mutex mutex_;
   std::condition_variable changed_;
-  std::shared_ptr<const std::vector<uint8_t>> jpeg_;
+  std::shared_ptr<const std::vector<uint8_t>> jpeg_, map_jpeg_;
   int64_t frame_number_ = 0;
   std::string status_ = "{}";
 };

@@ -50,7 +50,21 @@ TEST(HttpView, ServesThePageTheLatestFrameAndTheStatus) {
   ASSERT_TRUE(missing);
   EXPECT_EQ(missing->status, 404);
   EXPECT_NE(missing->body.find("/nothing"), std::string::npos);
-  EXPECT_EQ(view->requests(), 5);
+  // The map (ground --map): 503 until its first picture, then the latest; the page shows it.
+  auto no_map = c.Get("/map.jpg");
+  ASSERT_TRUE(no_map);
+  EXPECT_EQ(no_map->status, 503);
+  const std::vector<uint8_t> map_jpeg = {0xff, 0xd8, 9, 8, 7, 0xff, 0xd9};
+  view->publish_map(map_jpeg);
+  auto map = c.Get("/map.jpg");
+  ASSERT_TRUE(map);
+  EXPECT_EQ(map->status, 200);
+  EXPECT_EQ(std::vector<uint8_t>(map->body.begin(), map->body.end()), map_jpeg);
+  auto frame_again = c.Get("/frame.jpg");  // the panorama is not the map
+  ASSERT_TRUE(frame_again);
+  EXPECT_EQ(std::vector<uint8_t>(frame_again->body.begin(), frame_again->body.end()), jpeg);
+  EXPECT_NE(page->body.find("/map.jpg"), std::string::npos);
+  EXPECT_EQ(view->requests(), 8);
 }
 
 // Waits (up to 20 s: a loaded machine is slow, never wrong) until `done` holds.

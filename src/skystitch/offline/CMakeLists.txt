@@ -1,5 +1,5 @@
 skystitch_add_module(NAME offline
-  SOURCES scene_frames.cc stitch_driver.cc importer.cc importer_photos.cc map_driver.cc map_outputs.cc map_terrain.cc
+  SOURCES scene_frames.cc stitch_driver.cc importer.cc importer_photos.cc map_driver.cc
   PUBLIC_LIBS skystitch_map skystitch_station skystitch_io skystitch_util
   PRIVATE_LIBS spdlog::spdlog opencv_imgcodecs)
 

@@ -1,83 +1,23 @@
-// `skystitch map`: a recorded scene (docs/FORMATS.md) through the UAV side (features, flow) and the
-// mapper (map/mapper.h) into one accumulating map: OUT_DIR/map.tif (Cloud-Optimized GeoTIFF with
-// alpha), OUT_DIR/map.png (a preview), OUT_DIR/footprints.geojson, the height map (heights.tif fused,
-// heights_ranger.tif, heights_parallax.tif: Float32 COGs; heights.png with a legend),
-// OUT_DIR/frames.jsonl (every frame's terrain class and how it was placed), OUT_DIR/terrain.png (the
-// classes on the map) and OUT_DIR/map.json (every keyframe's placement and the run's figures), with
-// a progress bar and a summary.
+// `skystitch map`: a recorded scene (docs/FORMATS.md) through the UAV side (features, flow) and a map
+// session (station/map_session.h) into one accumulating map in OUT_DIR, with a progress bar and a
+// summary.
 #pragma once
 
 #include <atomic>
-#include <cstdint>
 #include <string>
 
-#include "skystitch/map/map_export.h"
-#include "skystitch/map/mapper.h"
-#include "skystitch/map/tile_map.h"
 #include "skystitch/offline/scene_frames.h"
+#include "skystitch/station/map_session.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
 
-struct MapRunOptions {
+struct MapRunOptions : MapSessionOptions {
   SceneFramesOptions frames;  // the UAV side, telemetry hold, synchronisation, how many instants
-  MapperOptions mapper;
-  TileMapOptions tiles;  // spill_dir empty: OUT_DIR/tiles.spill, removed at the end
-  double gsd_m = 0.0;    // map pixel size; 0: the keyframes' median at their centres
-  MapCrs crs = MapCrs::kUtm;
-  bool geotiff = true;
-  bool xyz_tiles = true;     // OUT_DIR/xyz: the XYZ tile folder (map_export.h)
-  bool heights = true;       // the height rasters (heights*.tif, heights.png)
-  bool orthorectify = true;  // keyframes drawn over the fused heights (else each on its own plane)
-  HeightMapOptions height_map;
-  TerrainOptions terrain;                // each frame's ground kind (frames.jsonl, terrain.png)
-  int preview_max_px = 4096;             // the preview's longer side at most
-  int64_t max_map_pixels = 400'000'000;  // a larger map is refused (choose a coarser --gsd)
-  int threads = 0;                       // 0: one per core
   bool progress = true;
   const std::atomic<bool>* cancel = nullptr;
   OptionProblems check() const;
-};
-
-struct MapSummary {
-  int64_t instants = 0, source_frames = 0;
-  int64_t keyframes = 0, registered = 0, telemetry = 0, unplaced = 0;
-  int64_t ties = 0, loops = 0, dropped = 0;
-  int64_t rejected_pairs = 0, contradicting_pairs = 0;  // pairs not tied; of them, against the telemetry
-  double rms_px = 0.0;                                  // of the final solve
-  double gsd_m = 0.0;
-  int width = 0, height = 0;  // of the map in its own pixels
-  int epsg = 0;
-  double seconds = 0.0;
-  // Mean mapper time per frame (ms: keyframe choice, matching, solves) over frames 1-100, 101-1000
-  // and 1001-5000 (0: none there), and the mean time to decode and blend a keyframe into the tiles
-  // over keyframes in the same ranges: a cost per frame that does not grow with the map.
-  double ms_per_frame[3] = {0, 0, 0};
-  double blend_ms_per_keyframe[3] = {0, 0, 0};
-  int64_t whole_solves = 0;
-  // Where the map's seams meet (Mapper::tie_residual_px), median over the ties of each kind, and
-  // how many there are: along a path, loops closed, between sources (px; 0 where none).
-  double seam_px[3] = {0, 0, 0};
-  // The overlaps' parallax: the same residual with each keyframe drawn on its own plane, as a map
-  // without heights would draw it (median and p95 over the ties of each kind; px).
-  double parallax_px[3] = {0, 0, 0}, parallax_p95_px[3] = {0, 0, 0};
-  int64_t seam_ties[3] = {0, 0, 0};
-  XyzTilesReport xyz;  // the XYZ tile folder's zooms and tiles (none written: 0 tiles)
-  int64_t tiles = 0, tiles_spilled = 0;
-  int64_t peak_tile_bytes = 0;
-  // The height map (height_map.h): samples of each source, cells with a height, the readings the
-  // parallax contradicts, and how far apart the two are at the readings (m).
-  int64_t range_samples = 0, parallax_samples = 0, height_cells = 0, ranger_flagged = 0;
-  int64_t tie_points = 0;         // of parallax_samples, the ties' own (the rest tracked densely)
-  int64_t parallax_outliers = 0;  // of parallax_samples, left out: their neighbours contradict them
-  double parallax_shift_m = 0.0, ranger_vs_parallax_median_m = 0.0, ranger_vs_parallax_p95_m = 0.0;
-  double height_gsd_m = 0.0;
-  bool orthorectified = false;  // the keyframes were drawn over the heights
-  // Frames and keyframes of each terrain class (TerrainClass order), and the keyframes of each that
-  // no tie placed (their telemetry did, or nothing).
-  int64_t terrain_frames[3] = {0, 0, 0}, terrain_keyframes[3] = {0, 0, 0}, terrain_fallbacks[3] = {0, 0, 0};
-  bool cancelled = false;
 };
 
 Result<MapSummary> map_scene(const std::string& scene_dir, const std::string& out_dir,

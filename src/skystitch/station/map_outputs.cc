@@ -1,4 +1,4 @@
-#include "skystitch/offline/map_outputs.h"
+#include "skystitch/station/map_outputs.h"
 
 #include <algorithm>
 #include <filesystem>
@@ -6,7 +6,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "skystitch/offline/map_terrain.h"
+#include "skystitch/station/map_terrain.h"
 
 namespace skystitch {
 
@@ -43,15 +43,16 @@ Result<cv::Rect> mapped_rect(TileMap& tiles, const cv::Rect& extent) {
 
 }  // namespace
 
-Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mapper, const RecordedScene& scene,
-                     const std::string& out_dir, const MapRunOptions& o, MapSummary* s, MapGeoref* georef) {
+Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mapper, const MapSources& scene,
+                     const std::string& out_dir, const MapSessionOptions& o, MapSummary* s,
+                     MapGeoref* georef) {
   auto used = mapped_rect(tiles, extent);
   if (!used.ok()) return used.status();
   if (used->empty()) return Status::error("map: no keyframe was blended: nothing to write");
   s->width = used->width;
   s->height = used->height;
-  *georef = MapGeoref{scene.info().reference, (extent.x + used->x) * s->gsd_m,
-                      -(extent.y + used->y) * s->gsd_m, s->gsd_m};
+  *georef =
+      MapGeoref{scene.reference, (extent.x + used->x) * s->gsd_m, -(extent.y + used->y) * s->gsd_m, s->gsd_m};
   const std::string local = (fs::path(out_dir) / "map.local.tif").string();
   // The intermediate file goes whether the outputs are made or not.
   struct RemoveOnExit {

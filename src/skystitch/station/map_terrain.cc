@@ -1,4 +1,4 @@
-#include "skystitch/offline/map_terrain.h"
+#include "skystitch/station/map_terrain.h"
 
 #include <algorithm>
 #include <fstream>
@@ -20,10 +20,10 @@ const cv::Scalar kFallbackColour(0, 0, 230);
 }  // namespace
 
 Status write_frames_jsonl(const std::string& path, const std::vector<MapFrameRecord>& records,
-                          const Mapper& mapper, const RecordedScene& scene) {
+                          const Mapper& mapper, const MapSources& scene) {
   std::ofstream out(path);
   for (const MapFrameRecord& r : records) {
-    nlohmann::json j = {{"source", scene.uavs()[static_cast<size_t>(r.source)].id},
+    nlohmann::json j = {{"source", scene.sources[static_cast<size_t>(r.source)].id},
                         {"frame", r.frame},
                         {"t_us", r.t_us},
                         {"mapper_ms", r.mapper_ms},

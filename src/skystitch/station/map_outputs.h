@@ -5,16 +5,17 @@
 
 #include <string>
 
-#include "skystitch/io/recorded_scene.h"
 #include "skystitch/map/map_export.h"
 #include "skystitch/map/mapper.h"
 #include "skystitch/map/tile_map.h"
-#include "skystitch/offline/map_driver.h"
+#include "skystitch/station/map_session.h"
+#include "skystitch/station/map_sources.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
 
-Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mapper, const RecordedScene& scene,
-                     const std::string& out_dir, const MapRunOptions& o, MapSummary* s, MapGeoref* georef);
+Status write_rasters(TileMap& tiles, const cv::Rect& extent, const Mapper& mapper, const MapSources& scene,
+                     const std::string& out_dir, const MapSessionOptions& o, MapSummary* s,
+                     MapGeoref* georef);
 
 }  // namespace skystitch

@@ -11,9 +11,9 @@
 #include <opencv2/core.hpp>
 
 #include "skystitch/feature/terrain_class.h"
-#include "skystitch/io/recorded_scene.h"
 #include "skystitch/map/map_export.h"
 #include "skystitch/map/mapper.h"
+#include "skystitch/station/map_sources.h"
 #include "skystitch/util/status.h"
 
 namespace skystitch {
@@ -32,7 +32,7 @@ struct MapFrameRecord {
 // keyframe and the placement of the keyframe that stands for it (a frame between keyframes is in
 // the map only through the keyframe before it).
 Status write_frames_jsonl(const std::string& path, const std::vector<MapFrameRecord>& records,
-                          const Mapper& mapper, const RecordedScene& scene);
+                          const Mapper& mapper, const MapSources& scene);
 
 // terrain.png: `colour` (the map, CV_8UC3; weight CV_8UC1, 0 where nothing was mapped) greyed, the
 // keyframes' footprints filled with their class's colour, outlined red where they fell back to

@@ -1,0 +1,155 @@
+// A map built frame set by frame set (station/map_session.h).
+#include "skystitch/station/map_session.h"
+
+#include <algorithm>
+#include <filesystem>
+
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "skystitch/station/map_files.h"
+
+namespace skystitch {
+
+namespace fs = std::filesystem;
+
+MapSession::MapSession(MapSources sources, std::string out_dir, const MapSessionOptions& options)
+    : sources_(std::move(sources)),
+      out_dir_(std::move(out_dir)),
+      o_(options),
+      enu_(sources_.reference),
+      mapper_(options.mapper, enu_) {}
+
+MapSession::~MapSession() = default;
+
+Result<std::unique_ptr<MapSession>> MapSession::open(MapSources sources, const std::string& out_dir,
+                                                     const MapSessionOptions& options) {
+  if (Status s = options.check().status("map"); !s) return s;
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Status::error(out_dir + ": cannot create the output directory: " + ec.message());
+  return std::unique_ptr<MapSession>(new MapSession(std::move(sources), out_dir, options));
+}
+
+int MapSession::add(const FrameSet& set) {
+  ++summary_.instants;
+  int added_keyframes = 0;
+  for (size_t s = 0; s < set.packets.size() && s < sources_.sources.size(); ++s) {
+    if (set.packets[s] == nullptr) continue;
+    ++summary_.source_frames;
+    FeatureSet features;
+    const Stopwatch watch;
+    auto in =
+        mapper_input(*set.packets[s], static_cast<int>(s), sources_.sources[s].calibration, enu_, &features);
+    if (in.ok()) in->terrain = measure_terrain(set.packets[s]->image, features, o_.terrain);
+    Result<bool> added = in.ok() ? mapper_.add(*in) : Result<bool>(in.status());
+    if (!added.ok()) {
+      ++summary_.dropped;
+      if (!warned_)
+        spdlog::warn("{}: frame {} dropped: {} (later drops are counted)", sources_.sources[s].id,
+                     set.packets[s]->frame, added.status().message());
+      warned_ = true;
+      continue;
+    }
+    frame_ms_.push_back(watch.elapsed_ms());
+    records_.push_back({in->source, in->frame, in->t_us, mapper_.last_keyframe_of(in->source), *added,
+                        in->terrain, frame_ms_.back()});
+    ++summary_.terrain_frames[static_cast<int>(in->terrain.terrain)];
+    if (*added) {
+      ++added_keyframes;
+      preview_keyframe(set.packets[s]->image);
+    }
+  }
+  return added_keyframes;
+}
+
+// The newest keyframe into the coarse preview, where the mapper placed it on adding it.
+void MapSession::preview_keyframe(const cv::Mat& image) {
+  const size_t k = mapper_.keyframes().size() - 1;
+  if (mapper_.keyframes()[k].state == KeyframeState::kUnplaced || image.empty()) return;
+  if (!preview_) {
+    TileMapOptions to;
+    to.max_memory_bytes = 64ll << 20;
+    to.spill_dir = (fs::path(out_dir_) / "preview.spill").string();
+    preview_ = std::make_unique<TileMap>(to);
+    preview_gsd_m_ =
+        mapper_.median_gsd_m() * std::max(1.0, static_cast<double>(image.cols) / o_.preview_frame_px);
+  }
+  const double scale = std::min(1.0, static_cast<double>(o_.preview_frame_px) / image.cols);
+  cv::Mat small;
+  cv::resize(image, small, cv::Size(), scale, scale, cv::INTER_AREA);
+  Eigen::Matrix3d map_from_ground, cam_from_small = Eigen::Matrix3d::Identity();
+  map_from_ground << 1.0 / preview_gsd_m_, 0, 0, 0, -1.0 / preview_gsd_m_, 0, 0, 0, 1;
+  cam_from_small(0, 0) = cam_from_small(1, 1) = 1.0 / scale;
+  const Status s = preview_->blend(small, map_from_ground * mapper_.ground_from_cam(k) * cam_from_small);
+  if (!s) spdlog::debug("map preview: keyframe {}: {}", k, s.message());
+}
+
+cv::Mat MapSession::preview(int max_px) {
+  if (!preview_) return cv::Mat();
+  const cv::Rect extent = preview_->extent();
+  if (extent.empty()) return cv::Mat();
+  cv::Mat colour, weight;
+  if (Status s = preview_->render(extent, &colour, &weight); !s) {
+    spdlog::warn("map preview: {}", s.message());
+    return cv::Mat();
+  }
+  // Tiles are whole; the picture is what was drawn.
+  const cv::Rect drawn = cv::boundingRect(weight > 0);
+  if (drawn.empty()) return cv::Mat();
+  colour = colour(drawn).clone();
+  const double scale = std::min(1.0, static_cast<double>(max_px) / std::max(colour.cols, colour.rows));
+  if (scale < 1.0) cv::resize(colour, colour, cv::Size(), scale, scale, cv::INTER_AREA);
+  return colour;
+}
+
+Result<MapSummary> MapSession::finish(ThreadPool* pool) {
+  preview_.reset();
+  std::error_code ec;
+  fs::remove_all(fs::path(out_dir_) / "preview.spill", ec);
+  MapSummary& summary = summary_;
+  const PoseGraphReport final_solve = mapper_.finish();
+  summary.rms_px = final_solve.rms_px;
+  summary.gsd_m = o_.gsd_m > 0 ? o_.gsd_m : mapper_.median_gsd_m();
+  summarise(mapper_, frame_ms_, &summary);
+  const MapperStats& ms = mapper_.stats();
+  if (ms.telemetry_slide_source >= 0 && ms.telemetry_slide_m > 5.0)
+    spdlog::warn(
+        "{}: by frame {} its telemetry had moved its view {:.1f} m further than its images did since its "
+        "last keyframe: the map follows the images (map.json telemetry_slide)",
+        sources_.sources[static_cast<size_t>(ms.telemetry_slide_source)].id, ms.telemetry_slide_frame,
+        ms.telemetry_slide_m);
+  spdlog::info(
+      "{} keyframes of {} frames: {} registered, {} by telemetry, {} unplaced; {} ties ({} pairs refused, {} "
+      "against the telemetry), {} loops closed; "
+      "final solve {:.2f} px rms in {:.1f} s; seams (median px): along paths {:.2f} ({}), loops {:.2f} ({}), "
+      "between sources {:.2f} ({})",
+      summary.keyframes, summary.source_frames, summary.registered, summary.telemetry, summary.unplaced,
+      summary.ties, summary.rejected_pairs, summary.contradicting_pairs, summary.loops, summary.rms_px,
+      final_solve.seconds, summary.seam_px[0], summary.seam_ties[0], summary.seam_px[1], summary.seam_ties[1],
+      summary.seam_px[2], summary.seam_ties[2]);
+  if (summary.parallax_px[0] > 2.0 * std::max(summary.seam_px[0], 0.1))
+    spdlog::info(
+        "the ground is not flat: drawn on planes its overlaps would part by {:.1f} px (median, p95 {:.1f}); "
+        "the map is drawn over the measured heights",
+        summary.parallax_px[0], summary.parallax_p95_px[0]);
+  if (summary.terrain_keyframes[0] + summary.terrain_keyframes[1] > 0)
+    spdlog::info(
+        "terrain: {} homogeneous and {} repetitive keyframes of {} ({} and {} of them not tied to the map); "
+        "frames.jsonl, terrain.png",
+        summary.terrain_keyframes[0], summary.terrain_keyframes[1], summary.keyframes,
+        summary.terrain_fallbacks[0], summary.terrain_fallbacks[1]);
+  if (Status s = write_map(mapper_, sources_, out_dir_, o_, records_, &summary, pool); !s) return s;
+  summary.seconds = watch_.elapsed_s();
+  spdlog::info(
+      "wrote {}x{} px at {:.2f} cm/px to {} (EPSG:{}) in {:.1f} s; mapper {:.1f}/{:.1f}/{:.1f} ms per frame "
+      "and blend {:.1f}/{:.1f}/{:.1f} ms per keyframe (1-100/-1000/-5000); {} tiles, {} spills, peak {:.0f} "
+      "MB",
+      summary.width, summary.height, summary.gsd_m * 100, out_dir_, summary.epsg, summary.seconds,
+      summary.ms_per_frame[0], summary.ms_per_frame[1], summary.ms_per_frame[2],
+      summary.blend_ms_per_keyframe[0], summary.blend_ms_per_keyframe[1], summary.blend_ms_per_keyframe[2],
+      summary.tiles, summary.tiles_spilled, summary.peak_tile_bytes / 1048576.0);
+  return summary;
+}
+
+}  // namespace skystitch
