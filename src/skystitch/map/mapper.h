@@ -205,7 +205,8 @@ class Mapper {
   // `corners` corners of its older keyframe tracked into the other (Lucas-Kanade over the pair's
   // homography, there and back) and triangulated under the solved poses; kept where the rays cross
   // at 2 degrees or more, within 3 relief sigmas of the keyframe's plane, and reproject within
-  // max_px (per detection shrink) in both. Not in the solve: heights only.
+  // max_px (per detection shrink) in both. Not in the solve: heights only. Photos longer than
+  // 1600 px are tracked decoded at 1/2, 1/4 or 1/8 of their size.
   std::vector<HeightSample> dense_parallax_samples(int corners, double max_px = 1.0,
                                                    ThreadPool* pool = nullptr) const;
 

@@ -32,9 +32,23 @@ std::optional<Eigen::Vector3d> meet(const MapKeyframe& a, const Eigen::Vector2d&
   return Eigen::Vector3d(0.5 * (ca + ta * da + cb + tb * db));
 }
 
-cv::Mat grey(const MapKeyframe& k) {
+// Large photos are tracked at a reduced size (the JPEG decoded at 1/2, 1/4 or 1/8: libjpeg's own
+// scaling), their longer side at most this.
+constexpr int kTrackSide = 1600;
+
+int reduction_of(const MapKeyframe& k) {
+  int r = 1;
+  while (r < 8 && std::max(k.width, k.height) > kTrackSide * r) r *= 2;
+  return r;
+}
+
+cv::Mat grey(const MapKeyframe& k, int reduction) {
+  const int flag = reduction == 8   ? cv::IMREAD_REDUCED_GRAYSCALE_8
+                   : reduction == 4 ? cv::IMREAD_REDUCED_GRAYSCALE_4
+                   : reduction == 2 ? cv::IMREAD_REDUCED_GRAYSCALE_2
+                                    : cv::IMREAD_GRAYSCALE;
   try {
-    return cv::imdecode(k.jpeg, cv::IMREAD_GRAYSCALE);
+    return cv::imdecode(k.jpeg, flag);
   } catch (const cv::Exception&) {
     return cv::Mat();
   }
@@ -59,7 +73,8 @@ std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max
     const TiePoints& tie = ties_[ties[n]];
     const size_t i = static_cast<size_t>(tie.i), j = static_cast<size_t>(tie.j);
     const MapKeyframe &a = keyframes_[i], &b = keyframes_[j];
-    const cv::Mat grey_a = grey(a), grey_b = grey(b);
+    const int r = std::max(reduction_of(a), reduction_of(b));
+    const cv::Mat grey_a = grey(a, r), grey_b = grey(b, r);
     if (grey_a.empty() || grey_b.empty()) return;
     std::vector<cv::Point2f> at;
     cv::Mat mask(grey_a.size(), CV_8U, cv::Scalar(0));
@@ -67,18 +82,25 @@ std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max
     mask(cv::Rect(border, border, grey_a.cols - 2 * border, grey_a.rows - 2 * border)).setTo(255);
     const double spacing = std::sqrt(static_cast<double>(grey_a.total()) / std::max(1, corners));
     cv::goodFeaturesToTrack(grey_a, at, corners, 0.002, std::max(3.0, 0.5 * spacing), mask, 5);
-    std::vector<Eigen::Vector2d> points;
+    std::vector<Eigen::Vector2d> points;  // in the reduced pictures
     for (const cv::Point2f& p : at) points.emplace_back(p.x, p.y);
-    const Eigen::Matrix3d b_from_a = ground_from_cam(j).inverse() * ground_from_cam(i);
-    const auto in_b = track_points(grey_a, grey_b, b_from_a, points, options_.max_parallax_px);
-    const double shrink = std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
+    // full = reduced * r (pixel centres: (x + 0.5) r - 0.5)
+    Eigen::Matrix3d full_from_reduced;
+    full_from_reduced << r, 0, 0.5 * (r - 1), 0, r, 0.5 * (r - 1), 0, 0, 1;
+    const Eigen::Matrix3d b_from_a =
+        full_from_reduced.inverse() * ground_from_cam(j).inverse() * ground_from_cam(i) * full_from_reduced;
+    const auto in_b = track_points(grey_a, grey_b, b_from_a, points, options_.max_parallax_px / r);
+    const double limit =
+        max_px * r * std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
     for (size_t q = 0; q < points.size(); ++q) {
       if (!in_b[q]) continue;
-      const auto p = meet(a, points[q], b, *in_b[q], 2.0 * M_PI / 180.0);
+      const Eigen::Vector2d xa = (full_from_reduced * points[q].homogeneous()).hnormalized();
+      const Eigen::Vector2d xb = (full_from_reduced * in_b[q]->homogeneous()).hnormalized();
+      const auto p = meet(a, xa, b, xb, 2.0 * M_PI / 180.0);
       if (!p || std::abs(p->z() - a.ground_height_m) > 3.0 * options_.graph.relief_sigma_m) continue;
-      const double ra = (reproject(a.camera_matrix, a.pose, *p) - points[q]).norm();
-      const double rb = (reproject(b.camera_matrix, b.pose, *p) - *in_b[q]).norm();
-      if (ra <= max_px * shrink && rb <= max_px * shrink) found[n].push_back({p->head<2>(), p->z()});
+      const double ra = (reproject(a.camera_matrix, a.pose, *p) - xa).norm();
+      const double rb = (reproject(b.camera_matrix, b.pose, *p) - xb).norm();
+      if (ra <= limit && rb <= limit) found[n].push_back({p->head<2>(), p->z()});
     }
   });
   std::vector<HeightSample> out;
