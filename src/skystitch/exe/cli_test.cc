@@ -114,22 +114,36 @@ TEST(Cli, GroundAndSwarmRefuseBadInputWithAClearMessage) {
   const std::vector<Case> cases = {
       {"ground --out " + dir.file("o"), "no streams"},
       {"ground --out " + dir.file("o") + " --stream 'bad id=udp://127.0.0.1:5000'", "letters, digits"},
-      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --stream a=udp://127.0.0.1:5001", "given twice"},
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --stream a=udp://127.0.0.1:5001",
+       "given twice"},
       {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --http-port -1 --calibration " +
            dir.file("none.yaml"),
        "none.yaml"},
-      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --scene " + dir.file("none") + " --http-port -1",
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --scene " + dir.file("none") +
+           " --http-port -1",
        "scene.json"},
-      {"ground --out " + dir.file("o") + " --config " + dir.write("empty.txt", "# nothing\n"), "no streams listed"},
-      {"ground --out " + dir.file("o") + " --config " + dir.write("bad.txt", "a udp://x:1 extra\n"), "bad.txt:1"},
+      {"ground --out " + dir.file("o") + " --config " + dir.write("empty.txt", "# nothing\n"),
+       "no streams listed"},
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --map " + dir.file("o"),
+       "frames.jsonl"},
+      {"ground --out " + dir.file("o") + " --stream a=udp://127.0.0.1:5000 --map " + dir.file("m") +
+           " --map-preview-every 0",
+       "--map-preview-every"},
+      {"ground --out " + dir.file("o") + " --config " + dir.write("bad.txt", "a udp://x:1 extra\n"),
+       "bad.txt:1"},
       {"swarm " + dir.file("none") + " --out " + dir.file("o"), "scene.json"},
       {"uav --out " + dir.file("x.ts"), "--video"},
-      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --srt a.SRT --mavlink udp://:1", "at most one"},
-      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --telemetry a.csv", "--calibration"},
-      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --mavlink udp://127.0.0.1:0 --hfov 60 --fast",
+      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --srt a.SRT --mavlink udp://:1",
+       "at most one"},
+      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --telemetry a.csv",
+       "--calibration"},
+      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") +
+           " --mavlink udp://127.0.0.1:0 --hfov 60 --fast",
        "no --fast"},
-      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --mavlink tcp://x:1 --hfov 60", "udp://HOST:PORT"},
-      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --srt " + dir.file("no.SRT") + " --hfov 60",
+      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --mavlink tcp://x:1 --hfov 60",
+       "udp://HOST:PORT"},
+      {"uav --out " + dir.file("x.ts") + " --video " + dir.file("v.mp4") + " --srt " + dir.file("no.SRT") +
+           " --hfov 60",
        "no.SRT"},
   };
   for (const Case& c : cases) {

@@ -28,6 +28,15 @@ namespace skystitch {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+bool same_directory(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  return fs::weakly_canonical(a, ec) == fs::weakly_canonical(b, ec);
+}
+
+}  // namespace
+
 OptionProblems LiveGroundOptions::check() const {
   return OptionProblems()
       .require(!streams.empty() && streams.size() <= 250, "streams", streams.size(),
@@ -50,7 +59,10 @@ OptionProblems LiveGroundOptions::check() const {
       .at_least("max_frames", max_frames, int64_t{0})
       .in_range("crf", crf, 0, 51)
       .at_least("threads", threads, 0)
-      .nested("map", map.dir.empty() ? OptionProblems() : map.check());
+      .nested("map", map.dir.empty() ? OptionProblems() : map.check())
+      // The map writes a frames.jsonl of its own.
+      .require(map.dir.empty() || !same_directory(map.dir, out_dir), "map.dir", map.dir,
+               "must not be the output directory (both write frames.jsonl)");
 }
 
 namespace {
