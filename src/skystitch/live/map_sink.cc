@@ -71,7 +71,7 @@ class MapSink : public FrameSink {
     const QueueStats qs = queue_.stats();
     LiveMapReport r;
     r.sets_queued = qs.pushed;
-    r.sets_dropped = qs.dropped;
+    r.sets_dropped = qs.dropped + failed_sets_;
     r.keyframes = session_->keyframes();
     r.previews = previews_;
     Status status;
@@ -103,7 +103,15 @@ class MapSink : public FrameSink {
       set.index = q->index;
       for (const auto& p : q->packets) set.packets.push_back(p ? &*p : nullptr);
       set.held.assign(set.packets.size(), nullptr);
-      const int added = session_->add(set);
+      int added = 0;
+      try {
+        added = session_->add(set);
+      } catch (const std::exception& e) {  // a frame the mapper's libraries throw on: dropped, never fatal
+        ++failed_sets_;
+        if (failed_sets_ == 1)
+          spdlog::error("map: frame set {} dropped: {} (later ones counted)", set.index, e.what());
+        continue;
+      }
       since_preview_ += added;
       if (added > 0 && since_preview_ >= o_.preview_every) {
         since_preview_ = 0;
@@ -113,6 +121,13 @@ class MapSink : public FrameSink {
     if (since_preview_ > 0) publish_preview();
   }
   void publish_preview() {
+    try {
+      publish_preview_once();
+    } catch (const std::exception& e) {
+      spdlog::warn("map: preview not written: {}", e.what());
+    }
+  }
+  void publish_preview_once() {
     const cv::Mat preview = session_->preview(o_.preview_max_px);
     if (preview.empty()) return;
     std::vector<uint8_t> jpeg;
@@ -135,7 +150,7 @@ class MapSink : public FrameSink {
   LiveMapReport* report_;
   BoundedQueue<QueuedSet> queue_;
   int since_preview_ = 0;
-  int64_t previews_ = 0;
+  int64_t previews_ = 0, failed_sets_ = 0;
   bool warned_full_ = false, closed_ = false;
   std::thread worker_;  // last: starts once the rest is made
 };

@@ -28,7 +28,7 @@ struct LiveMapOptions {
 
 // What the map's thread did, for the run's summary.
 struct LiveMapReport {
-  int64_t sets_queued = 0, sets_dropped = 0;  // frame sets the queue took; refused while full
+  int64_t sets_queued = 0, sets_dropped = 0;  // frame sets the queue took; refused while full, or thrown on
   int64_t keyframes = 0, previews = 0;
   bool written = false;  // the map's files are in dir
   MapSummary summary;
