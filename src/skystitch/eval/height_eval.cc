@@ -56,11 +56,30 @@ class PathCells {
   std::unordered_set<int64_t> cells_;
 };
 
+// truth = scale x map + offset over the cells, least squares (the relief where the map shows it).
+void fit_height_scale(const std::vector<GeoSample>& samples, const LocalEnu& enu, const Terrain& terrain,
+                      const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& truth_from_map,
+                      HeightErrorStats* s) {
+  double n = 0, sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const GeoSample& g : samples) {
+    const Eigen::Vector3d p = enu.enu_from_geodetic({g.lat_deg, g.lon_deg, g.value});
+    const Eigen::Vector2d shown = truth_from_map(p.head<2>());
+    const double x = p.z(), y = terrain.height(shown.x(), shown.y());
+    if (!std::isfinite(x) || !std::isfinite(y)) continue;
+    n += 1, sx += x, sy += y, sxx += x * x, sxy += x * y;
+  }
+  const double var = n * sxx - sx * sx;
+  if (n < 3 || !(var > 1e-12 * n * n)) return;
+  s->fitted_scale = (n * sxy - sx * sy) / var;
+  s->fitted_offset_m = (sy - s->fitted_scale * sx) / n;
+}
+
 }  // namespace
 
 Result<std::vector<HeightErrorStats>> evaluate_heights(
     const std::string& scene_dir, const std::string& out_dir,
-    const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& truth_from_map, double under_path_m) {
+    const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& truth_from_map, double under_path_m,
+    bool fit_scale) {
   std::vector<HeightErrorStats> out;
   auto truth = read_scene_truth(scene_dir);
   if (!truth.ok()) return truth.status();
@@ -90,9 +109,11 @@ Result<std::vector<HeightErrorStats>> evaluate_heights(
     if (!samples.ok()) return samples.status();
     HeightErrorStats s;
     s.raster = name;
+    if (fit_scale) fit_height_scale(*samples, enu, terrain, truth_from_map, &s);
     std::vector<double> all, under, under_abs, all_abs, georef;
     for (const GeoSample& g : *samples) {
-      const Eigen::Vector3d p = enu.enu_from_geodetic({g.lat_deg, g.lon_deg, g.value});
+      Eigen::Vector3d p = enu.enu_from_geodetic({g.lat_deg, g.lon_deg, g.value});
+      p.z() = s.fitted_scale * p.z() + s.fitted_offset_m;
       georef.push_back(p.z() - terrain.height(p.x(), p.y()));
       const Eigen::Vector2d shown = truth_from_map(p.head<2>());
       const double error = p.z() - terrain.height(shown.x(), shown.y());

@@ -297,7 +297,9 @@ nlohmann::json MapEvalReport::to_json() const {
                        {"under_path_cells", h.under_path},
                        {"rmse_under_path_m", h.rmse_under_path_m},
                        {"median_abs_under_path_m", h.median_abs_under_path_m},
-                       {"bias_under_path_m", h.bias_under_path_m}});
+                       {"bias_under_path_m", h.bias_under_path_m},
+                       {"fitted_scale", h.fitted_scale},
+                       {"fitted_offset_m", h.fitted_offset_m}});
   }
   j["heights"] = std::move(heights);
   return j;
@@ -349,7 +351,7 @@ Result<MapEvalReport> evaluate_map(const std::string& scene_dir, const std::stri
       if (!best || (l.first - p).squaredNorm() < (best->first - p).squaredNorm()) best = &l;
     return best ? apply_homography(best->second, p) : p;
   };
-  auto height_errors = evaluate_heights(scene_dir, out_dir, truth_from_map);
+  auto height_errors = evaluate_heights(scene_dir, out_dir, truth_from_map, 1.0, r.positioning == "images");
   if (!height_errors.ok()) return height_errors.status();
   r.heights = std::move(*height_errors);
   return r;
@@ -371,6 +373,14 @@ std::string format_map_eval_table(const MapEvalReport& r) {
   for (const MapErrorStats& s : r.alignments) {
     std::snprintf(line, sizeof(line), "%-17s %9.3f %7.3f %12.2f %9.2f %7.2f %10.2f\n", s.alignment.c_str(),
                   s.median_m, s.p95_m, s.median_gsd, s.p95_gsd, s.end_error_m, 100.0 * s.end_error_share);
+    out += line;
+  }
+  if (r.positioning == "images" && !r.heights.empty()) {
+    std::snprintf(
+        line, sizeof(line),
+        "(positioning images: the heights up to the map's scale; each raster's errors after fitting "
+        "truth = scale x map + offset, heights.tif: scale %.3f, offset %.2f m)\n",
+        r.heights.front().fitted_scale, r.heights.front().fitted_offset_m);
     out += line;
   }
   if (!r.heights.empty())

@@ -35,12 +35,16 @@ struct MapErrorStats {
 // A height raster of the map (heights.tif, heights_ranger.tif, heights_parallax.tif) against the
 // simulated relief, where the map shows the ground (truth_from_map: the map's local alignment), over
 // all its cells and over those within under_path_m of the true flight path; georef_rmse_m compares
-// every cell with the relief at the position it states instead (the GPS's error included).
+// every cell with the relief at the position it states instead (the GPS's error included). A map
+// of positioning 'images' has heights up to the map's unknown scale: fit_scale fits the truth's
+// heights as scale x the map's + offset over the cells first (least squares), and the errors are
+// those after the fit.
 struct HeightErrorStats {
   std::string raster;
   int64_t cells = 0, under_path = 0;
   double rmse_m = 0, median_abs_m = 0, georef_rmse_m = 0;
   double rmse_under_path_m = 0, median_abs_under_path_m = 0, bias_under_path_m = 0;
+  double fitted_scale = 1.0, fitted_offset_m = 0.0;  // fit_scale: truth = scale x map + offset
 };
 
 struct MapEvalReport {
@@ -57,7 +61,8 @@ struct MapEvalReport {
 
 Result<std::vector<HeightErrorStats>> evaluate_heights(
     const std::string& scene_dir, const std::string& out_dir,
-    const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& truth_from_map, double under_path_m = 1.0);
+    const std::function<Eigen::Vector2d(const Eigen::Vector2d&)>& truth_from_map, double under_path_m = 1.0,
+    bool fit_scale = false);
 Result<MapEvalReport> evaluate_map(const std::string& scene_dir, const std::string& out_dir, int grid = 6);
 std::string format_map_eval_table(const MapEvalReport& report);
 

@@ -184,6 +184,13 @@ TEST(MapDriver, AStripOverHillsIsMappedWithItsHeights) {
   auto heights = read_height_samples(dir.file("gps") + "/heights.tif");
   ASSERT_TRUE(heights.ok()) << heights.status().message();
   EXPECT_GT(heights->size(), 10000u);
+  // Images only: the heights are the map's, up to its unknown scale (the first camera assumed at
+  // 50 m, here about 20 m up): after the fitted scale they are as true as the GPS map's.
+  const Mapped images = map_and_eval(dir.file("scene"), dir.file("images"), quiet_map(Positioning::kImages));
+  const HeightErrorStats parallax = height_stats(images, "heights_parallax.tif");
+  EXPECT_GT(parallax.fitted_scale, 0.3);
+  EXPECT_LT(parallax.fitted_scale, 0.7);
+  EXPECT_LE(parallax.rmse_under_path_m, 0.45);  // measured 0.28 (unfitted, the map's units: twice that)
 }
 
 // A three-strip lawnmower survey: the strips tie to each other (loops closed) and meet within 2 px.
