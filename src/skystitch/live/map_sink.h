@@ -20,7 +20,8 @@ namespace skystitch {
 struct LiveMapOptions {
   std::string dir;  // empty: no map
   MapSessionOptions map;
-  int queue_sets = 256;   // frame sets waiting for the mapper
+  int queue_sets = 16;    // frame sets waiting for the mapper (each holds a copy of its pictures:
+                          //   16 sets of six 1280x1024 UAVs are some 380 MB)
   int preview_every = 5;  // keyframes between previews
   int preview_max_px = 1600;
   OptionProblems check() const;
