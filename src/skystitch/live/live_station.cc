@@ -67,15 +67,6 @@ OptionProblems LiveGroundOptions::check() const {
 
 namespace {
 
-double proc_status_mb(const char* field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  const std::string key = std::string(field) + ":";
-  while (std::getline(in, line))
-    if (line.rfind(key, 0) == 0) return std::atof(line.c_str() + key.size()) / 1024.0;  // kB
-  return 0.0;
-}
-
 // What the station knows before any frame: the UAVs' calibrations, the world origin, the frame rate,
 // and with a scene its canvas.
 struct StationSetup {
@@ -477,9 +468,6 @@ LiveGroundSummary LiveRun::finish() {
 }
 
 }  // namespace
-
-double resident_mb() { return proc_status_mb("VmRSS"); }
-double peak_resident_mb() { return proc_status_mb("VmHWM"); }
 
 Result<LiveGroundSummary> run_ground(const LiveGroundOptions& o) {
   if (Status s = o.check().status("ground"); !s) return s;

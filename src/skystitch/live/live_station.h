@@ -25,6 +25,7 @@
 #include "skystitch/live/map_sink.h"
 #include "skystitch/live/receiver.h"
 #include "skystitch/station/ground_station.h"
+#include "skystitch/util/memory.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
 
@@ -100,8 +101,6 @@ struct LiveGroundSummary {
 
 Result<LiveGroundSummary> run_ground(const LiveGroundOptions& options);
 
-// Resident and peak resident memory of this process (MB), from /proc/self/status; 0 where unknown.
-double resident_mb();
-double peak_resident_mb();
+// resident_mb(), peak_resident_mb(): util/memory.h.
 
 }  // namespace skystitch

@@ -85,6 +85,11 @@ TEST(MapDriver, AStripIsMappedTrueLocallyAndEndsWithinTheGpsError) {
   const Mapped gps = map_and_eval(dir.file("scene"), dir.file("gps"), quiet_map(Positioning::kGps));
   EXPECT_GE(gps.summary.keyframes, 20);
   EXPECT_EQ(gps.summary.unplaced, 0);
+  // The memory by phase (map.json memory_mb): each phase's at most the peak.
+  for (const double mb : gps.summary.rss_mb) {
+    EXPECT_GT(mb, 10.0);
+    EXPECT_LE(mb, gps.summary.peak_rss_mb);
+  }
   EXPECT_LE(stats(gps, "local").median_gsd, 1.0);
   EXPECT_LE(stats(gps, "local").p95_gsd, 3.0);
   // Telemetry alone misplaces a frame's points by its GPS error, tens of GSD apart from its neighbours'.

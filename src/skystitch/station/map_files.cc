@@ -14,6 +14,7 @@
 #include "skystitch/geometry/rotation.h"
 #include "skystitch/station/map_outputs.h"
 #include "skystitch/station/map_terrain.h"
+#include "skystitch/util/memory.h"
 #include "skystitch/util/progress.h"
 #include "skystitch/util/statistics.h"
 #include "skystitch/util/timer.h"
@@ -217,6 +218,13 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
         {"ranger_vs_parallax_p95_m", s.ranger_vs_parallax_p95_m},
         {"gsd_m", s.height_gsd_m}}},
       {"drawn_on", s.orthorectified ? "heights" : "planes"},
+      {"memory_mb",
+       {{"after_frames", s.rss_mb[0]},
+        {"after_final_solve", s.rss_mb[1]},
+        {"with_heights", s.rss_mb[2]},
+        {"composed", s.rss_mb[3]},
+        {"written", s.rss_mb[4]},
+        {"peak", s.peak_rss_mb}}},
       {"terrain", terrain_json(s.terrain_frames, s.terrain_keyframes, s.terrain_fallbacks)},
       {"reprojection_px", reprojection_json(mapper.reprojection_stats())},
       {"xyz", {{"tiles", s.xyz.tiles}, {"min_zoom", s.xyz.min_zoom}, {"max_zoom", s.xyz.max_zoom}}},
@@ -315,11 +323,13 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
     else
       spdlog::warn("{}; the map is drawn without heights", made.status().message());
   }
+  s->rss_mb[2] = resident_mb();
   // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.
   const HeightMap* drawn_on = heights && o.orthorectify ? &*heights : nullptr;
   s->orthorectified = drawn_on != nullptr;
   if (Status st = mapper.compose(&tiles, origin, s->gsd_m, &failed, &blend_ms, drawn_on); !st) return st;
   bucket_means(blend_ms, s->blend_ms_per_keyframe);
+  s->rss_mb[3] = resident_mb();
   if (failed > 0) spdlog::warn("{} keyframes could not be blended (folded or damaged)", failed);
   const cv::Rect extent = tiles.extent();
   if (extent.empty()) return Status::error("map: no keyframe was placed: nothing to write");
@@ -343,6 +353,8 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   }
   std::error_code ec;
   if (own_spill) fs::remove_all(to.spill_dir, ec);
+  s->rss_mb[4] = resident_mb();
+  s->peak_rss_mb = peak_resident_mb();
   return write_json((fs::path(out_dir) / "map.json").string(), mapper, scene, *s, georef);
 }
 

@@ -8,6 +8,7 @@
 #include <spdlog/spdlog.h>
 
 #include "skystitch/station/map_files.h"
+#include "skystitch/util/memory.h"
 
 namespace skystitch {
 
@@ -108,7 +109,9 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   std::error_code ec;
   fs::remove_all(fs::path(out_dir_) / "preview.spill", ec);
   MapSummary& summary = summary_;
+  summary.rss_mb[0] = resident_mb();
   const PoseGraphReport final_solve = mapper_.finish();
+  summary.rss_mb[1] = resident_mb();
   summary.rms_px = final_solve.rms_px;
   summary.gsd_m = o_.gsd_m > 0 ? o_.gsd_m : mapper_.median_gsd_m();
   summarise(mapper_, frame_ms_, &summary);
@@ -149,6 +152,11 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
       summary.ms_per_frame[0], summary.ms_per_frame[1], summary.ms_per_frame[2],
       summary.blend_ms_per_keyframe[0], summary.blend_ms_per_keyframe[1], summary.blend_ms_per_keyframe[2],
       summary.tiles, summary.tiles_spilled, summary.peak_tile_bytes / 1048576.0);
+  spdlog::info(
+      "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve, {:.0f} with the heights, "
+      "{:.0f} composed, {:.0f} written; peak {:.0f} (--max-memory bounds the map's tiles only)",
+      summary.rss_mb[0], summary.rss_mb[1], summary.rss_mb[2], summary.rss_mb[3], summary.rss_mb[4],
+      summary.peak_rss_mb);
   return summary;
 }
 

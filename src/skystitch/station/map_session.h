@@ -44,6 +44,10 @@ struct MapSessionOptions {
 };
 
 struct MapSummary {
+  // This process's resident memory (MB) after the frames, the final solve, the heights, the
+  // composition and the rasters, and its peak (util/memory.h): what --max-memory does not bound.
+  double rss_mb[5] = {0, 0, 0, 0, 0};
+  double peak_rss_mb = 0.0;
   int64_t instants = 0, source_frames = 0;
   int64_t keyframes = 0, registered = 0, telemetry = 0, unplaced = 0;
   int64_t ties = 0, loops = 0, dropped = 0;
