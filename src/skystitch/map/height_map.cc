@@ -61,17 +61,19 @@ class SampleGrid {
   struct At {
     int row, col;
     float u, v, h;  // offset from its cell's centre (m: east, north), height
+    size_t index;   // in the samples given
   };
   SampleGrid(const std::vector<HeightSample>& samples, double e0, double n0, double gsd, cv::Size size)
       : gsd_(gsd), size_(size), rows_(static_cast<size_t>(size.height)) {
-    for (const HeightSample& s : samples) {
+    for (size_t i = 0; i < samples.size(); ++i) {
+      const HeightSample& s = samples[i];
       if (!std::isfinite(s.height_m) || !s.en.allFinite()) continue;
       const double x = (s.en.x() - e0) / gsd, y = (n0 - s.en.y()) / gsd;
       if (!(x >= 0 && y >= 0 && x < size.width && y < size.height)) continue;
       const int c = static_cast<int>(x), r = static_cast<int>(y);
       rows_[static_cast<size_t>(r)].push_back({r, c, static_cast<float>((x - c - 0.5) * gsd),
                                                static_cast<float>((r + 0.5 - y) * gsd),
-                                               static_cast<float>(s.height_m)});
+                                               static_cast<float>(s.height_m), i});
     }
     for (auto& row : rows_)
       std::sort(row.begin(), row.end(), [](const At& a, const At& b) { return a.col < b.col; });
@@ -153,7 +155,6 @@ std::vector<HeightSample> without_outliers(const std::vector<HeightSample>& samp
         near.push_back({u, v, o.h});
         fit.add(u, v, o.h, 1.0);
       });
-      const double e_m = e0 + (s.col + 0.5) * gsd + s.u, n_m = n0 - (s.row + 0.5) * gsd + s.v;
       if (near.size() >= 6) {
         // The plane through all neighbours, then through those within its limit (strays among
         // the neighbours pull the first).
@@ -176,7 +177,7 @@ std::vector<HeightSample> without_outliers(const std::vector<HeightSample>& samp
           continue;
         }
       }
-      out.push_back({Eigen::Vector2d(e_m, n_m), s.h});
+      out.push_back(samples[s.index]);
     }
   }
   return out;

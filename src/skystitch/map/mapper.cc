@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <set>
 
 #include <Eigen/Dense>
@@ -393,28 +394,32 @@ void Mapper::place_fallback(size_t k, size_t p, const Eigen::Matrix3d* p_from_k,
   }
 }
 
-namespace {
-
-// Where the rays of x_a in a and x_b in b pass closest (their midpoint): a ground point's start over
-// relief. Where they are nearly parallel or meet behind a camera, where b's ray meets b's plane.
-std::array<double, 3> triangulate(const MapKeyframe& a, const Eigen::Vector2d& x_a, const MapKeyframe& b,
-                                  const Eigen::Vector2d& x_b) {
+std::optional<Eigen::Vector3d> rays_meet(const MapKeyframe& a, const Eigen::Vector2d& x_a,
+                                         const MapKeyframe& b, const Eigen::Vector2d& x_b, double min_sin2) {
   const Eigen::Vector3d ca = a.pose.centre(), cb = b.pose.centre();
   const Eigen::Vector3d da =
       (a.pose.enu_from_cam() * a.camera_matrix.inverse() * x_a.homogeneous()).normalized();
   const Eigen::Vector3d db =
       (b.pose.enu_from_cam() * b.camera_matrix.inverse() * x_b.homogeneous()).normalized();
-  const Eigen::Vector3d w = ca - cb;
   const double ab = da.dot(db), d = 1.0 - ab * ab;
-  if (d > 1e-6) {
-    const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
-    if (ta > 0.0 && tb > 0.0) {
-      const Eigen::Vector3d p = 0.5 * (ca + ta * da + cb + tb * db);
-      // A wild intersection (a false match that slipped through) starts on the plane instead.
-      if (std::abs(p.z() - b.ground_height_m) < 0.5 * std::max(cb.z() - b.ground_height_m, 1.0))
-        return {p.x(), p.y(), p.z()};
-    }
-  }
+  if (!(d > min_sin2)) return std::nullopt;
+  const Eigen::Vector3d w = ca - cb;
+  const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
+  if (!(ta > 0.0 && tb > 0.0)) return std::nullopt;
+  return Eigen::Vector3d(0.5 * (ca + ta * da + cb + tb * db));
+}
+
+namespace {
+
+// Where the rays of x_a in a and x_b in b pass closest (rays_meet): a ground point's start over
+// relief. Where they are nearly parallel or meet behind a camera, where b's ray meets b's plane.
+std::array<double, 3> triangulate(const MapKeyframe& a, const Eigen::Vector2d& x_a, const MapKeyframe& b,
+                                  const Eigen::Vector2d& x_b) {
+  const auto p = rays_meet(a, x_a, b, x_b, 1e-6);
+  // A wild intersection (a false match that slipped through) starts on the plane instead.
+  if (p &&
+      std::abs(p->z() - b.ground_height_m) < 0.5 * std::max(b.pose.centre().z() - b.ground_height_m, 1.0))
+    return {p->x(), p->y(), p->z()};
   MapPose lowered = b.pose;
   lowered.p[2] -= b.ground_height_m;
   std::array<double, 3> g = ground_point(b.camera_matrix, lowered, x_b);

@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -105,6 +106,11 @@ struct MapKeyframe {
   FeatureSet features;
   std::vector<uint8_t> jpeg;
 };
+
+// Where the rays of x_a in a and x_b in b pass closest (their midpoint), under the keyframes' poses;
+// nullopt where they meet behind a camera or cross at an angle whose sine squared is min_sin2 or less.
+std::optional<Eigen::Vector3d> rays_meet(const MapKeyframe& a, const Eigen::Vector2d& x_a,
+                                         const MapKeyframe& b, const Eigen::Vector2d& x_b, double min_sin2);
 
 struct MapperStats {
   int64_t frames = 0;  // frames offered

@@ -15,23 +15,6 @@ namespace skystitch {
 
 namespace {
 
-// Where the rays of x_a in a and x_b in b pass closest; nullopt where they meet behind a camera,
-// cross at under min_angle_rad or miss each other by more than a pixel's worth at their range.
-std::optional<Eigen::Vector3d> meet(const MapKeyframe& a, const Eigen::Vector2d& x_a, const MapKeyframe& b,
-                                    const Eigen::Vector2d& x_b, double min_angle_rad) {
-  const Eigen::Vector3d ca = a.pose.centre(), cb = b.pose.centre();
-  const Eigen::Vector3d da =
-      (a.pose.enu_from_cam() * a.camera_matrix.inverse() * x_a.homogeneous()).normalized();
-  const Eigen::Vector3d db =
-      (b.pose.enu_from_cam() * b.camera_matrix.inverse() * x_b.homogeneous()).normalized();
-  const double ab = da.dot(db), d = 1.0 - ab * ab;
-  if (!(d > std::pow(std::sin(min_angle_rad), 2))) return std::nullopt;
-  const Eigen::Vector3d w = ca - cb;
-  const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
-  if (!(ta > 0.0 && tb > 0.0)) return std::nullopt;
-  return Eigen::Vector3d(0.5 * (ca + ta * da + cb + tb * db));
-}
-
 // Large photos are tracked at a reduced size (the JPEG decoded at 1/2, 1/4 or 1/8: libjpeg's own
 // scaling), their longer side at most this.
 constexpr int kTrackSide = 1600;
@@ -96,7 +79,7 @@ std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max
       if (!in_b[q]) continue;
       const Eigen::Vector2d xa = (full_from_reduced * points[q].homogeneous()).hnormalized();
       const Eigen::Vector2d xb = (full_from_reduced * in_b[q]->homogeneous()).hnormalized();
-      const auto p = meet(a, xa, b, xb, 2.0 * M_PI / 180.0);
+      const auto p = rays_meet(a, xa, b, xb, std::pow(std::sin(2.0 * M_PI / 180.0), 2));
       if (!p || std::abs(p->z() - a.ground_height_m) > 3.0 * options_.graph.relief_sigma_m) continue;
       const double ra = (reproject(a.camera_matrix, a.pose, *p) - xa).norm();
       const double rb = (reproject(b.camera_matrix, b.pose, *p) - xb).norm();
