@@ -77,6 +77,11 @@ Result<Dataset> memory_dataset(const cv::Mat& colour, const cv::Mat& weight, con
 
 using namespace gdal_detail;
 
+void set_raster_cache_bytes(int64_t bytes) {
+  register_gdal();
+  GDALSetCacheMax64(bytes);
+}
+
 int utm_epsg(const Geodetic& point) { return (point.lat_deg >= 0 ? 32600 : 32700) + utm_zone(point.lon_deg); }
 
 namespace gdal_detail {

@@ -8,6 +8,7 @@
 // system.
 #pragma once
 
+#include <cstdint>
 #include <functional>
 #include <memory>
 #include <string>
@@ -57,6 +58,10 @@ using MapRows = std::function<Status(int y0, int n, cv::Mat* colour, cv::Mat* we
 // stays within one band and GDAL's cache): the stage the outputs below are made from.
 Status write_local_geotiff(const std::string& path, int width, int height, const MapRows& rows,
                            const MapGeoref& georef);
+// GDAL's block cache for the writers below (bytes; GDAL's own default is 5 % of the machine's
+// memory, which a map of many tiles fills while its COG is made).
+void set_raster_cache_bytes(int64_t bytes);
+
 // From such a file (map_raster.cc): the COG in `crs` (as write_geotiff), the XYZ tiles (as
 // write_xyz_tiles, one row of tiles at a time, lower zooms from the tiles written), and a preview at
 // most max_px on its longer side (colour and weight averaged over its pixels).

@@ -70,7 +70,11 @@ struct MapperOptions {
   double jpeg_quality = 95;             // keyframes are kept JPEG-compressed until compose()
   MatchOptions match;
   RansacOptions ransac;
-  PoseGraphOptions graph;
+  PoseGraphOptions graph = [] {
+    PoseGraphOptions g;
+    g.max_memory_bytes = 512ll << 20;  // as the tiles' (TileMapOptions)
+    return g;
+  }();
   OptionProblems check() const;
 };
 

@@ -1,6 +1,8 @@
 #include "skystitch/map/pose_graph.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <set>
 #include <utility>
 
@@ -26,7 +28,8 @@ void cam_point(const T* pose, const T* x, T* out) {
 
 // One observation of a ground point: its reprojection error in pixels, over pixel_sigma.
 struct Reprojection {
-  Eigen::Matrix3d k;
+  const Eigen::Matrix3d*
+      k_matrix;  // the keyframe's, which outlives the solve (one per view would be 72 bytes)
   Eigen::Vector2d observed;
   double inv_sigma;
   template <typename T>
@@ -37,6 +40,7 @@ struct Reprojection {
       r[0] = r[1] = T(1e3) * inv_sigma;
       return true;
     }
+    const Eigen::Matrix3d& k = *k_matrix;
     const T u = (k(0, 0) * c[0] + k(0, 1) * c[1]) / c[2] + k(0, 2);
     const T v = (k(1, 1) * c[1]) / c[2] + k(1, 2);
     r[0] = (u - observed.x()) * inv_sigma;
@@ -153,7 +157,8 @@ OptionProblems PoseGraphOptions::check() const {
       .above("robust_sigmas", robust_sigmas, 0.0)
       .above("relief_sigma_m", relief_sigma_m, 0.0)
       .at_least("max_iterations", max_iterations, 1)
-      .at_least("threads", threads, 1);
+      .at_least("threads", threads, 1)
+      .at_least("max_memory_bytes", max_memory_bytes, int64_t{0});
 }
 
 Eigen::Matrix3d MapPose::enu_from_cam() const {
@@ -186,82 +191,199 @@ Eigen::Vector2d reproject(const Eigen::Matrix3d& camera_matrix, const MapPose& p
   return (camera_matrix * c).hnormalized();
 }
 
+namespace {
+
+// The Ceres problem of a solve, filled tie by tie: every point that `take` accepts (by its root: the
+// tie and index of the point it is, itself when not carried), with its views, and its height prior.
+class TieProblem {
+ public:
+  TieProblem(std::vector<MapPose>* poses, const std::vector<Eigen::Matrix3d>& camera_matrix,
+             const std::vector<bool>& variable, std::vector<TiePoints>* ties, const std::vector<size_t>& use,
+             const PoseGraphOptions& options, bool poses_constant)
+      : poses_(poses),
+        k_(camera_matrix),
+        variable_(variable),
+        ties_(ties),
+        use_(use),
+        o_(options),
+        poses_constant_(poses_constant),
+        loss_(options.robust_sigmas),
+        in_problem_(poses->size(), 0),
+        in_use_(ties->size(), 0) {
+    ceres::Problem::Options po;
+    po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    problem_ = std::make_unique<ceres::Problem>(po);
+    for (size_t t : use) in_use_[t] = 1;
+  }
+
+  template <typename Take>
+  void add_points(const Take& take) {
+    for (size_t t : use_) {
+      TiePoints& tie = (*ties_)[t];
+      if (!moves(tie)) continue;
+      for (size_t m = 0; m < tie.points.size(); ++m) {
+        if (tie.is_rejected(m)) continue;
+        if (!tie.carried(m)) {
+          if (!take(static_cast<int>(t), static_cast<int>(m))) continue;
+          double* x = tie.points[m].data();
+          observe(tie.i, tie.xi[m], x);
+          observe(tie.j, tie.xj[m], x);
+          add_height(x);
+          continue;
+        }
+        const auto [rt, rm] = tie.same_as[m];
+        TiePoints& root = (*ties_)[static_cast<size_t>(rt)];
+        if (root.is_rejected(static_cast<size_t>(rm)) || !take(rt, rm)) continue;
+        double* x = root.points[static_cast<size_t>(rm)].data();
+        observe(tie.i, tie.xi[m], x);  // its xj is the root's own view in j
+        // A root outside `use` joins with its two views once.
+        const bool root_added = in_use_[static_cast<size_t>(rt)] && moves(root);
+        if (!root_added && roots_seen_.insert({rt, rm}).second) {
+          observe(root.i, root.xi[static_cast<size_t>(rm)], x);
+          observe(root.j, root.xj[static_cast<size_t>(rm)], x);
+          add_height(x);
+        }
+      }
+    }
+  }
+
+  void add_priors(const std::vector<PosePrior>& priors) {
+    for (size_t k = 0; k < poses_->size(); ++k) {
+      if (!variable_[k]) continue;
+      touch(static_cast<int>(k));
+      add_prior(*problem_, (*poses_)[k].p.data(), priors[k]);
+    }
+  }
+
+  // Solves; false when there was nothing to fit.
+  bool solve(int max_iterations, ceres::LinearSolverType solver, ceres::Solver::Summary* summary) {
+    if (problem_->NumResidualBlocks() == 0) return false;
+    ceres::Solver::Options so;
+    so.linear_solver_type = solver;
+    so.max_num_iterations = max_iterations;
+    so.num_threads = o_.threads;
+    so.logging_type = ceres::SILENT;
+    ceres::Solve(so, problem_.get(), summary);
+    return true;
+  }
+
+  int64_t observations() const { return observations_; }
+  int64_t heights() const { return heights_; }
+
+ private:
+  bool moves(const TiePoints& tie) const {
+    return variable_[static_cast<size_t>(tie.i)] || variable_[static_cast<size_t>(tie.j)];
+  }
+  void touch(int k) {
+    const size_t s = static_cast<size_t>(k);
+    if (in_problem_[s]) return;
+    in_problem_[s] = 1;
+    problem_->AddParameterBlock((*poses_)[s].p.data(), 6);
+    if (poses_constant_ || !variable_[s]) problem_->SetParameterBlockConstant((*poses_)[s].p.data());
+  }
+  void observe(int k, const Eigen::Vector2d& x, double* point) {
+    touch(k);
+    problem_->AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(
+                                   new Reprojection{&k_[static_cast<size_t>(k)], x, 1.0 / o_.pixel_sigma}),
+                               &loss_, (*poses_)[static_cast<size_t>(k)].p.data(), point);
+    ++observations_;
+  }
+  void add_height(double* point) {
+    problem_->AddResidualBlock(
+        new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(new PointHeight{1.0 / o_.relief_sigma_m}), nullptr,
+        point);
+    ++heights_;
+  }
+
+  std::vector<MapPose>* poses_;
+  const std::vector<Eigen::Matrix3d>& k_;
+  const std::vector<bool>& variable_;
+  std::vector<TiePoints>* ties_;
+  const std::vector<size_t>& use_;
+  const PoseGraphOptions& o_;
+  bool poses_constant_;
+  ceres::CauchyLoss loss_;
+  std::unique_ptr<ceres::Problem> problem_;
+  std::vector<char> in_problem_, in_use_;
+  std::set<std::pair<int, int>> roots_seen_;
+  int64_t observations_ = 0, heights_ = 0;
+};
+
+// Per tie, the stride of the points the solve over poses takes (1: all; s: every s-th, by the root
+// point's index, so that a carried point goes with its root): the largest share of every tie's points
+// whose views fit max_observations, at least kMinPointsPerTie per tie. 0 in *left_out: all taken.
+std::vector<int> point_strides(const std::vector<TiePoints>& ties, const std::vector<size_t>& use,
+                               const std::vector<bool>& variable, int64_t max_observations,
+                               int64_t* left_out) {
+  constexpr int64_t kMinPointsPerTie = 12;
+  std::vector<int> stride(ties.size(), 1);
+  *left_out = 0;
+  std::vector<int64_t> counts;
+  int64_t total = 0;
+  for (size_t t : use) {
+    const TiePoints& tie = ties[t];
+    if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
+    counts.push_back(static_cast<int64_t>(tie.points.size()));
+    total += 2 * counts.back();
+  }
+  if (max_observations <= 0 || total <= max_observations) return stride;
+  // The largest cap c on the points per tie with sum(2 min(n, c)) within the bound.
+  auto views = [&](int64_t c) {
+    int64_t v = 0;
+    for (int64_t n : counts) v += 2 * std::min(n, c);
+    return v;
+  };
+  int64_t lo = kMinPointsPerTie, hi = *std::max_element(counts.begin(), counts.end());
+  while (lo < hi) {
+    const int64_t mid = (lo + hi + 1) / 2;
+    if (views(mid) <= max_observations)
+      lo = mid;
+    else
+      hi = mid - 1;
+  }
+  for (size_t t = 0; t < ties.size(); ++t) {
+    const int64_t n = static_cast<int64_t>(ties[t].points.size());
+    stride[t] = static_cast<int>(std::max<int64_t>(1, (n + lo - 1) / lo));
+  }
+  *left_out = total - views(lo);
+  return stride;
+}
+
+}  // namespace
+
 PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<PosePrior>& priors,
                                  const std::vector<Eigen::Matrix3d>& camera_matrix,
                                  const std::vector<bool>& variable, std::vector<TiePoints>* ties,
                                  const std::vector<size_t>& use, const PoseGraphOptions& options) {
   const Stopwatch watch;
   PoseGraphReport report;
-  ceres::Problem::Options po;
-  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-  ceres::Problem problem(po);
-  ceres::CauchyLoss loss(options.robust_sigmas);
-  const double inv_sigma = 1.0 / options.pixel_sigma;
-  std::vector<char> in_problem(poses->size(), 0);
-  auto touch = [&](int k) {
-    const size_t s = static_cast<size_t>(k);
-    if (in_problem[s]) return;
-    in_problem[s] = 1;
-    problem.AddParameterBlock((*poses)[s].p.data(), 6);
-    if (!variable[s]) problem.SetParameterBlockConstant((*poses)[s].p.data());
-  };
-  auto observe = [&](int k, const Eigen::Vector2d& x, double* point) {
-    touch(k);
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(
-                                 new Reprojection{camera_matrix[static_cast<size_t>(k)], x, inv_sigma}),
-                             &loss, (*poses)[static_cast<size_t>(k)].p.data(), point);
-    report.residuals += 2;
-  };
-  // Points of ties outside `use` that carried points share: their two views join the problem once.
-  std::set<std::pair<int, int>> roots_seen;
-  std::vector<char> in_use(ties->size(), 0);
-  for (size_t t : use) in_use[t] = 1;
-  for (size_t t : use) {
-    TiePoints& tie = (*ties)[t];
-    if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
-    for (size_t m = 0; m < tie.points.size(); ++m) {
-      if (tie.is_rejected(m)) continue;
-      if (tie.carried(m)) {
-        const auto [rt, rm] = tie.same_as[m];
-        TiePoints& root = (*ties)[static_cast<size_t>(rt)];
-        if (root.is_rejected(static_cast<size_t>(rm))) continue;
-        double* x = root.points[static_cast<size_t>(rm)].data();
-        observe(tie.i, tie.xi[m], x);  // its xj is the root's own view in j
-        const bool root_added = in_use[static_cast<size_t>(rt)] && (variable[static_cast<size_t>(root.i)] ||
-                                                                    variable[static_cast<size_t>(root.j)]);
-        if (!root_added && roots_seen.insert({rt, rm}).second) {
-          observe(root.i, root.xi[static_cast<size_t>(rm)], x);
-          observe(root.j, root.xj[static_cast<size_t>(rm)], x);
-          problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(
-                                       new PointHeight{1.0 / options.relief_sigma_m}),
-                                   nullptr, x);
-        }
-        continue;
-      }
-      double* x = tie.points[m].data();
-      observe(tie.i, tie.xi[m], x);
-      observe(tie.j, tie.xj[m], x);
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(new PointHeight{1.0 / options.relief_sigma_m}),
-          nullptr, x);
-      report.residuals += 1;
-    }
-  }
-  for (size_t k = 0; k < poses->size(); ++k) {
-    if (!variable[k]) continue;
-    touch(static_cast<int>(k));
-    add_prior(problem, (*poses)[k].p.data(), priors[k]);
-  }
-  if (problem.NumResidualBlocks() == 0) return report;  // nothing to fit (no ties, no priors)
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::SPARSE_SCHUR;
-  so.max_num_iterations = options.max_iterations;
-  so.num_threads = options.threads;
-  so.logging_type = ceres::SILENT;
+  const int64_t max_views = options.max_memory_bytes > 0 ? options.max_memory_bytes / kSolveBytesPerView : 0;
+  int64_t left_out = 0;
+  const std::vector<int> stride = point_strides(*ties, use, variable, max_views, &left_out);
+  auto taken = [&](int t, int m) { return m % stride[static_cast<size_t>(t)] == 0; };
   ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
+  {
+    TieProblem problem(poses, camera_matrix, variable, ties, use, options, false);
+    problem.add_points(taken);
+    problem.add_priors(priors);
+    if (!problem.solve(options.max_iterations, ceres::SPARSE_SCHUR, &summary)) return report;
+    report.residuals = static_cast<int>(2 * problem.observations() + problem.heights());
+    report.views = problem.observations();
+  }
   report.converged = summary.termination_type == ceres::CONVERGENCE;
   report.iterations = static_cast<int>(summary.iterations.size());
+  // The points the bound left out, under the solved poses, in batches within the bound: each alone
+  // with its views (the poses held), so the batches are independent.
+  if (left_out > 0) {
+    const int batches = static_cast<int>(std::max<int64_t>(1, (left_out + max_views - 1) / max_views));
+    for (int b = 0; b < batches; ++b) {
+      TieProblem problem(poses, camera_matrix, variable, ties, use, options, true);
+      problem.add_points([&](int t, int m) { return !taken(t, m) && (t + m) % batches == b; });
+      ceres::Solver::Summary s;
+      problem.solve(options.max_iterations, ceres::SPARSE_NORMAL_CHOLESKY, &s);
+      report.views_after += problem.observations();
+    }
+  }
   // Carried points read their shared point back.
   for (size_t t : use) {
     TiePoints& tie = (*ties)[t];

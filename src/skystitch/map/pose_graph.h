@@ -68,13 +68,24 @@ struct PoseGraphOptions {
   double relief_sigma_m = 3.0;  // how far a ground point may lie above or below z = 0
   int max_iterations = 30;
   int threads = 1;
+  // The most memory the solve's problem may take (0: no bound). Beyond it, the solve over the poses
+  // takes an equal share of every tie's points (at least 12 each) and the points it left out are then
+  // fitted under the solved poses, in independent batches within the bound.
+  int64_t max_memory_bytes = 0;
   OptionProblems check() const;
 };
+
+// What one view of a point (a reprojection residual) costs a solve: Ceres's residual block and cost
+// function, its Jacobian and its share of the Schur complement (bytes; measured by the peak resident
+// memory of bench/map_cost.sh's final solve over its views).
+constexpr int64_t kSolveBytesPerView = 760;
 
 struct PoseGraphReport {
   bool converged = false;
   int iterations = 0;
   int residuals = 0;
+  int64_t views = 0;        // of ground points in the solve over the poses
+  int64_t views_after = 0;  // of the points max_memory_bytes left out of it, fitted afterwards
   double rms_px = 0.0;  // of the ties' reprojection errors after the solve
   double seconds = 0.0;
 };

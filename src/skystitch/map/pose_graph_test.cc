@@ -165,5 +165,46 @@ TEST(PoseGraph, PriorsPullOnTheirOwnParts) {
   EXPECT_NEAR(std::atan2(-right.y(), right.x()) * 180 / 3.14159265358979, 30.0, 3.0);
 }
 
+// A memory bound that holds a quarter of the views: the solve over the poses takes at most that
+// (an equal share of each tie's points) and still recovers the footprints (within 15 cm, where all
+// the points give 3 cm: a quarter of them measure less); every point it left out is fitted
+// afterwards under the solved poses (a point left where it started, 1 m off, reprojects tens of
+// pixels off).
+TEST(PoseGraph, AMemoryBoundSolvesOnAShareOfThePointsAndFitsTheRestAfter) {
+  Strip s = make_strip(0.1, 11);
+  std::vector<MapPose> poses = s.truth;
+  std::vector<PosePrior> priors(5);
+  for (size_t c = 1; c < 5; ++c) {
+    poses[c].p[0] += 1.0;
+    poses[c].p[2] += 0.5;
+    priors[c].altitude = true;
+    priors[c].up_m = s.truth[c].p[2];
+  }
+  for (TiePoints& t : s.ties)
+    for (const Eigen::Vector2d& x : t.xj)
+      t.points.push_back(ground_point(s.k, poses[static_cast<size_t>(t.j)], x));
+  const std::vector<Eigen::Matrix3d> k(5, s.k);
+  PoseGraphOptions o;
+  const int64_t all_views = 4 * 80 * 2;
+  o.max_memory_bytes = all_views / 4 * kSolveBytesPerView;
+  const PoseGraphReport r =
+      solve_pose_graph(&poses, priors, k, {false, true, true, true, true}, &s.ties, {0, 1, 2, 3}, o);
+  EXPECT_LE(r.views, all_views / 4);
+  EXPECT_GE(r.views, all_views / 8);
+  EXPECT_EQ(r.views + r.views_after, all_views);
+  for (size_t c = 1; c < 5; ++c)
+    EXPECT_LT(footprint_error(s.k, poses[c], s.truth[c]), 0.15) << "camera " << c;
+  int64_t close = 0, points = 0;
+  for (const TiePoints& t : s.ties) {
+    for (size_t m = 0; m < t.points.size(); ++m, ++points) {
+      const Eigen::Vector3d x(t.points[m][0], t.points[m][1], t.points[m][2]);
+      const double e = std::max((reproject(s.k, poses[static_cast<size_t>(t.i)], x) - t.xi[m]).norm(),
+                                (reproject(s.k, poses[static_cast<size_t>(t.j)], x) - t.xj[m]).norm());
+      close += e < 2.0;
+    }
+  }
+  EXPECT_GE(close, points * 85 / 100);  // 10 % of the matches are a few px off
+}
+
 }  // namespace
 }  // namespace skystitch

@@ -2,6 +2,7 @@
 // and the real Brighton survey as a path, its GeoTIFF against the photos' EXIF footprints.
 #include "skystitch/offline/map_driver.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -181,6 +182,21 @@ TEST(MapDriver, AStripOverHillsIsMappedWithItsHeights) {
   EXPECT_GE(height_stats(gps, "heights_ranger.tif").under_path, 200);
   EXPECT_GT(gps.summary.parallax_px[0], 3.0 * gps.summary.seam_px[0]);
   EXPECT_LE(gps.summary.seam_px[0], 1.0);
+  // Each overlap's parallax (overlaps.jsonl): a line per tie, with the figures the summary's medians
+  // are made of; over 3 m hills at 20 m, drawn on planes the overlaps part by pixels, not tenths.
+  const std::vector<nlohmann::json> overlaps = read_jsonl(dir.file("gps") + "/overlaps.jsonl");
+  ASSERT_EQ(static_cast<int64_t>(overlaps.size()), gps.summary.ties);
+  std::vector<double> sequential;
+  for (const nlohmann::json& t : overlaps) {
+    EXPECT_GT(t.at("points").get<int>(), 0);
+    EXPECT_NE(t.at("a").at("keyframe"), t.at("b").at("keyframe"));
+    if (t.at("kind") == "sequential") sequential.push_back(t.at("parallax_px").get<double>());
+  }
+  ASSERT_EQ(static_cast<int64_t>(sequential.size()), gps.summary.seam_ties[0]);
+  std::nth_element(sequential.begin(), sequential.begin() + sequential.size() / 2, sequential.end());
+  EXPECT_NEAR(sequential[sequential.size() / 2], gps.summary.parallax_px[0],
+              0.2 * gps.summary.parallax_px[0]);
+  EXPECT_GT(gps.summary.parallax_px[0], 1.0);
   // Measured 0.45 and 4.13 GSD (0.88 and more before the dense parallax points and the planes; the
   // p95 is the path's ends, seen once; 500 m at 1280 x 1024, bench/map_strip.sh: 0.27 and 1.61).
   EXPECT_LE(stats(gps, "local").median_gsd, 1.0);

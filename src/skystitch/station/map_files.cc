@@ -224,7 +224,12 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
         {"with_heights", s.rss_mb[2]},
         {"composed", s.rss_mb[3]},
         {"written", s.rss_mb[4]},
-        {"peak", s.peak_rss_mb}}},
+        {"peak", s.peak_rss_mb},
+        {"final_solve_added_at_peak", s.solve_peak_added_mb}}},
+      {"final_solve",
+       {{"views", s.solve_views},
+        {"views_fitted_after", s.solve_views_after},
+        {"max_memory_bytes", mapper.options().graph.max_memory_bytes}}},
       {"terrain", terrain_json(s.terrain_frames, s.terrain_keyframes, s.terrain_fallbacks)},
       {"reprojection_px", reprojection_json(mapper.reprojection_stats())},
       {"xyz", {{"tiles", s.xyz.tiles}, {"min_zoom", s.xyz.min_zoom}, {"max_zoom", s.xyz.max_zoom}}},
@@ -301,6 +306,34 @@ Eigen::Vector4d footprint_box(const Mapper& mapper, const MapSources& scene) {
   return box;
 }
 
+// One line per tie (an overlap of two keyframes): the keyframes, its kind, its points, where the
+// map's seam between them meets (px) and how far apart they would be drawn each on its own plane:
+// the overlap's parallax (px).
+Status write_overlaps_jsonl(const std::string& path, const Mapper& mapper, const MapSources& scene) {
+  static constexpr const char* kKinds[] = {"sequential", "loop", "cross_source"};
+  std::ofstream out(path);
+  auto frame = [&](int k) {
+    const MapKeyframe& kf = mapper.keyframes()[static_cast<size_t>(k)];
+    return nlohmann::json(
+        {{"source", scene.sources[static_cast<size_t>(kf.source)].id}, {"frame", kf.frame}, {"keyframe", k}});
+  };
+  for (size_t t = 0; t < mapper.ties().size(); ++t) {
+    const TiePoints& tie = mapper.ties()[t];
+    int64_t points = 0;
+    for (size_t m = 0; m < tie.points.size(); ++m) points += !tie.is_rejected(m);
+    out << nlohmann::json({{"a", frame(tie.i)},
+                           {"b", frame(tie.j)},
+                           {"kind", kKinds[static_cast<int>(mapper.tie_kind(t))]},
+                           {"points", points},
+                           {"seam_px", mapper.tie_residual_px(t)},
+                           {"parallax_px", mapper.tie_residual_px(t, true)}})
+               .dump()
+        << "\n";
+  }
+  if (!out) return Status::error(path + ": cannot write");
+  return Status();
+}
+
 }  // namespace
 
 // Blends the keyframes, renders the map and writes its files.
@@ -338,11 +371,15 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
                                      extent.width, extent.height, s->gsd_m, o.max_map_pixels));
   s->tiles = tiles.stats().tiles;
   MapGeoref georef;
+  // The writers' cache beside the tiles (which stay within --max-memory).
+  set_raster_cache_bytes(std::max<int64_t>(16ll << 20, to.max_memory_bytes / 4));
   if (Status st = write_rasters(tiles, extent, mapper, scene, out_dir, o, s, &georef); !st) return st;
   s->tiles_spilled = tiles.stats().spilled;
   s->peak_tile_bytes = tiles.stats().peak_resident_bytes;
   if (Status st = write_frames_jsonl((fs::path(out_dir) / "frames.jsonl").string(), records, mapper, scene);
       !st)
+    return st;
+  if (Status st = write_overlaps_jsonl((fs::path(out_dir) / "overlaps.jsonl").string(), mapper, scene); !st)
     return st;
   if (Status st = write_footprints_geojson((fs::path(out_dir) / "footprints.geojson").string(),
                                            LocalEnu(scene.reference), footprints(mapper, scene));
@@ -354,7 +391,7 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   std::error_code ec;
   if (own_spill) fs::remove_all(to.spill_dir, ec);
   s->rss_mb[4] = resident_mb();
-  s->peak_rss_mb = peak_resident_mb();
+  s->peak_rss_mb = std::max(s->peak_rss_mb, peak_resident_mb());  // the phases' peaks (MapSession::finish)
   return write_json((fs::path(out_dir) / "map.json").string(), mapper, scene, *s, georef);
 }
 

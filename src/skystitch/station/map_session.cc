@@ -110,8 +110,24 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   fs::remove_all(fs::path(out_dir_) / "preview.spill", ec);
   MapSummary& summary = summary_;
   summary.rss_mb[0] = resident_mb();
+  summary.peak_rss_mb = peak_resident_mb();
+  reset_peak_resident();
   const PoseGraphReport final_solve = mapper_.finish();
+  summary.solve_peak_added_mb = std::max(0.0, peak_resident_mb() - summary.rss_mb[0]);
+  summary.solve_views = final_solve.views;
+  summary.solve_views_after = final_solve.views_after;
+  return_free_memory();
   summary.rss_mb[1] = resident_mb();
+  if (summary.solve_views_after > 0) {
+    const int64_t all = summary.solve_views + summary.solve_views_after;
+    spdlog::warn(
+        "the final solve kept within its memory bound ({} MB): the poses were fitted to {:.0f} % of the "
+        "points' "
+        "views ({} of {}), the rest fitted to the solved poses after; about {} MB (--max-memory) would solve "
+        "over all",
+        mapper_.options().graph.max_memory_bytes >> 20, 100.0 * summary.solve_views / all,
+        summary.solve_views, all, (all * kSolveBytesPerView >> 20) + 1);
+  }
   summary.rms_px = final_solve.rms_px;
   summary.gsd_m = o_.gsd_m > 0 ? o_.gsd_m : mapper_.median_gsd_m();
   summarise(mapper_, frame_ms_, &summary);
@@ -153,9 +169,12 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
       summary.blend_ms_per_keyframe[0], summary.blend_ms_per_keyframe[1], summary.blend_ms_per_keyframe[2],
       summary.tiles, summary.tiles_spilled, summary.peak_tile_bytes / 1048576.0);
   spdlog::info(
-      "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve, {:.0f} with the heights, "
-      "{:.0f} composed, {:.0f} written; peak {:.0f} (--max-memory bounds the map's tiles only)",
-      summary.rss_mb[0], summary.rss_mb[1], summary.rss_mb[2], summary.rss_mb[3], summary.rss_mb[4],
+      "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve (which added {:.0f} at "
+      "its "
+      "peak: {} views in the solve over the poses, {} fitted after it within the bound), {:.0f} with the "
+      "heights, {:.0f} composed, {:.0f} written; peak {:.0f}",
+      summary.rss_mb[0], summary.rss_mb[1], summary.solve_peak_added_mb, summary.solve_views,
+      summary.solve_views_after, summary.rss_mb[2], summary.rss_mb[3], summary.rss_mb[4],
       summary.peak_rss_mb);
   return summary;
 }

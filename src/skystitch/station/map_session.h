@@ -45,9 +45,13 @@ struct MapSessionOptions {
 
 struct MapSummary {
   // This process's resident memory (MB) after the frames, the final solve, the heights, the
-  // composition and the rasters, and its peak (util/memory.h): what --max-memory does not bound.
+  // composition and the rasters, and its peak (util/memory.h).
   double rss_mb[5] = {0, 0, 0, 0, 0};
   double peak_rss_mb = 0.0;
+  // The final solve (pose_graph.h): what it added to the resident memory at its peak (MB), the views
+  // of points in its solve over the poses and those its memory bound left to the fit after it.
+  double solve_peak_added_mb = 0.0;
+  int64_t solve_views = 0, solve_views_after = 0;
   int64_t instants = 0, source_frames = 0;
   int64_t keyframes = 0, registered = 0, telemetry = 0, unplaced = 0;
   int64_t ties = 0, loops = 0, dropped = 0;

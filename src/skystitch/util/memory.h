@@ -6,6 +6,8 @@
 #include <fstream>
 #include <string>
 
+#include <malloc.h>
+
 namespace skystitch {
 
 inline double proc_status_mb(const char* field) {
@@ -19,5 +21,13 @@ inline double proc_status_mb(const char* field) {
 
 inline double resident_mb() { return proc_status_mb("VmRSS"); }
 inline double peak_resident_mb() { return proc_status_mb("VmHWM"); }
+
+// Starts peak_resident_mb() over from the resident memory now (Linux 4.0 and later; elsewhere
+// nothing), so that one phase's peak can be read.
+inline void reset_peak_resident() { std::ofstream("/proc/self/clear_refs") << "5"; }
+
+// Hands the heap's free memory back to the system (glibc), so that the resident memory after a
+// phase shows what the next one holds rather than what the last one freed.
+inline void return_free_memory() { malloc_trim(0); }
 
 }  // namespace skystitch
