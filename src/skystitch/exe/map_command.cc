@@ -87,7 +87,8 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
       "Build one georeferenced map from a recorded scene of UAVs flying paths: "
       "OUT_DIR/map.tif (Cloud-Optimized "
       "GeoTIFF with alpha), map.png (preview), xyz/ (XYZ web tiles), footprints.geojson, heights.tif (with "
-      "heights_ranger.tif, heights_parallax.tif and heights.png), frames.jsonl, terrain.png and map.json.");
+      "heights_ranger.tif, heights_parallax.tif and heights.png), frames.jsonl, overlaps.jsonl, terrain.png "
+      "and map.json.");
   MapRunOptions& o = a.options;
   sub->add_option("SCENE_DIR", a.scene_dir, "Scene directory holding scene.json (path)")->required();
   sub->add_option("--out", a.out_dir, "Output directory; its map files are replaced (path)")->required();
@@ -106,6 +107,10 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
       ->capture_default_str();
   sub->add_flag(
       "--no-xyz", [&o](int64_t) { o.xyz_tiles = false; }, "Write no XYZ tile folder (OUT_DIR/xyz) (flag)");
+  sub->add_flag(
+      "--no-seam-cut", [&o](int64_t) { o.tiles.seam_cut = false; },
+      "Average each keyframe into the map instead of cutting it in along a seam through where it agrees with "
+      "the map (flag)");
   sub->add_option("--tile", o.tiles.tile_px, "Side of a map tile (px)")
       ->check(Range(16, 8192))
       ->capture_default_str();

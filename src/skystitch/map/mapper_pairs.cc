@@ -439,12 +439,12 @@ Status Mapper::compose(TileMap* map, const Eigen::Vector2d& origin_en, double gs
       // Map pixel (u, v) is ground (e0 + u gsd, n0 - v gsd) at the raster's height; its pixel in k.
       const Eigen::Matrix3d cam_from_enu = kf.camera_matrix * kf.pose.enu_from_cam().transpose();
       const Eigen::Vector3d centre = kf.pose.centre();
-      auto lookup = [&](int64_t u0, int64_t v0, int side, cv::Mat* map_x, cv::Mat* map_y) {
-        for (int y = 0; y < side; ++y) {
+      auto lookup = [&](int64_t u0, int64_t v0, cv::Mat* map_x, cv::Mat* map_y) {
+        for (int y = 0; y < map_x->rows; ++y) {
           float* mx = map_x->ptr<float>(y);
           float* my = map_y->ptr<float>(y);
           const double n = origin_en.y() - static_cast<double>(v0 + y) * gsd_m;
-          for (int x = 0; x < side; ++x) {
+          for (int x = 0; x < map_x->cols; ++x) {
             const double e = origin_en.x() + static_cast<double>(u0 + x) * gsd_m;
             double h = heights->fused_at(e, n);
             if (!std::isfinite(h)) h = kf.ground_height_m;

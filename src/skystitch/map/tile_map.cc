@@ -41,7 +41,10 @@ OptionProblems TileMapOptions::check() const {
   return OptionProblems()
       .in_range("tile_px", tile_px, 16, 4096)
       .above("max_memory_bytes", max_memory_bytes, int64_t{0})
-      .at_least("feather_px", feather_px, 1);
+      .at_least("feather_px", feather_px, 1)
+      .at_least("seam.feather_px", seam.feather_px, 1)
+      .above("seam.max_megapixels", seam.max_megapixels, 0.0)
+      .at_least("seam.max_region_megapixels", seam.max_region_megapixels, 0.0);
 }
 
 TileMap::TileMap(TileMapOptions options) : options_(std::move(options)) {
@@ -137,17 +140,27 @@ Result<TileMap::Tile*> TileMap::fetch(const TileKey& key, bool create) {
 
 namespace {
 
-// A frame and its feather weight warped into the tile whose top-left map pixel is (u0, v0).
-void warp_tile(const cv::Mat& frame, const cv::Mat& feather, const Eigen::Matrix3d& map_from_cam, int64_t u0,
-               int64_t v0, int side, cv::Mat* colour, cv::Mat* weight) {
+// A frame and its feather weight warped into the map pixels of size `size` whose top-left is (u0, v0):
+// through the placement, or through `lookup` where there is one.
+void warp_into(const cv::Mat& frame, const cv::Mat& feather, const Eigen::Matrix3d& map_from_cam,
+               const TileMap::FrameLookup& lookup, int64_t u0, int64_t v0, cv::Size size, cv::Mat* colour,
+               cv::Mat* weight) {
+  if (lookup) {
+    // The caller's per-pixel positions in the frame (over relief: each map pixel's ground point).
+    cv::Mat map_x(size, CV_32F), map_y(size, CV_32F);
+    lookup(u0, v0, &map_x, &map_y);
+    cv::remap(frame, *colour, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    cv::remap(feather, *weight, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+    return;
+  }
   Eigen::Matrix3d tile_from_cam = map_from_cam;
   tile_from_cam.row(0) -= static_cast<double>(u0) * map_from_cam.row(2);
   tile_from_cam.row(1) -= static_cast<double>(v0) * map_from_cam.row(2);
   cv::Matx33d m;
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 3; ++c) m(r, c) = tile_from_cam(r, c);
-  cv::warpPerspective(frame, *colour, m, cv::Size(side, side), cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-  cv::warpPerspective(feather, *weight, m, cv::Size(side, side), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+  cv::warpPerspective(frame, *colour, m, size, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+  cv::warpPerspective(feather, *weight, m, size, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
 }
 
 }  // namespace
@@ -184,6 +197,19 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
   // A video's frames share one size: its weight is made once.
   if (feather_.size() != frame.size()) feather_ = feather_weight(frame.cols, frame.rows, options_.feather_px);
   const cv::Mat& feather = feather_;
+  if (options_.seam_cut) {
+    const cv::Rect region(static_cast<int>(std::floor(u0)), static_cast<int>(std::floor(v0)),
+                          static_cast<int>(std::ceil(u1) - std::floor(u0)) + 1,
+                          static_cast<int>(std::ceil(v1) - std::floor(v0)) + 1);
+    if (region.area() <= options_.seam.max_region_megapixels * 1e6) {
+      int touched = 0;
+      Status s = blend_cut(frame, map_from_cam, lookup, region, &touched);
+      ++stats_.frames;
+      stats_.tiles_touched += touched;
+      if (tiles_touched != nullptr) *tiles_touched = touched;
+      return s;
+    }
+  }
   int touched = 0;
   Status result;
   for (int64_t ty = floor_div(static_cast<int64_t>(std::floor(v0)), side); ty * side <= v1; ++ty) {
@@ -192,15 +218,8 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
       if (!lookup && polygon_area(clip_convex(quad, rectangle(x0, y0, x0 + side, y0 + side))) <= 0.0)
         continue;
       cv::Mat colour, weight;
-      if (lookup) {
-        // The caller's per-pixel positions in the frame (over relief: each map pixel's ground point).
-        cv::Mat map_x(side, side, CV_32F), map_y(side, side, CV_32F);
-        lookup(tx * side, ty * side, side, &map_x, &map_y);
-        cv::remap(frame, colour, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
-        cv::remap(feather, weight, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-      } else {
-        warp_tile(frame, feather, map_from_cam, tx * side, ty * side, side, &colour, &weight);
-      }
+      warp_into(frame, feather, map_from_cam, lookup, tx * side, ty * side, cv::Size(side, side), &colour,
+                &weight);
       if (cv::countNonZero(weight) == 0) continue;
       auto fetched = fetch({tx, ty}, true);
       if (!fetched.ok()) {
@@ -227,6 +246,48 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
   ++stats_.frames;
   stats_.tiles_touched += touched;
   if (tiles_touched != nullptr) *tiles_touched = touched;
+  return result;
+}
+
+Status TileMap::blend_cut(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
+                          const FrameLookup& lookup, const cv::Rect& region, int* touched) {
+  cv::Mat colour, weight;
+  warp_into(frame, feather_, map_from_cam, lookup, region.x, region.y, region.size(), &colour, &weight);
+  if (cv::countNonZero(weight) == 0) return Status();
+  cv::Mat old_colour, old_weight;
+  if (Status s = render(region, &old_colour, &old_weight); !s) return s;
+  const cv::Mat share = seam_cut_share(old_colour, old_weight, colour, weight, options_.seam, &stats_.seams);
+  const int side = options_.tile_px;
+  Status result;
+  for (int64_t ty = floor_div(region.y, side); ty * side < int64_t{region.y} + region.height; ++ty) {
+    for (int64_t tx = floor_div(region.x, side); tx * side < int64_t{region.x} + region.width; ++tx) {
+      const cv::Rect tile_rect(static_cast<int>(tx * side), static_cast<int>(ty * side), side, side);
+      const cv::Rect both = tile_rect & region;
+      const cv::Rect in_region = both - region.tl();
+      if (both.empty() || cv::countNonZero(weight(in_region)) == 0) continue;
+      auto fetched = fetch({tx, ty}, true);
+      if (!fetched.ok()) {
+        result = fetched.status();
+        continue;
+      }
+      Tile& t = **fetched;
+      const cv::Point at = both.tl() - tile_rect.tl();
+      for (int y = 0; y < both.height; ++y) {
+        const uchar* nw = weight.ptr<uchar>(in_region.y + y) + in_region.x;
+        const cv::Vec3b* nc = colour.ptr<cv::Vec3b>(in_region.y + y) + in_region.x;
+        const float* s = share.ptr<float>(in_region.y + y) + in_region.x;
+        uchar* ow = t.weight.ptr<uchar>(at.y + y) + at.x;
+        cv::Vec3b* oc = t.colour.ptr<cv::Vec3b>(at.y + y) + at.x;
+        for (int x = 0; x < both.width; ++x) {
+          if (nw[x] == 0 || s[x] <= 0.0f) continue;
+          for (int k = 0; k < 3; ++k)
+            oc[x][k] = static_cast<uchar>(std::lround(oc[x][k] + s[x] * (nc[x][k] - oc[x][k])));
+          ow[x] = std::max(ow[x], nw[x]);
+        }
+      }
+      ++*touched;
+    }
+  }
   return result;
 }
 

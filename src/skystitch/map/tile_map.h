@@ -8,11 +8,13 @@
 // origin (e0, n0) fixed when the map is made; tile (tx, ty) covers u in [tx * side, (tx + 1) * side)
 // and v likewise, for any sign of tx and ty.
 //
-// Each tile holds a colour (CV_8UC3) and a weight (CV_8UC1, 0: nothing mapped there). A frame
-// blends as a running weighted mean: new = (old * w_old + frame * w_frame) / (w_old + w_frame), the
-// weight saturating at 255, where w_frame is the frame's feather (its distance to its own border,
-// ramped over feather_px to 255): the newest frames dominate the centres of their footprints, and
-// seams fade over the feather width.
+// Each tile holds a colour (CV_8UC3) and a weight (CV_8UC1, 0: nothing mapped there). A frame is
+// cut in (seam_cut, the default): where it comes down on map already drawn, a seam through where
+// the two agree divides them (map/seam_cut.h), each side keeps its own and the frame is faded in
+// across the seam and over its own feather (its distance to its border, ramped over feather_px).
+// Without seam_cut (and for a footprint beyond the cut's size) it blends as a running weighted
+// mean: new = (old * w_old + frame * w_frame) / (w_old + w_frame), the weight saturating at 255,
+// w_frame the frame's feather.
 #pragma once
 
 #include <cstdint>
@@ -26,6 +28,7 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
+#include "skystitch/map/seam_cut.h"
 #include "skystitch/util/options.h"
 #include "skystitch/util/status.h"
 
@@ -37,6 +40,8 @@ struct TileMapOptions {
       512ll << 20;        // tiles kept in memory at most (colour and weight); beyond, spilled
   std::string spill_dir;  // where spilled tiles go (created on first spill); empty: none may spill
   int feather_px = 32;    // ramp of a frame's weight from its border inwards (px of the frame)
+  bool seam_cut = true;   // frames cut in along seams (else averaged in)
+  SeamCutOptions seam;
   OptionProblems check() const;
 };
 
@@ -49,6 +54,7 @@ struct TileMapStats {
   int64_t reloaded = 0;       // reads of a spilled tile back
   int64_t frames = 0;         // frames blended
   int64_t tiles_touched = 0;  // tile blends, all frames
+  SeamCutStats seams;         // of the frames cut in
 };
 
 struct TileKey {
@@ -71,11 +77,11 @@ class TileMap {
   // is returned as well (the frame is then partly blended).
   // `tiles_touched` (optional): how many tiles it blended into.
   Status blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, int* tiles_touched = nullptr);
-  // The same, with the frame position of every map pixel given by `lookup` (called per tile with
-  // the tile's top-left map pixel and side; it fills CV_32F maps, negative or beyond the frame where
-  // the frame does not see the pixel): an orthorectified frame. map_from_cam still bounds the
-  // footprint, grown by margin_px on every side.
-  using FrameLookup = std::function<void(int64_t u0, int64_t v0, int side, cv::Mat* map_x, cv::Mat* map_y)>;
+  // The same, with the frame position of every map pixel given by `lookup` (called per tile or per
+  // footprint with the top-left map pixel of CV_32F maps of their own size, which it fills: negative
+  // or beyond the frame where the frame does not see the pixel): an orthorectified frame.
+  // map_from_cam still bounds the footprint, grown by margin_px on every side.
+  using FrameLookup = std::function<void(int64_t u0, int64_t v0, cv::Mat* map_x, cv::Mat* map_y)>;
   Status blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, const FrameLookup& lookup,
                double margin_px, int* tiles_touched = nullptr);
 
@@ -99,6 +105,9 @@ class TileMap {
     std::list<TileKey>::iterator lru;
   };
   Result<Tile*> fetch(const TileKey& key, bool create);
+  // The frame warped over `region` (map px) and cut in there (seam_cut.h).
+  Status blend_cut(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam, const FrameLookup& lookup,
+                   const cv::Rect& region, int* touched);
   Status make_room();
   std::string spill_path(const TileKey& key) const;
   int64_t tile_bytes() const;

@@ -201,7 +201,61 @@ TEST(TileMap, UnusablePlacementsAndFramesAreRefusedAndChangeNothing) {
   EXPECT_FALSE(map.blend(cv::Mat(10, 10, CV_8UC1, cv::Scalar(5)), similarity(1, 0, 0, 0)).ok());
   EXPECT_EQ(map.stats().tiles, 0);
   EXPECT_EQ(map.stats().frames, 0);
-  EXPECT_THROW(TileMap(TileMapOptions{8, 1, "", 1}), std::invalid_argument);
+  TileMapOptions bad;
+  bad.tile_px = 8;
+  EXPECT_THROW(TileMap{bad}, std::invalid_argument);
+}
+
+// Two frames of one textured ground, the second 100 px on, agree where they overlap but over a
+// patch in the overlap's middle, where the second shows the ground 8 px displaced (parallax: a hill
+// the heights missed). Cut in, the seam goes around the patch: every pixel of it comes from one
+// frame; the seam's pixels differ between the frames far less than the overlap's. Averaged in (the
+// running mean), the patch shows both frames at once.
+TEST(TileMap, ASeamCutsAroundWhereTwoFramesDisagree) {
+  cv::Mat ground(120, 320, CV_8UC3);
+  cv::randu(ground, 0, 255);
+  cv::GaussianBlur(ground, ground, cv::Size(0, 0), 1.5);
+  const cv::Mat a = ground(cv::Rect(0, 0, 200, 120)).clone();
+  cv::Mat b = ground(cv::Rect(100, 0, 200, 120)).clone();
+  const cv::Rect patch(145, 35, 30, 50);  // map px (b's 45..75)
+  ground(patch + cv::Point(8, 0)).copyTo(b(patch - cv::Point(100, 0)));
+  for (const bool cut : {true, false}) {
+    TileMapOptions o;
+    o.tile_px = 64;
+    o.seam_cut = cut;
+    TileMap map(o);
+    ASSERT_TRUE(map.blend(a, similarity(1, 0, 0, 0)).ok());
+    ASSERT_TRUE(map.blend(b, similarity(1, 0, 100, 0)).ok());
+    cv::Mat colour, weight;
+    ASSERT_TRUE(map.render(cv::Rect(0, 0, 300, 120), &colour, &weight).ok());
+    int from_a = 0, from_b = 0, mixed = 0;
+    for (int y = patch.y; y < patch.br().y; ++y) {
+      for (int x = patch.x; x < patch.br().x; ++x) {
+        const cv::Vec3b m = colour.at<cv::Vec3b>(y, x), pa = a.at<cv::Vec3b>(y, x),
+                        pb = b.at<cv::Vec3b>(y, x - 100);
+        const double da = cv::norm(cv::Vec3d(m) - cv::Vec3d(pa)), db = cv::norm(cv::Vec3d(m) - cv::Vec3d(pb));
+        if (da <= 3.0)
+          ++from_a;
+        else if (db <= 3.0)
+          ++from_b;
+        else
+          ++mixed;
+      }
+    }
+    std::printf(
+        "[ map ] seam cut %d: patch from a %d, from b %d, mixed %d; seam difference %.1f, overlap %.1f\n",
+        cut, from_a, from_b, mixed, map.stats().seams.seam_difference(),
+        map.stats().seams.overlap_difference());
+    if (cut) {
+      EXPECT_EQ(map.stats().seams.cuts, 1);
+      EXPECT_GE(std::max(from_a, from_b), patch.area() * 97 / 100);
+      EXPECT_LT(map.stats().seams.seam_difference(), 0.3 * map.stats().seams.overlap_difference());
+    } else {
+      EXPECT_GT(mixed, patch.area() / 2);
+      EXPECT_EQ(map.stats().seams.cuts, 0);
+    }
+    EXPECT_EQ(cv::countNonZero(weight), 300 * 120);
+  }
 }
 
 }  // namespace

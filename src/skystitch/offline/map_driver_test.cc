@@ -197,6 +197,11 @@ TEST(MapDriver, AStripOverHillsIsMappedWithItsHeights) {
   EXPECT_NEAR(sequential[sequential.size() / 2], gps.summary.parallax_px[0],
               0.2 * gps.summary.parallax_px[0]);
   EXPECT_GT(gps.summary.parallax_px[0], 1.0);
+  // Every keyframe but the first is cut in along a seam, which runs where keyframe and map agree
+  // better than over their overlaps as a whole (500 m at 1280 x 1024: 2.3 against 2.6 grey levels
+  // over the heights, 15.0 against 24.7 drawn on planes).
+  EXPECT_GE(gps.summary.seams.cuts, gps.summary.registered - 2);
+  EXPECT_LT(gps.summary.seams.seam_difference(), gps.summary.seams.overlap_difference());
   // Measured 0.45 and 4.13 GSD (0.88 and more before the dense parallax points and the planes; the
   // p95 is the path's ends, seen once; 500 m at 1280 x 1024, bench/map_strip.sh: 0.27 and 1.61).
   EXPECT_LE(stats(gps, "local").median_gsd, 1.0);

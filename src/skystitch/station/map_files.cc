@@ -206,6 +206,10 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
       {"blend_ms_per_keyframe",
        {s.blend_ms_per_keyframe[0], s.blend_ms_per_keyframe[1], s.blend_ms_per_keyframe[2]}},
       {"tiles", {{"created", s.tiles}, {"spilled", s.tiles_spilled}, {"peak_bytes", s.peak_tile_bytes}}},
+      {"seams",
+       {{"cut", s.seams.cuts},
+        {"overlap_difference", s.seams.overlap_difference()},
+        {"seam_difference", s.seams.seam_difference()}}},
       {"heights",
        {{"range_samples", s.range_samples},
         {"parallax_samples", s.parallax_samples},
@@ -370,6 +374,7 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
     return Status::error(fmt::format("map: {}x{} px at {:.3f} m/px exceeds {} px: choose a coarser --gsd",
                                      extent.width, extent.height, s->gsd_m, o.max_map_pixels));
   s->tiles = tiles.stats().tiles;
+  s->seams = tiles.stats().seams;
   MapGeoref georef;
   // The writers' cache beside the tiles (which stay within --max-memory).
   set_raster_cache_bytes(std::max<int64_t>(16ll << 20, to.max_memory_bytes / 4));

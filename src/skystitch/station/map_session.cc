@@ -71,6 +71,7 @@ void MapSession::preview_keyframe(const cv::Mat& image) {
   if (!preview_) {
     TileMapOptions to;
     to.max_memory_bytes = 64ll << 20;
+    to.seam_cut = false;  // coarse: averaged in
     to.spill_dir = (fs::path(out_dir_) / "preview.spill").string();
     preview_ = std::make_unique<TileMap>(to);
     preview_gsd_m_ =
@@ -150,8 +151,11 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   if (summary.parallax_px[0] > 2.0 * std::max(summary.seam_px[0], 0.1))
     spdlog::info(
         "the ground is not flat: drawn on planes its overlaps would part by {:.1f} px (median, p95 {:.1f}); "
-        "the map is drawn over the measured heights",
-        summary.parallax_px[0], summary.parallax_p95_px[0]);
+        "{}",
+        summary.parallax_px[0], summary.parallax_p95_px[0],
+        o_.heights && o_.orthorectify
+            ? "the map is drawn over the measured heights"
+            : "the map is drawn on planes (no heights): seams are cut where they agree");
   if (summary.terrain_keyframes[0] + summary.terrain_keyframes[1] > 0)
     spdlog::info(
         "terrain: {} homogeneous and {} repetitive keyframes of {} ({} and {} of them not tied to the map); "
@@ -168,6 +172,12 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
       summary.ms_per_frame[0], summary.ms_per_frame[1], summary.ms_per_frame[2],
       summary.blend_ms_per_keyframe[0], summary.blend_ms_per_keyframe[1], summary.blend_ms_per_keyframe[2],
       summary.tiles, summary.tiles_spilled, summary.peak_tile_bytes / 1048576.0);
+  if (summary.seams.cuts > 0)
+    spdlog::info(
+        "seams: {} keyframes cut in over the map; where their seams run, keyframe and map differ by {:.1f} "
+        "grey "
+        "levels (mean), against {:.1f} over their whole overlaps",
+        summary.seams.cuts, summary.seams.seam_difference(), summary.seams.overlap_difference());
   spdlog::info(
       "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve (which added {:.0f} at "
       "its "

@@ -3,8 +3,8 @@
 // then the map's files: OUT_DIR/map.tif (Cloud-Optimized GeoTIFF with alpha), map.png (a preview),
 // xyz/ (web tiles), footprints.geojson, the height map (heights.tif fused, heights_ranger.tif,
 // heights_parallax.tif: Float32 COGs; heights.png with a legend), frames.jsonl (every frame's
-// terrain class and how it was placed), terrain.png (the classes on the map) and map.json (every
-// keyframe's placement and the run's figures).
+// terrain class and how it was placed), overlaps.jsonl (every tie's seam and parallax), terrain.png
+// (the classes on the map) and map.json (every keyframe's placement and the run's figures).
 #pragma once
 
 #include <cstdint>
@@ -75,6 +75,7 @@ struct MapSummary {
   double parallax_px[3] = {0, 0, 0}, parallax_p95_px[3] = {0, 0, 0};
   int64_t seam_ties[3] = {0, 0, 0};
   XyzTilesReport xyz;  // the XYZ tile folder's zooms and tiles (none written: 0 tiles)
+  SeamCutStats seams;  // of the keyframes cut in (tile_map.h, seam_cut.h)
   int64_t tiles = 0, tiles_spilled = 0;
   int64_t peak_tile_bytes = 0;
   // The height map (height_map.h): samples of each source, cells with a height, the readings the
