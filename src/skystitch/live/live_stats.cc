@@ -187,10 +187,15 @@ void LiveStats::write_summary(const LiveGroundSummary& s, const std::string& pat
   for (const LiveUavSummary& u : s.uavs) uavs.push_back(counts_json(u));
   j["uavs"] = uavs;
   if (s.map.sets_queued > 0 || s.map.written)
-    j["map"] = {{"sets_queued", s.map.sets_queued}, {"sets_dropped", s.map.sets_dropped},
-                {"keyframes", s.map.keyframes},     {"previews", s.map.previews},
-                {"written", s.map.written},         {"registered", s.map.summary.registered},
-                {"loops", s.map.summary.loops},     {"rms_px", s.map.summary.rms_px}};
+    j["map"] = {{"sets_queued", s.map.sets_queued},
+                {"sets_dropped", s.map.sets_dropped},
+                {"keyframes", s.map.keyframes},
+                {"previews", s.map.previews},
+                {"written", s.map.written},
+                {"registered", s.map.summary.registered},
+                {"loops", s.map.summary.loops},
+                {"rms_px", s.map.summary.rms_px},
+                {"preview_redraws", s.map.summary.preview_redraws}};
   std::ofstream(path) << j.dump(2) << '\n';
   const std::string latency = s.latency_samples > 0 ? fmt::format("median latency {:.0f} ms (p95 {:.0f})",
                                                                     s.median_latency_ms, s.p95_latency_ms)

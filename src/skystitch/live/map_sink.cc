@@ -160,7 +160,9 @@ class MapSink : public FrameSink {
 Result<std::unique_ptr<FrameSink>> open_map_sink(MapSources sources, const LiveMapOptions& o, HttpView* view,
                                                  LiveMapReport* report) {
   if (Status s = o.check().status("ground --map"); !s) return s;
-  auto session = MapSession::open(std::move(sources), o.dir, o.map);
+  MapSessionOptions map = o.map;
+  map.preview = true;
+  auto session = MapSession::open(std::move(sources), o.dir, map);
   if (!session.ok()) return session.status();
   return std::unique_ptr<FrameSink>(new MapSink(std::move(*session), o, view, report));
 }

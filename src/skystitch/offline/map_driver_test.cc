@@ -224,11 +224,19 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   testing::TempDir dir("map_lawnmower");
   SimulatorOptions o = path_scene(PathShape::kLawnmower, 40.0, 4.0);
   testing::simulate(o, dir.file("scene"));
-  const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), quiet_map(Positioning::kGps));
+  MapRunOptions options = quiet_map(Positioning::kGps);
+  options.preview = true;  // as the live map keeps it
+  options.preview_redraw_keyframes = 5;
+  const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), options);
   EXPECT_GT(m.summary.loops, 0);
   EXPECT_GT(m.summary.seam_ties[1], 5);
   EXPECT_LT(m.summary.seam_px[1], 2.0);
   EXPECT_LE(stats(m, "local").median_gsd, 1.0);
+  // The loops closed moved keyframes drawn earlier: the preview was drawn again where they are.
+  std::printf("[ map ] preview drawn again %ld times, keyframes moved up to %.2f preview px\n",
+              static_cast<long>(m.summary.preview_redraws), m.summary.preview_redraw_shift_px);
+  EXPECT_GE(m.summary.preview_redraws, 1);
+  EXPECT_GT(m.summary.preview_redraw_shift_px, 1.0);  // measured 10.2: drawn once, it would be that far off
 }
 
 // Two UAVs crossing: one map, tied where they cross within 2 px.

@@ -33,7 +33,8 @@ OptionProblems MapSessionOptions::check() const {
       .at_least("preview_max_px", preview_max_px, 16)
       .at_least("max_map_pixels", max_map_pixels, int64_t{1})
       .at_least("threads", threads, 0)
-      .in_range("preview_frame_px", preview_frame_px, 16, 4096);
+      .in_range("preview_frame_px", preview_frame_px, 16, 4096)
+      .at_least("preview_redraw_keyframes", preview_redraw_keyframes, 1);
 }
 
 // Frame k's input for the mapper from a packet (its features decoded), or an error.

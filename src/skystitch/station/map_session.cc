@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <filesystem>
 
+#include <Eigen/Geometry>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
@@ -56,18 +58,63 @@ int MapSession::add(const FrameSet& set) {
     records_.push_back({in->source, in->frame, in->t_us, mapper_.last_keyframe_of(in->source), *added,
                         in->terrain, frame_ms_.back()});
     ++summary_.terrain_frames[static_cast<int>(in->terrain.terrain)];
-    if (*added) {
-      ++added_keyframes;
-      preview_keyframe(set.packets[s]->image);
+    if (*added && o_.preview) {
+      // A loop closed moves keyframes drawn before (the window's, and a loop region's when it is
+      // re-solved): the preview is drawn again, at most once per preview_redraw_keyframes.
+      const size_t n = mapper_.keyframes().size();
+      if (mapper_.stats().loops > preview_loops_ &&
+          n >= preview_drawn_at_ + static_cast<size_t>(o_.preview_redraw_keyframes)) {
+        redraw_preview();
+      } else {
+        draw_preview(n - 1, set.packets[s]->image);
+      }
     }
+    added_keyframes += *added;
   }
   return added_keyframes;
 }
 
-// The newest keyframe into the coarse preview, where the mapper placed it on adding it.
-void MapSession::preview_keyframe(const cv::Mat& image) {
-  const size_t k = mapper_.keyframes().size() - 1;
-  if (mapper_.keyframes()[k].state == KeyframeState::kUnplaced || image.empty()) return;
+// Every keyframe into a new preview where the mapper has it now, from its kept JPEG decoded at
+// 1/2, 1/4 or 1/8 of its size (the preview's keyframes are preview_frame_px wide).
+void MapSession::redraw_preview() {
+  const size_t n = mapper_.keyframes().size();
+  // How far the keyframes drawn so far had moved since (preview px).
+  double shift = 0.0;
+  for (size_t k = 0; k < std::min(n, preview_centres_.size()); ++k)
+    if (preview_centres_[k].allFinite())
+      shift = std::max(shift, (centre_on_ground(k) - preview_centres_[k]).norm() / preview_gsd_m_);
+  summary_.preview_redraw_shift_px = std::max(summary_.preview_redraw_shift_px, shift);
+  preview_.reset();
+  for (size_t k = 0; k < n; ++k) {
+    const MapKeyframe& kf = mapper_.keyframes()[k];
+    const int reduce = kf.width >= 8 * o_.preview_frame_px   ? cv::IMREAD_REDUCED_COLOR_8
+                       : kf.width >= 4 * o_.preview_frame_px ? cv::IMREAD_REDUCED_COLOR_4
+                       : kf.width >= 2 * o_.preview_frame_px ? cv::IMREAD_REDUCED_COLOR_2
+                                                             : cv::IMREAD_COLOR;
+    cv::Mat image;
+    try {
+      if (!kf.jpeg.empty()) image = cv::imdecode(kf.jpeg, reduce);
+    } catch (const cv::Exception&) {
+    }
+    draw_preview(k, image);
+  }
+  preview_loops_ = mapper_.stats().loops;
+  preview_drawn_at_ = n;
+  ++summary_.preview_redraws;
+}
+
+// Where the mapper puts keyframe k's image centre on the ground (ENU E, N).
+Eigen::Vector2d MapSession::centre_on_ground(size_t k) const {
+  const MapKeyframe& kf = mapper_.keyframes()[k];
+  const Eigen::Vector3d g =
+      mapper_.ground_from_cam(k) * Eigen::Vector3d(0.5 * kf.width, 0.5 * kf.height, 1.0);
+  return g.hnormalized();
+}
+
+// Keyframe k into the coarse preview, where the mapper has it now.
+void MapSession::draw_preview(size_t k, const cv::Mat& image) {
+  const MapKeyframe& kf = mapper_.keyframes()[k];
+  if (kf.state == KeyframeState::kUnplaced || image.empty() || kf.width <= 0) return;
   if (!preview_) {
     TileMapOptions to;
     to.max_memory_bytes = 64ll << 20;
@@ -75,16 +122,20 @@ void MapSession::preview_keyframe(const cv::Mat& image) {
     to.spill_dir = (fs::path(out_dir_) / "preview.spill").string();
     preview_ = std::make_unique<TileMap>(to);
     preview_gsd_m_ =
-        mapper_.median_gsd_m() * std::max(1.0, static_cast<double>(image.cols) / o_.preview_frame_px);
+        mapper_.median_gsd_m() * std::max(1.0, static_cast<double>(kf.width) / o_.preview_frame_px);
   }
   const double scale = std::min(1.0, static_cast<double>(o_.preview_frame_px) / image.cols);
   cv::Mat small;
   cv::resize(image, small, cv::Size(), scale, scale, cv::INTER_AREA);
   Eigen::Matrix3d map_from_ground, cam_from_small = Eigen::Matrix3d::Identity();
   map_from_ground << 1.0 / preview_gsd_m_, 0, 0, 0, -1.0 / preview_gsd_m_, 0, 0, 0, 1;
-  cam_from_small(0, 0) = cam_from_small(1, 1) = 1.0 / scale;
+  cam_from_small(0, 0) = static_cast<double>(kf.width) / small.cols;
+  cam_from_small(1, 1) = static_cast<double>(kf.height) / small.rows;
   const Status s = preview_->blend(small, map_from_ground * mapper_.ground_from_cam(k) * cam_from_small);
   if (!s) spdlog::debug("map preview: keyframe {}: {}", k, s.message());
+  if (preview_centres_.size() <= k)
+    preview_centres_.resize(k + 1, Eigen::Vector2d::Constant(std::numeric_limits<double>::quiet_NaN()));
+  preview_centres_[k] = centre_on_ground(k);
 }
 
 cv::Mat MapSession::preview(int max_px) {

@@ -8,6 +8,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -39,7 +40,9 @@ struct MapSessionOptions {
   int preview_max_px = 4096;             // the preview's longer side at most
   int64_t max_map_pixels = 400'000'000;  // a larger map is refused (choose a coarser --gsd)
   int threads = 0;                       // 0: one per core
+  bool preview = false;                  // keep MapSession::preview (the live map's)
   int preview_frame_px = 256;            // a keyframe's width in MapSession::preview
+  int preview_redraw_keyframes = 20;     // keyframes at least between redraws of it after loops
   OptionProblems check() const;
 };
 
@@ -76,6 +79,8 @@ struct MapSummary {
   int64_t seam_ties[3] = {0, 0, 0};
   XyzTilesReport xyz;  // the XYZ tile folder's zooms and tiles (none written: 0 tiles)
   SeamCutStats seams;  // of the keyframes cut in (tile_map.h, seam_cut.h)
+  int64_t preview_redraws = 0;           // of MapSession::preview, after loops
+  double preview_redraw_shift_px = 0.0;  // the most a redraw moved a keyframe drawn before (its px)
   int64_t tiles = 0, tiles_spilled = 0;
   int64_t peak_tile_bytes = 0;
   // The height map (height_map.h): samples of each source, cells with a height, the readings the
@@ -104,7 +109,8 @@ class MapSession {
   // many became keyframes.
   int add(const FrameSet& set);
   // The map so far, coarse (every keyframe blended where it was placed when it came, about
-  // preview_frame_px wide), at most max_px on its longer side; BGR, empty before the first keyframe.
+  // preview_frame_px wide; drawn again where the keyframes are now after loops closed), at most
+  // max_px on its longer side; BGR, empty before the first keyframe.
   cv::Mat preview(int max_px = 1600);
   int64_t keyframes() const { return static_cast<int64_t>(mapper_.keyframes().size()); }
   // The final solve and every file of the map; the summary (logged).
@@ -112,7 +118,9 @@ class MapSession {
 
  private:
   MapSession(MapSources sources, std::string out_dir, const MapSessionOptions& options);
-  void preview_keyframe(const cv::Mat& image);
+  void draw_preview(size_t k, const cv::Mat& image);
+  void redraw_preview();
+  Eigen::Vector2d centre_on_ground(size_t k) const;
 
   MapSources sources_;
   std::string out_dir_;
@@ -125,6 +133,9 @@ class MapSession {
   bool warned_ = false;
   std::unique_ptr<TileMap> preview_;
   double preview_gsd_m_ = 0.0;
+  int64_t preview_loops_ = 0;                     // the mapper's loops when the preview was last drawn whole
+  size_t preview_drawn_at_ = 0;                   // keyframes then
+  std::vector<Eigen::Vector2d> preview_centres_;  // where each keyframe's centre was drawn (ENU; NaN: not)
   Stopwatch watch_;
 };
 
