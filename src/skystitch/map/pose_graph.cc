@@ -318,22 +318,26 @@ std::vector<int> point_strides(const std::vector<TiePoints>& ties, const std::ve
   constexpr int64_t kMinPointsPerTie = 12;
   std::vector<int> stride(ties.size(), 1);
   *left_out = 0;
-  std::vector<int64_t> counts;
+  // Per tie its points and their views (two of a point of its own, one of a carried point).
+  std::vector<std::pair<int64_t, int64_t>> counts;
   int64_t total = 0;
   for (size_t t : use) {
     const TiePoints& tie = ties[t];
     if (!variable[static_cast<size_t>(tie.i)] && !variable[static_cast<size_t>(tie.j)]) continue;
-    counts.push_back(static_cast<int64_t>(tie.points.size()));
-    total += 2 * counts.back();
+    int64_t v = 0;
+    for (size_t m = 0; m < tie.points.size(); ++m) v += tie.is_rejected(m) ? 0 : tie.carried(m) ? 1 : 2;
+    counts.emplace_back(static_cast<int64_t>(tie.points.size()), v);
+    total += v;
   }
   if (max_observations <= 0 || total <= max_observations) return stride;
-  // The largest cap c on the points per tie with sum(2 min(n, c)) within the bound.
+  // The largest cap c on the points per tie whose share of the views fits the bound.
   auto views = [&](int64_t c) {
-    int64_t v = 0;
-    for (int64_t n : counts) v += 2 * std::min(n, c);
-    return v;
+    int64_t sum = 0;
+    for (const auto& [n, v] : counts) sum += n <= c ? v : v * c / n;
+    return sum;
   };
-  int64_t lo = kMinPointsPerTie, hi = *std::max_element(counts.begin(), counts.end());
+  int64_t lo = kMinPointsPerTie, hi = kMinPointsPerTie;
+  for (const auto& [n, v] : counts) hi = std::max(hi, n);
   while (lo < hi) {
     const int64_t mid = (lo + hi + 1) / 2;
     if (views(mid) <= max_observations)

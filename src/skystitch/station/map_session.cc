@@ -45,6 +45,7 @@ int MapSession::add(const FrameSet& set) {
     auto in =
         mapper_input(*set.packets[s], static_cast<int>(s), sources_.sources[s].calibration, enu_, &features);
     if (in.ok()) in->terrain = measure_terrain(set.packets[s]->image, features, o_.terrain);
+    const double match_s = mapper_.stats().match_s, solve_s = mapper_.stats().solve_s;
     Result<bool> added = in.ok() ? mapper_.add(*in) : Result<bool>(in.status());
     if (!added.ok()) {
       ++summary_.dropped;
@@ -56,7 +57,8 @@ int MapSession::add(const FrameSet& set) {
     }
     frame_ms_.push_back(watch.elapsed_ms());
     records_.push_back({in->source, in->frame, in->t_us, mapper_.last_keyframe_of(in->source), *added,
-                        in->terrain, frame_ms_.back()});
+                        in->terrain, frame_ms_.back(), 1e3 * (mapper_.stats().match_s - match_s),
+                        1e3 * (mapper_.stats().solve_s - solve_s)});
     ++summary_.terrain_frames[static_cast<int>(in->terrain.terrain)];
     if (*added && o_.preview) {
       // A loop closed moves keyframes drawn before (the window's, and a loop region's when it is

@@ -27,6 +27,8 @@ Status write_frames_jsonl(const std::string& path, const std::vector<MapFrameRec
                         {"frame", r.frame},
                         {"t_us", r.t_us},
                         {"mapper_ms", r.mapper_ms},
+                        {"match_ms", r.match_ms},
+                        {"solve_ms", r.solve_ms},
                         {"terrain", enum_name(kTerrainClassNames, r.terrain.terrain)},
                         {"texture", r.terrain.texture},
                         {"ambiguity", r.terrain.ambiguity},

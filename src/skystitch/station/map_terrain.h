@@ -26,6 +26,7 @@ struct MapFrameRecord {
   bool is_keyframe = false;
   TerrainMeasure terrain;
   double mapper_ms = 0.0;  // the mapper's time on it (terrain measure, keyframe choice, matching, solves)
+  double match_ms = 0.0, solve_ms = 0.0;  // of it, a keyframe's matching (its pairs) and its solves
 };
 
 // frames.jsonl: per frame its source id, frame, t_us, mapper_ms, terrain class and measures, whether it is a
