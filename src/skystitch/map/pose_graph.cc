@@ -28,8 +28,8 @@ void cam_point(const T* pose, const T* x, T* out) {
 
 // One observation of a ground point: its reprojection error in pixels, over pixel_sigma.
 struct Reprojection {
-  const Eigen::Matrix3d*
-      k_matrix;  // the keyframe's, which outlives the solve (one per view would be 72 bytes)
+  // The keyframe's K, which outlives the solve (a copy per view would be 72 bytes more of each).
+  const Eigen::Matrix3d* k_matrix;
   Eigen::Vector2d observed;
   double inv_sigma;
   template <typename T>

@@ -176,9 +176,8 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
     const int64_t all = summary.solve_views + summary.solve_views_after;
     spdlog::warn(
         "the final solve kept within its memory bound ({} MB): the poses were fitted to {:.0f} % of the "
-        "points' "
-        "views ({} of {}), the rest fitted to the solved poses after; about {} MB (--max-memory) would solve "
-        "over all",
+        "points' views ({} of {}), the rest fitted to the solved poses after; about {} MB (--max-memory) "
+        "would solve over all",
         mapper_.options().graph.max_memory_bytes >> 20, 100.0 * summary.solve_views / all,
         summary.solve_views, all, (all * kSolveBytesPerView >> 20) + 1);
   }
@@ -228,8 +227,7 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   if (summary.seams.cuts > 0)
     spdlog::info(
         "seams: {} keyframes cut in over the map; where their seams run, keyframe and map differ by {:.1f} "
-        "grey "
-        "levels (mean), against {:.1f} over their whole overlaps",
+        "grey levels (mean), against {:.1f} over their whole overlaps",
         summary.seams.cuts, summary.seams.seam_difference(), summary.seams.overlap_difference());
   spdlog::info(
       "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve (which added {:.0f} at "
