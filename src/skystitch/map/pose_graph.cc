@@ -199,7 +199,7 @@ class TieProblem {
  public:
   TieProblem(std::vector<MapPose>* poses, const std::vector<Eigen::Matrix3d>& camera_matrix,
              const std::vector<bool>& variable, std::vector<TiePoints>* ties, const std::vector<size_t>& use,
-             const PoseGraphOptions& options, bool poses_constant)
+             const PoseGraphOptions& options, bool poses_constant, bool count_only = false)
       : poses_(poses),
         k_(camera_matrix),
         variable_(variable),
@@ -207,6 +207,7 @@ class TieProblem {
         use_(use),
         o_(options),
         poses_constant_(poses_constant),
+        count_only_(count_only),
         loss_(options.robust_sigmas),
         in_problem_(poses->size(), 0),
         in_use_(ties->size(), 0) {
@@ -282,17 +283,19 @@ class TieProblem {
     if (poses_constant_ || !variable_[s]) problem_->SetParameterBlockConstant((*poses_)[s].p.data());
   }
   void observe(int k, const Eigen::Vector2d& x, double* point) {
+    ++observations_;
+    if (count_only_) return;
     touch(k);
     problem_->AddResidualBlock(new ceres::AutoDiffCostFunction<Reprojection, 2, 6, 3>(
                                    new Reprojection{&k_[static_cast<size_t>(k)], x, 1.0 / o_.pixel_sigma}),
                                &loss_, (*poses_)[static_cast<size_t>(k)].p.data(), point);
-    ++observations_;
   }
   void add_height(double* point) {
+    ++heights_;
+    if (count_only_) return;
     problem_->AddResidualBlock(
         new ceres::AutoDiffCostFunction<PointHeight, 1, 3>(new PointHeight{1.0 / o_.relief_sigma_m}), nullptr,
         point);
-    ++heights_;
   }
 
   std::vector<MapPose>* poses_;
@@ -302,6 +305,7 @@ class TieProblem {
   const std::vector<size_t>& use_;
   const PoseGraphOptions& o_;
   bool poses_constant_;
+  bool count_only_;  // only counts the views and heights it would add
   ceres::CauchyLoss loss_;
   std::unique_ptr<ceres::Problem> problem_;
   std::vector<char> in_problem_, in_use_;
@@ -363,8 +367,24 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
   PoseGraphReport report;
   const int64_t max_views = options.max_memory_bytes > 0 ? options.max_memory_bytes / kSolveBytesPerView : 0;
   int64_t left_out = 0;
-  const std::vector<int> stride = point_strides(*ties, use, variable, max_views, &left_out);
+  std::vector<int> stride = point_strides(*ties, use, variable, max_views, &left_out);
   auto taken = [&](int t, int m) { return m % stride[static_cast<size_t>(t)] == 0; };
+  // The strides estimate the views taken; carried points (which go with their roots) and roots from
+  // ties outside `use` make the count differ: counted, and the strides widened until it fits.
+  auto count_views = [&](const auto& take) {
+    TieProblem count(poses, camera_matrix, variable, ties, use, options, false, true);
+    count.add_points(take);
+    return count.observations();
+  };
+  if (left_out > 0) {
+    int64_t in_solve = count_views(taken);
+    for (int round = 0; in_solve > max_views && round < 4; ++round) {
+      const double widen = static_cast<double>(in_solve) / static_cast<double>(max_views);
+      for (int& s : stride) s = static_cast<int>(std::ceil(s * widen));
+      in_solve = count_views(taken);
+    }
+    left_out = count_views([](int, int) { return true; }) - in_solve;
+  }
   ceres::Solver::Summary summary;
   {
     TieProblem problem(poses, camera_matrix, variable, ties, use, options, false);

@@ -69,8 +69,8 @@ struct PoseGraphOptions {
   int max_iterations = 30;
   int threads = 1;
   // The most memory the solve's problem may take (0: no bound). Beyond it, the solve over the poses
-  // takes an equal share of every tie's points (at least 12 each) and the points it left out are then
-  // fitted under the solved poses, in independent batches within the bound.
+  // takes an equal share of every tie's points (counted, about 12 or more each) and the points it left out
+  // are then fitted under the solved poses, in independent batches within the bound.
   int64_t max_memory_bytes = 0;
   OptionProblems check() const;
 };
@@ -86,7 +86,7 @@ struct PoseGraphReport {
   int residuals = 0;
   int64_t views = 0;        // of ground points in the solve over the poses
   int64_t views_after = 0;  // of the points max_memory_bytes left out of it, fitted afterwards
-  double rms_px = 0.0;  // of the ties' reprojection errors after the solve
+  double rms_px = 0.0;      // of the ties' reprojection errors after the solve
   double seconds = 0.0;
 };
 
