@@ -197,22 +197,15 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
   // A video's frames share one size: its weight is made once.
   if (feather_.size() != frame.size()) feather_ = feather_weight(frame.cols, frame.rows, options_.feather_px);
   const cv::Mat& feather = feather_;
-  if (options_.seam_cut) {
-    const cv::Rect region(static_cast<int>(std::floor(u0)), static_cast<int>(std::floor(v0)),
-                          static_cast<int>(std::ceil(u1) - std::floor(u0)) + 1,
-                          static_cast<int>(std::ceil(v1) - std::floor(v0)) + 1);
-    if (region.area() <= options_.seam.max_region_megapixels * 1e6) {
-      int touched = 0;
-      Status s = blend_cut(frame, map_from_cam, lookup, region, &touched);
-      ++stats_.frames;
-      stats_.tiles_touched += touched;
-      if (tiles_touched != nullptr) *tiles_touched = touched;
-      return s;
-    }
-  }
+  // Cut in over the footprint where it is not too large for that; else averaged in tile by tile.
+  const cv::Rect region(static_cast<int>(std::floor(u0)), static_cast<int>(std::floor(v0)),
+                        static_cast<int>(std::ceil(u1) - std::floor(u0)) + 1,
+                        static_cast<int>(std::ceil(v1) - std::floor(v0)) + 1);
+  const bool cut = options_.seam_cut && region.area() <= options_.seam.max_region_megapixels * 1e6;
   int touched = 0;
   Status result;
-  for (int64_t ty = floor_div(static_cast<int64_t>(std::floor(v0)), side); ty * side <= v1; ++ty) {
+  if (cut) result = blend_cut(frame, map_from_cam, lookup, region, &touched);
+  for (int64_t ty = floor_div(static_cast<int64_t>(std::floor(v0)), side); !cut && ty * side <= v1; ++ty) {
     for (int64_t tx = floor_div(static_cast<int64_t>(std::floor(u0)), side); tx * side <= u1; ++tx) {
       const double x0 = static_cast<double>(tx * side) - 0.5, y0 = static_cast<double>(ty * side) - 0.5;
       if (!lookup && polygon_area(clip_convex(quad, rectangle(x0, y0, x0 + side, y0 + side))) <= 0.0)
