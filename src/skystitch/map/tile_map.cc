@@ -201,7 +201,9 @@ Status TileMap::blend(const cv::Mat& frame, const Eigen::Matrix3d& map_from_cam,
   const cv::Rect region(static_cast<int>(std::floor(u0)), static_cast<int>(std::floor(v0)),
                         static_cast<int>(std::ceil(u1) - std::floor(u0)) + 1,
                         static_cast<int>(std::ceil(v1) - std::floor(v0)) + 1);
-  const bool cut = options_.seam_cut && region.area() <= options_.seam.max_region_megapixels * 1e6;
+  // (The area as a double: a footprint may span kMaxFootprintPx on a side, whose int area overflows.)
+  const bool cut = options_.seam_cut && static_cast<double>(region.width) * region.height <=
+                                            options_.seam.max_region_megapixels * 1e6;
   int touched = 0;
   Status result;
   if (cut) result = blend_cut(frame, map_from_cam, lookup, region, &touched);
