@@ -102,8 +102,9 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
                   "The GeoTIFF's system: 'utm' (the reference's zone) or 'wgs84' (EPSG:4326) (name)");
   sub->add_option(
          "--max-memory", a.max_memory,
-         "Map tiles kept in memory, e.g. 512M or 2G; older ones are spilled to disk. The final solve keeps "
-         "within it too, fitting a share of each tie's points with the poses (bytes)")
+         "The map's memory, e.g. 512M or 2G: three quarters for its tiles, a quarter for the keyframes' "
+         "pictures and features; older ones of each are spilled to disk. The final solve keeps within the "
+         "tiles' share, fitting a share of each tie's points with the poses (bytes)")
       ->capture_default_str();
   sub->add_flag(
       "--no-xyz", [&o](int64_t) { o.xyz_tiles = false; }, "Write no XYZ tile folder (OUT_DIR/xyz) (flag)");
@@ -155,9 +156,11 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
 int run_map_command(MapCommandArgs& a) {
   MapRunOptions& o = a.options;
   o.progress = !a.quiet;
-  o.tiles.max_memory_bytes = parse_bytes(a.max_memory);
+  const int64_t bound = parse_bytes(a.max_memory);
+  o.tiles.max_memory_bytes = bound - bound / 4;
+  o.mapper.keyframe_store.max_memory_bytes = bound / 4;
   o.mapper.graph.max_memory_bytes = o.tiles.max_memory_bytes;  // the final solve's bound, in its own phase
-  if (o.tiles.max_memory_bytes <= 0) {
+  if (bound <= 0) {
     std::fprintf(stderr, "skystitch map: error: --max-memory '%s' is not a size such as 512M or 2G\n",
                  a.max_memory.c_str());
     return 2;

@@ -5,6 +5,8 @@
 #include <cstring>
 #include <string>
 
+#include "skystitch/util/checksum.h"
+
 namespace skystitch {
 
 namespace {
@@ -12,15 +14,6 @@ namespace {
 constexpr char kMagic[4] = {'S', 'K', 'F', 'T'};
 constexpr size_t kHeaderBytes = 4 + 2 + 2 + 4 + 2 + 2;
 constexpr size_t kKeypointBytes = 4 + 4 + 2 + 2 + 4 + 1;
-
-uint32_t fnv1a(const uint8_t* data, size_t size) {
-  uint32_t h = 2166136261u;
-  for (size_t i = 0; i < size; ++i) {
-    h ^= data[i];
-    h *= 16777619u;
-  }
-  return h;
-}
 
 class Writer {
  public:

@@ -77,25 +77,22 @@ OptionProblems MapperOptions::check() const {
       .nested("graph", graph.check());
 }
 
-Mapper::Mapper(MapperOptions options, const LocalEnu& enu) : options_(std::move(options)), enu_(enu) {}
+Mapper::Mapper(MapperOptions options, const LocalEnu& enu)
+    : options_(std::move(options)), enu_(enu), store_(options_.keyframe_store) {}
 Mapper::~Mapper() = default;
+
+std::shared_ptr<const KeyframeData> Mapper::keyframe_data(size_t k, bool keep) const {
+  auto data = store_.get(k, keep);
+  if (data) return data.value();
+  if (store_errors_.fetch_add(1) == 0) spdlog::warn("{} (later ones are counted)", data.status().message());
+  return nullptr;
+}
 
 Eigen::Matrix3d Mapper::ground_from_cam(size_t k) const {
   // The plane z = h is the plane z = 0 of a camera h lower.
   CameraPose pose = keyframes_[k].pose.camera_pose();
   pose.position.z() -= keyframes_[k].ground_height_m;
   return skystitch::ground_from_cam(keyframes_[k].camera_matrix, pose);
-}
-
-void Mapper::update_ground_heights(const std::vector<size_t>& keyframes) {
-  for (size_t k : keyframes) {
-    std::vector<double> z;
-    for (size_t t : ties_of_[k]) {
-      for (size_t q = 0; q < ties_[t].points.size(); ++q)
-        if (!ties_[t].is_rejected(q)) z.push_back(ties_[t].points[q][2]);
-    }
-    if (!z.empty()) keyframes_[k].ground_height_m = median(z);
-  }
 }
 
 double Mapper::median_gsd_m() const {
@@ -225,9 +222,15 @@ Result<bool> Mapper::add(const MapFrameInput& f) {
   kf.telemetry = f.telemetry;
   kf.prior = prior_for(f);
   kf.terrain = f.terrain;
-  kf.features = *f.features;
-  cv::imencode(".jpg", *f.image, kf.jpeg,
+  kf.feature_count = static_cast<int>(f.features->size());
+  kf.detect_scale = f.features->detect_scale;
+  KeyframeData data;
+  data.features = *f.features;
+  cv::imencode(".jpg", *f.image, data.jpeg,
                {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(options_.jpeg_quality)});
+  data.jpeg.shrink_to_fit();
+  if (Status s = store_.add(std::move(data)); !s && stats_.store_errors++ == 0)
+    spdlog::warn("{}: kept in memory (later ones are counted)", s.message());
   if (options_.refine_ties) {
     cv::cvtColor(*f.image, grey_[k], cv::COLOR_BGR2GRAY);
     while (grey_.size() > 16) grey_.erase(grey_.begin());
@@ -327,46 +330,6 @@ long Mapper::last_keyframe_of(int source) const {
   return tracks_[static_cast<size_t>(source)]->last_keyframe;
 }
 
-std::pair<double, double> Mapper::point_errors_px(const TiePoints& tie, size_t q) const {
-  constexpr double kInf = std::numeric_limits<double>::infinity();
-  const Eigen::Vector3d p(tie.points[q][0], tie.points[q][1], tie.points[q][2]);
-  if (!p.allFinite()) return {kInf, kInf};
-  const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
-  const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
-  const double ra = (reproject(a.camera_matrix, a.pose, p) - tie.xi[q]).norm();
-  const double rb = (reproject(b.camera_matrix, b.pose, p) - tie.xj[q]).norm();
-  return {std::isfinite(ra) ? ra : kInf, std::isfinite(rb) ? rb : kInf};
-}
-
-int64_t Mapper::reject_outliers(const std::vector<size_t>& ties, bool whole_ties) {
-  int64_t rejected = 0;
-  for (size_t t : ties) {
-    TiePoints& tie = ties_[t];
-    const MapKeyframe& a = keyframes_[static_cast<size_t>(tie.i)];
-    const MapKeyframe& b = keyframes_[static_cast<size_t>(tie.j)];
-    if (a.state == KeyframeState::kUnplaced || b.state == KeyframeState::kUnplaced) continue;
-    std::vector<double> r(tie.points.size(), 0.0);
-    for (size_t q = 0; q < tie.points.size(); ++q) {
-      const auto [ra, rb] = point_errors_px(tie, q);
-      r[q] = std::isfinite(ra) && std::isfinite(rb) ? std::max(ra, rb) : 1e9;
-    }
-    if (r.empty()) continue;
-    const double shrink = std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
-    // After the whole graph's solve, a tie it cannot fit as a whole is a false match.
-    const double limit = whole_ties && median(r) > options_.reject_px * shrink
-                             ? 0.0
-                             : std::max(options_.reject_px * shrink, 4.0 * median(r));
-    tie.rejected.resize(tie.points.size(), 0);
-    for (size_t q = 0; q < r.size(); ++q) {
-      if (tie.rejected[q] || r[q] <= limit) continue;
-      tie.rejected[q] = 1;
-      ++rejected;
-    }
-  }
-  stats_.rejected_points += rejected;
-  return rejected;
-}
-
 // Keyframe k placed through b_from_k, a homography to a placed keyframe b.
 void Mapper::place_by(size_t k, size_t b, const Eigen::Matrix3d& b_from_k) {
   CameraPose pose;
@@ -443,54 +406,6 @@ void Mapper::seed_points(size_t k) {
         tie.points.push_back(triangulate(newer, tie.xi[q], older, tie.xj[q]));
     }
   }
-}
-
-PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::vector<size_t>& also) {
-  const size_t n = keyframes_.size();
-  if (n == 0) return PoseGraphReport{};
-  std::vector<bool> variable(n, false);
-  const size_t first = whole ? 0 : n - std::min(n, static_cast<size_t>(options_.window));
-  std::vector<size_t> use;
-  std::vector<char> used(ties_.size(), 0);
-  std::vector<size_t> moved;
-  for (size_t k = first; k < n; ++k) moved.push_back(k);
-  for (size_t k : also)
-    if (k < first) moved.push_back(k);
-  for (size_t k : moved) {
-    if (keyframes_[k].state == KeyframeState::kUnplaced) continue;  // an unplaced keyframe has no ties
-    variable[k] = true;
-    for (size_t t : ties_of_[k]) {
-      if (!used[t]) use.push_back(t);
-      used[t] = 1;
-    }
-  }
-  // The gauge without telemetry: the first keyframe stays where it was put.
-  if (!keyframes_[0].prior.horizontal) variable[0] = false;
-  std::vector<MapPose> poses(n);
-  std::vector<PosePrior> priors(n);
-  std::vector<Eigen::Matrix3d> k_mats(n);
-  for (size_t k = 0; k < n; ++k) {
-    poses[k] = keyframes_[k].pose;
-    priors[k] = keyframes_[k].prior;
-    k_mats[k] = keyframes_[k].camera_matrix;
-  }
-  PoseGraphOptions o = options_.graph;
-  o.max_iterations = std::max(o.max_iterations, min_iterations);
-  const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
-  for (size_t k : moved) keyframes_[k].pose = poses[k];
-  update_ground_heights(moved);
-  stats_.last_rms_px = r.rms_px;
-  return r;
-}
-
-PoseGraphReport Mapper::finish() {
-  const Stopwatch watch;
-  PoseGraphReport r = solve_window(true, 100);
-  std::vector<size_t> all(ties_.size());
-  for (size_t t = 0; t < all.size(); ++t) all[t] = t;
-  if (reject_outliers(all, true) > 0) r = solve_window(true, 100);
-  stats_.solve_s += watch.elapsed_s();
-  return r;
 }
 
 }  // namespace skystitch

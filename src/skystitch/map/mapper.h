@@ -15,6 +15,7 @@
 //    assumed_altitude_m, north up, at the origin; the map is right up to scale and rotation.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -31,6 +32,7 @@
 #include "skystitch/feature/terrain_class.h"
 #include "skystitch/geo/wgs84.h"
 #include "skystitch/map/height_map.h"
+#include "skystitch/map/keyframe_store.h"
 #include "skystitch/map/pose_graph.h"
 #include "skystitch/map/tile_map.h"
 #include "skystitch/match/matcher.h"
@@ -68,6 +70,7 @@ struct MapperOptions {
   double yaw_sigma_deg = 5.0;           // heading of the camera (deg)
   double assumed_altitude_m = 50.0;     // kImages: the first camera's height, which sets the map's scale
   double jpeg_quality = 95;             // keyframes are kept JPEG-compressed until compose()
+  KeyframeStoreOptions keyframe_store;  // their pictures and features: in memory up to a bound, then spilled
   MatchOptions match;
   RansacOptions ransac;
   PoseGraphOptions graph = [] {
@@ -107,8 +110,10 @@ struct MapKeyframe {
   bool attitude_flagged = false;  // its images and GPS agreed against its reported heading
   double attitude_disagreement_deg = 0.0;
   TerrainMeasure terrain;  // what its frame showed (MapFrameInput::terrain)
-  FeatureSet features;
-  std::vector<uint8_t> jpeg;
+  // Of its features (the picture and the features themselves: Mapper::keyframe_data): how many, and
+  // full-image pixels per pixel of the image they were detected on.
+  int feature_count = 0;
+  float detect_scale = 1.0f;
 };
 
 // Where the rays of x_a in a and x_b in b pass closest (their midpoint), under the keyframes' poses;
@@ -134,6 +139,9 @@ struct MapperStats {
   int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
   int64_t range_readings = 0;  // frames with a rangefinder reading (and an attitude to point it)
   int64_t rejected_points = 0;  // tie points left out of the solves (MapperOptions::reject_px)
+  // Keyframes whose picture or features could not be kept or read back (KeyframeStore's errors: a
+  // spill that failed keeps them in memory; a damaged spill file drops that pair or picture).
+  int64_t store_errors = 0;
   double solve_s = 0.0, match_s = 0.0;
   double last_rms_px = 0.0;  // of the last solve
 };
@@ -176,8 +184,22 @@ class Mapper {
                  std::vector<double>* blend_ms = nullptr, const HeightMap* heights = nullptr) const;
 
   const std::vector<MapKeyframe>& keyframes() const { return keyframes_; }
+  // Keyframe k's picture and features (read back from the spill directory where the store's bound
+  // spilled them); null, logged and counted (stats().store_errors) where they cannot be read.
+  // keep false: for a pass over every keyframe (KeyframeStore::get).
+  std::shared_ptr<const KeyframeData> keyframe_data(size_t k, bool keep = true) const;
+  KeyframeStoreStats store_stats() const { return store_.stats(); }
+  // Spills the keyframes' pictures and features down to `bytes` in memory (KeyframeStore::trim):
+  // once matching and the heights are done, their memory is the rasters'.
+  Status trim_keyframe_memory(int64_t bytes) const { return store_.trim(bytes); }
+  // Memory the ties hold (their matches, points and flags; B).
+  int64_t tie_bytes() const;
   const std::vector<TiePoints>& ties() const { return ties_; }
-  const MapperStats& stats() const { return stats_; }
+  MapperStats stats() const {
+    MapperStats s = stats_;
+    s.store_errors += store_errors_.load();
+    return s;
+  }
   const MapperOptions& options() const { return options_; }
   // The newest keyframe of `source` (-1: none yet).
   long last_keyframe_of(int source) const;
@@ -274,6 +296,8 @@ class Mapper {
   std::vector<RangeReading> readings_;
   std::map<size_t, cv::Mat> grey_;  // the newest keyframes' grey images, for refine_tie
   std::vector<MapKeyframe> keyframes_;
+  KeyframeStore store_;                           // keyframes_[k]'s picture and features
+  mutable std::atomic<int64_t> store_errors_{0};  // of keyframe_data()
   std::vector<TiePoints> ties_;
   std::vector<std::vector<size_t>> ties_of_;  // per keyframe, the ties it is in
   std::vector<std::unique_ptr<SourceTrack>> tracks_;

@@ -25,13 +25,14 @@ int reduction_of(const MapKeyframe& k) {
   return r;
 }
 
-cv::Mat grey(const MapKeyframe& k, int reduction) {
+cv::Mat grey(const KeyframeData* k, int reduction) {
+  if (k == nullptr) return cv::Mat();
   const int flag = reduction == 8   ? cv::IMREAD_REDUCED_GRAYSCALE_8
                    : reduction == 4 ? cv::IMREAD_REDUCED_GRAYSCALE_4
                    : reduction == 2 ? cv::IMREAD_REDUCED_GRAYSCALE_2
                                     : cv::IMREAD_GRAYSCALE;
   try {
-    return cv::imdecode(k.jpeg, flag);
+    return cv::imdecode(k->jpeg, flag);
   } catch (const cv::Exception&) {
     return cv::Mat();
   }
@@ -57,7 +58,7 @@ std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max
     const size_t i = static_cast<size_t>(tie.i), j = static_cast<size_t>(tie.j);
     const MapKeyframe &a = keyframes_[i], &b = keyframes_[j];
     const int r = std::max(reduction_of(a), reduction_of(b));
-    const cv::Mat grey_a = grey(a, r), grey_b = grey(b, r);
+    const cv::Mat grey_a = grey(keyframe_data(i).get(), r), grey_b = grey(keyframe_data(j).get(), r);
     if (grey_a.empty() || grey_b.empty()) return;
     std::vector<cv::Point2f> at;
     cv::Mat mask(grey_a.size(), CV_8U, cv::Scalar(0));
@@ -73,8 +74,7 @@ std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max
     const Eigen::Matrix3d b_from_a =
         full_from_reduced.inverse() * ground_from_cam(j).inverse() * ground_from_cam(i) * full_from_reduced;
     const auto in_b = track_points(grey_a, grey_b, b_from_a, points, options_.max_parallax_px / r);
-    const double limit =
-        max_px * r * std::max<double>({1.0, a.features.detect_scale, b.features.detect_scale});
+    const double limit = max_px * r * std::max<double>({1.0, a.detect_scale, b.detect_scale});
     for (size_t q = 0; q < points.size(); ++q) {
       if (!in_b[q]) continue;
       const Eigen::Vector2d xa = (full_from_reduced * points[q].homogeneous()).hnormalized();

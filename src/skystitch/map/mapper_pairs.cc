@@ -114,7 +114,7 @@ const cv::Mat& Mapper::grey_of(size_t k) {
   if (it != grey_.end()) return it->second;
   cv::Mat grey;
   try {
-    grey = cv::imdecode(keyframes_[k].jpeg, cv::IMREAD_GRAYSCALE);
+    if (const auto data = keyframe_data(k)) grey = cv::imdecode(data->jpeg, cv::IMREAD_GRAYSCALE);
   } catch (const cv::Exception&) {
   }
   // An older keyframe (a loop) is decoded for this tie only.
@@ -211,10 +211,12 @@ void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
 
 Mapper::PairMatches Mapper::match_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior,
                                        bool brute_force) const {
-  const FeatureSet& fa = keyframes_[a].features;
-  const FeatureSet& fb = keyframes_[b].features;
-  const double shrink = std::max<double>({1.0, fa.detect_scale, fb.detect_scale});
   PairMatches pm;
+  const auto data_a = keyframe_data(a), data_b = keyframe_data(b);
+  if (!data_a || !data_b) return pm;
+  const FeatureSet& fa = data_a->features;
+  const FeatureSet& fb = data_b->features;
+  const double shrink = std::max<double>({1.0, fa.detect_scale, fb.detect_scale});
   MatchReport m;
   if (brute_force || !b_from_a_prior.allFinite()) {
     m = match_brute_force(fa, fb, options_.match);
@@ -290,7 +292,7 @@ bool Mapper::check_against_telemetry(size_t a, size_t b, const Eigen::Matrix3d& 
 bool Mapper::tie_pair(size_t a, size_t b, const Eigen::Matrix3d& b_from_a_prior, bool brute_force,
                       int* inliers, Eigen::Matrix3d* b_from_a) {
   *inliers = 0;
-  if (keyframes_[a].features.size() < 4 || keyframes_[b].features.size() < 4) return false;
+  if (keyframes_[a].feature_count < 4 || keyframes_[b].feature_count < 4) return false;
   PairMatches pm = match_pair(a, b, b_from_a_prior, brute_force);
   auto good = [&] { return pm.ransac.success && pm.ransac.inliers >= options_.min_inliers; };
   // A search region that found too little (a GPS or compass far off) gets one pass over all pairs.
@@ -427,7 +429,7 @@ Status Mapper::compose(TileMap* map, const Eigen::Vector2d& origin_en, double gs
     const Stopwatch watch;
     cv::Mat image;
     try {
-      image = cv::imdecode(kf.jpeg, cv::IMREAD_COLOR);
+      if (const auto data = keyframe_data(k, false)) image = cv::imdecode(data->jpeg, cv::IMREAD_COLOR);
     } catch (const cv::Exception&) {
     }
     if (image.empty()) {

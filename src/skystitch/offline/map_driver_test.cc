@@ -227,7 +227,18 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   MapRunOptions options = quiet_map(Positioning::kGps);
   options.preview = true;  // as the live map keeps it
   options.preview_redraw_keyframes = 5;
+  // The keyframes' pictures and features within 1 MB: the loops read older strips back from disk.
+  options.mapper.keyframe_store.max_memory_bytes = 1 << 20;
   const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), options);
+  const KeyframeStoreStats& ks = m.summary.keyframe_store;
+  std::printf("[ map ] keyframes %.1f MB, at most %.2f in memory; %ld spilled, %ld read back\n",
+              ks.bytes / 1048576.0, ks.peak_resident_bytes / 1048576.0, static_cast<long>(ks.spilled),
+              static_cast<long>(ks.reloaded));
+  EXPECT_GT(ks.bytes, 3 * options.mapper.keyframe_store.max_memory_bytes);
+  EXPECT_LE(ks.peak_resident_bytes,
+            options.mapper.keyframe_store.max_memory_bytes + ks.bytes / ks.keyframes * 2);
+  EXPECT_GT(ks.reloaded, 0);
+  EXPECT_EQ(m.summary.keyframes, ks.keyframes);
   EXPECT_GT(m.summary.loops, 0);
   EXPECT_GT(m.summary.seam_ties[1], 5);
   EXPECT_LT(m.summary.seam_px[1], 2.0);
@@ -263,8 +274,11 @@ TEST(MapDriver, TheBrightonSurveyMapsWithinFiveMetresOfItsExifFootprints) {
   o.crs = MapCrs::kWgs84;
   o.gsd_m = 0.05;
   o.frames.uav.orb.max_features = 3000;
+  o.mapper.keyframe_store.max_memory_bytes = 8 << 20;  // a few of the 4000 x 3000 photos: the rest spilled
   auto summary = map_scene(dir.file("scene"), dir.file("map"), o);
   ASSERT_TRUE(summary.ok()) << summary.status().message();
+  EXPECT_GT(summary->keyframe_store.reloaded, 0);
+  EXPECT_GT(summary->keyframe_store.bytes, 4 * o.mapper.keyframe_store.max_memory_bytes);
   EXPECT_EQ(summary->keyframes, 18);
   EXPECT_EQ(summary->unplaced, 0);
   auto tif = read_geotiff_info(dir.file("map") + "/map.tif");

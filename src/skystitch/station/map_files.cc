@@ -230,7 +230,14 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
         {"composed", s.rss_mb[3]},
         {"written", s.rss_mb[4]},
         {"peak", s.peak_rss_mb},
-        {"final_solve_added_at_peak", s.solve_peak_added_mb}}},
+        {"final_solve_added_at_peak", s.solve_peak_added_mb},
+        {"ties", s.tie_mb},
+        {"keyframes",
+         {{"all", s.keyframe_store.bytes / 1048576.0},
+          {"peak_in_memory", s.keyframe_store.peak_resident_bytes / 1048576.0},
+          {"bound", mapper.options().keyframe_store.max_memory_bytes / 1048576.0},
+          {"spilled", s.keyframe_store.spilled},
+          {"read_back", s.keyframe_store.reloaded}}}}},
       {"final_solve",
        {{"views", s.solve_views},
         {"views_fitted_after", s.solve_views_after},
@@ -361,6 +368,10 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
     else
       spdlog::warn("{}; the map is drawn without heights", made.status().message());
   }
+  // Matching and the heights are done: the keyframes' memory is the rasters' now (the composition
+  // reads each keyframe once, from the spill directory where it is not in memory).
+  if (Status st = mapper.trim_keyframe_memory(0); !st) spdlog::warn("{}: kept in memory", st.message());
+  return_free_memory();
   s->rss_mb[2] = resident_mb();
   // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.
   const HeightMap* drawn_on = heights && o.orthorectify ? &*heights : nullptr;
@@ -377,8 +388,8 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   s->tiles = tiles.stats().tiles;
   s->seams = tiles.stats().seams;
   MapGeoref georef;
-  // The writers' cache beside the tiles (which stay within --max-memory).
-  set_raster_cache_bytes(std::max<int64_t>(16ll << 20, to.max_memory_bytes / 4));
+  // The writers' cache beside the tiles, in the keyframes' share of the bound (MapSession).
+  set_raster_cache_bytes(std::max<int64_t>(16ll << 20, mapper.options().keyframe_store.max_memory_bytes));
   if (Status st = write_rasters(tiles, extent, mapper, scene, out_dir, o, s, &georef); !st) return st;
   s->tiles_spilled = tiles.stats().spilled;
   s->peak_tile_bytes = tiles.stats().peak_resident_bytes;
@@ -398,6 +409,7 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   if (own_spill) fs::remove_all(to.spill_dir, ec);
   s->rss_mb[4] = resident_mb();
   s->peak_rss_mb = std::max(s->peak_rss_mb, peak_resident_mb());  // the phases' peaks (MapSession::finish)
+  s->keyframe_store = mapper.store_stats();
   return write_json((fs::path(out_dir) / "map.json").string(), mapper, scene, *s, georef);
 }
 

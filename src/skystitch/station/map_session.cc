@@ -21,9 +21,26 @@ MapSession::MapSession(MapSources sources, std::string out_dir, const MapSession
       out_dir_(std::move(out_dir)),
       o_(options),
       enu_(sources_.reference),
-      mapper_(options.mapper, enu_) {}
+      mapper_(
+          [&] {
+            // The keyframes' pictures and features take a quarter of the map's memory (a third of the
+            // tiles' share, where no bound was given), spilled beyond it to OUT_DIR/keyframes.spill
+            // (removed at the end).
+            MapperOptions mo = options.mapper;
+            if (mo.keyframe_store.max_memory_bytes == 0)
+              mo.keyframe_store.max_memory_bytes =
+                  std::max<int64_t>(4ll << 20, options.tiles.max_memory_bytes / 3);
+            if (mo.keyframe_store.spill_dir.empty())
+              mo.keyframe_store.spill_dir = (fs::path(out_dir_) / "keyframes.spill").string();
+            return mo;
+          }(),
+          enu_) {}
 
-MapSession::~MapSession() = default;
+MapSession::~MapSession() {
+  std::error_code ec;
+  if (o_.mapper.keyframe_store.spill_dir.empty())
+    fs::remove_all(fs::path(out_dir_) / "keyframes.spill", ec);  // the store removed its files
+}
 
 Result<std::unique_ptr<MapSession>> MapSession::open(MapSources sources, const std::string& out_dir,
                                                      const MapSessionOptions& options) {
@@ -95,7 +112,7 @@ void MapSession::redraw_preview() {
                                                              : cv::IMREAD_COLOR;
     cv::Mat image;
     try {
-      if (!kf.jpeg.empty()) image = cv::imdecode(kf.jpeg, reduce);
+      if (const auto data = mapper_.keyframe_data(k, false)) image = cv::imdecode(data->jpeg, reduce);
     } catch (const cv::Exception&) {
     }
     draw_preview(k, image);
@@ -165,6 +182,7 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   MapSummary& summary = summary_;
   summary.rss_mb[0] = resident_mb();
   summary.peak_rss_mb = peak_resident_mb();
+  summary.tie_mb = static_cast<double>(mapper_.tie_bytes()) / 1048576.0;
   reset_peak_resident();
   const PoseGraphReport final_solve = mapper_.finish();
   summary.solve_peak_added_mb = std::max(0.0, peak_resident_mb() - summary.rss_mb[0]);
@@ -233,10 +251,13 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
       "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve (which added {:.0f} at "
       "its "
       "peak: {} views in the solve over the poses, {} fitted after it within the bound), {:.0f} with the "
-      "heights, {:.0f} composed, {:.0f} written; peak {:.0f}",
+      "heights, {:.0f} composed, {:.0f} written; peak {:.0f}. The ties took {:.0f}; the keyframes' pictures "
+      "and features {:.0f} in memory at most of {:.0f} ({} spilled, {} read back)",
       summary.rss_mb[0], summary.rss_mb[1], summary.solve_peak_added_mb, summary.solve_views,
-      summary.solve_views_after, summary.rss_mb[2], summary.rss_mb[3], summary.rss_mb[4],
-      summary.peak_rss_mb);
+      summary.solve_views_after, summary.rss_mb[2], summary.rss_mb[3], summary.rss_mb[4], summary.peak_rss_mb,
+      summary.tie_mb, summary.keyframe_store.peak_resident_bytes / 1048576.0,
+      summary.keyframe_store.bytes / 1048576.0, summary.keyframe_store.spilled,
+      summary.keyframe_store.reloaded);
   return summary;
 }
 

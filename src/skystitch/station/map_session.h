@@ -54,6 +54,10 @@ struct MapSummary {
   // The final solve (pose_graph.h): what it added to the resident memory at its peak (MB), the views
   // of points in its solve over the poses and those its memory bound left to the fit after it.
   double solve_peak_added_mb = 0.0;
+  // What the mapper holds after the frames: its ties (MB), and its keyframes' pictures and features
+  // (in memory up to their share of the bound, the rest spilled: map/keyframe_store.h).
+  double tie_mb = 0.0;
+  KeyframeStoreStats keyframe_store;
   int64_t solve_views = 0, solve_views_after = 0;
   int64_t instants = 0, source_frames = 0;
   int64_t keyframes = 0, registered = 0, telemetry = 0, unplaced = 0;
