@@ -50,6 +50,12 @@ void add_mapper_options(CLI::App* sub, MapperOptions& m) {
   g->add_option("--window", m.window, "Newest keyframes the incremental solve moves (count)")
       ->check(Range(2, 1000))
       ->capture_default_str();
+  g->add_option(
+       "--solve-iterations", m.incremental_iterations,
+       "Iterations at most of each incremental solve (the window's, a loop region's); the final solve "
+       "takes up to 100 (count)")
+      ->check(Range(1, 1000))
+      ->capture_default_str();
   g->add_option("--map-neighbours", m.map_neighbours,
                 "Earlier overlapping keyframes each keyframe is matched with, beyond its predecessor (count)")
       ->check(Range(0, 64))

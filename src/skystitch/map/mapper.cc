@@ -59,6 +59,7 @@ OptionProblems MapperOptions::check() const {
       .require(keyframe_overlap > 0.0 && keyframe_overlap < 1.0, "keyframe_overlap", keyframe_overlap,
                "must be in (0, 1)")
       .at_least("window", window, 2)
+      .at_least("incremental_iterations", incremental_iterations, 1)
       .at_least("map_neighbours", map_neighbours, 0)
       .above("loop_seam_px", loop_seam_px, 0.0)
       .above("reject_px", reject_px, 0.0)

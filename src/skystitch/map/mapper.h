@@ -52,6 +52,11 @@ struct MapperOptions {
   double keyframe_overlap =
       0.7;                    // a frame becomes a keyframe when it shares less than this with the last one
   int window = 8;             // newest keyframes the incremental solve moves
+  // The incremental solves' iterations at most (the window's and a loop region's; the final solve
+  // takes up to 100). They place keyframes for the next ones' matching, most in 4-6 iterations; a
+  // few converge slowly (the last two strips of bench/map_cost.sh's survey ran to 30), and the final
+  // solve settles what they leave.
+  int incremental_iterations = 10;
   int map_neighbours = 4;     // earlier keyframes (beyond the predecessor) a keyframe is matched with
   double loop_seam_px = 1.0;  // a loop whose seam the window solve leaves above this re-solves everything
   double min_neighbour_overlap = 0.15;  // footprint overlap share (of the smaller) for a map neighbour

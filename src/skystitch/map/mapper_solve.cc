@@ -104,7 +104,7 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::
     k_mats[k] = keyframes_[k].camera_matrix;
   }
   PoseGraphOptions o = options_.graph;
-  o.max_iterations = std::max(o.max_iterations, min_iterations);
+  o.max_iterations = whole ? std::max(o.max_iterations, min_iterations) : options_.incremental_iterations;
   const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
   spdlog::debug("map: solve at keyframe {}: {} keyframes moved, {} ties, {} views, {} iterations, {:.1f} ms",
                 n - 1, moved.size(), use.size(), r.views, r.iterations, r.seconds * 1e3);
