@@ -1,23 +1,26 @@
 #!/usr/bin/env bash
 # Issue 15's cost check: the mapper's time per frame at frames 1-100, 101-1000 and 1001-5000 of one
-# long lawnmower survey (640 x 512 at 4 frames/s, 5 m/s, 10 strips; 5000 frames), with the map's
-# tiles bounded by --max-memory (spilled beyond it). Prints map.json's figures.
-# Usage: bench/map_cost.sh [WORK_DIR] [MAX_MEMORY]   (about 10 minutes on 2 cores)
+# long lawnmower survey (640 x 512 at 4 frames/s, 5 m/s, 10 strips; 5000 frames), the process within
+# --max-memory (tiles and keyframes spilled beyond their shares). Prints map.json's figures, with the
+# memory by phase.
+# Usage: bench/map_cost.sh [WORK_DIR] [MAX_MEMORY]   (about 15 minutes on 2 cores)
+#   SIM_ARGS="--path-heading 270 --seed 2" bench/map_cost.sh DIR: another survey (its scene made once per DIR)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 work=${1:-/tmp/skystitch_map_cost}
-memory=${2:-64M}
+memory=${2:-1G}
 bin=build/skystitch
 [[ -x $bin ]] || { echo "map_cost: build first (scripts/build.sh)" >&2; exit 1; }
 mkdir -p "$work"
 if [[ ! -f $work/scene/scene.json ]]; then
+  # shellcheck disable=SC2086  # SIM_ARGS is a list of options
   "$bin" simulate --out "$work/scene" --path --path-shape lawnmower --strips 10 --seconds 1250 --speed 5 --fps 4 \
-    --width 640 --height 512 --quiet
+    --width 640 --height 512 --quiet ${SIM_ARGS:-}
 fi
 /usr/bin/time -v "$bin" map "$work/scene" --out "$work/map" --max-memory "$memory" --quiet 2>&1 |
   grep -E "keyframes of|wrote|Maximum resident"
 jq '{keyframes, loops, whole_solves, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px, rms_px,
-  reprojection_px}' "$work/map/map.json"
+  reprojection_px, memory_mb, final_solve}' "$work/map/map.json"
 # Frames 1-100 fly the first strip alone, later ones also tie to the strip beside them: like is
 # compared with like per tenth of the survey (a strip each), whose cost must not grow along it.
 jq -s 'length as $n | [to_entries[] | {tenth: (.key * 10 / $n | floor), ms: .value.mapper_ms}]

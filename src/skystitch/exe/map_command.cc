@@ -108,9 +108,10 @@ CLI::App* add_map_command(CLI::App& app, MapCommandArgs& a) {
                   "The GeoTIFF's system: 'utm' (the reference's zone) or 'wgs84' (EPSG:4326) (name)");
   sub->add_option(
          "--max-memory", a.max_memory,
-         "The map's memory, e.g. 512M or 2G: three quarters for its tiles, a quarter for the keyframes' "
-         "pictures and features; older ones of each are spilled to disk. The final solve keeps within the "
-         "tiles' share, fitting a share of each tie's points with the poses (bytes)")
+         "The process's memory, e.g. 512M or 2G. What the program and the map's ties hold is counted; "
+         "the keyframes' pictures and features take at most a quarter, then the final solve and the tiles "
+         "what is left (older tiles and keyframes spilled to disk; the solve fits a share of each tie's "
+         "points with the poses) (bytes)")
       ->capture_default_str();
   sub->add_flag(
       "--no-xyz", [&o](int64_t) { o.xyz_tiles = false; }, "Write no XYZ tile folder (OUT_DIR/xyz) (flag)");
@@ -166,6 +167,7 @@ int run_map_command(MapCommandArgs& a) {
   o.tiles.max_memory_bytes = bound - bound / 4;
   o.mapper.keyframe_store.max_memory_bytes = bound / 4;
   o.mapper.graph.max_memory_bytes = o.tiles.max_memory_bytes;  // the final solve's bound, in its own phase
+  o.max_memory_bytes = bound;  // the whole process: the shares above narrow to what is left in each phase
   if (bound <= 0) {
     std::fprintf(stderr, "skystitch map: error: --max-memory '%s' is not a size such as 512M or 2G\n",
                  a.max_memory.c_str());

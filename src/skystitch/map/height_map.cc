@@ -60,8 +60,8 @@ class SampleGrid {
  public:
   struct At {
     int row, col;
-    float u, v, h;  // offset from its cell's centre (m: east, north), height
-    size_t index;   // in the samples given
+    float u, v, h;   // offset from its cell's centre (m: east, north), height
+    uint32_t index;  // in the samples given (24 bytes a sample: millions of them over a long survey)
   };
   SampleGrid(const std::vector<HeightSample>& samples, double e0, double n0, double gsd, cv::Size size)
       : gsd_(gsd), size_(size), rows_(static_cast<size_t>(size.height)) {
@@ -73,10 +73,12 @@ class SampleGrid {
       const int c = static_cast<int>(x), r = static_cast<int>(y);
       rows_[static_cast<size_t>(r)].push_back({r, c, static_cast<float>((x - c - 0.5) * gsd),
                                                static_cast<float>((r + 0.5 - y) * gsd),
-                                               static_cast<float>(s.height_m), i});
+                                               static_cast<float>(s.height_m), static_cast<uint32_t>(i)});
     }
-    for (auto& row : rows_)
+    for (auto& row : rows_) {
       std::sort(row.begin(), row.end(), [](const At& a, const At& b) { return a.col < b.col; });
+      row.shrink_to_fit();
+    }
   }
   const std::vector<std::vector<At>>& rows() const { return rows_; }
   // f(sample, u, v) for every sample within `reach` cells of cell (r, c), (u, v) its offset from

@@ -105,6 +105,12 @@ Status KeyframeStore::trim(int64_t bytes) const {
   return spill_down_to(std::max<int64_t>(0, bytes), 0);
 }
 
+Status KeyframeStore::set_max_memory(int64_t bytes) {
+  const std::lock_guard<std::mutex> lock(mutex_);
+  options_.max_memory_bytes = std::max<int64_t>(0, bytes);
+  return make_room();
+}
+
 Status KeyframeStore::spill_down_to(int64_t bytes, size_t keep) const {
   if (options_.max_memory_bytes <= 0 && keep > 0) return Status();  // no bound
   while (stats_.resident_bytes > bytes && lru_.size() > keep) {

@@ -59,6 +59,8 @@ class KeyframeStore {
   // Spills keyframes until at most `bytes` stay in memory (0: all of them), as when they are no longer
   // wanted and their memory is for something else; nothing without a spill directory.
   Status trim(int64_t bytes) const;
+  // A new bound (as the memory beside the store changes), spilling down to it now.
+  Status set_max_memory(int64_t bytes);
 
  private:
   struct Entry {

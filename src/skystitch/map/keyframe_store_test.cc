@@ -77,6 +77,10 @@ TEST(KeyframeStore, KeepsWithinItsBoundAndReadsSpilledKeyframesBackWhole) {
   for (size_t k = 0; k < 5; ++k) ASSERT_TRUE(store.get(k).ok());
   EXPECT_EQ(store.stats().reloaded, reloaded);
   EXPECT_FALSE(store.get(60).ok());
+  // A lower bound (the rest of the process grew) spills down to it at once.
+  ASSERT_TRUE(store.set_max_memory(2 * one).ok());
+  EXPECT_LE(store.stats().resident_bytes, 2 * one);
+  expect_same(*store.get(0).value(), data_of(0));
 }
 
 TEST(KeyframeStore, ADamagedOrMissingSpillFileIsAnErrorNotGarbage) {

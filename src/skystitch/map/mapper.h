@@ -197,6 +197,10 @@ class Mapper {
   // Spills the keyframes' pictures and features down to `bytes` in memory (KeyframeStore::trim):
   // once matching and the heights are done, their memory is the rasters'.
   Status trim_keyframe_memory(int64_t bytes) const { return store_.trim(bytes); }
+  // New memory bounds, as what is beside them changes (MapSession): the keyframes' pictures and
+  // features (spilled down to it now) and the final solve's (PoseGraphOptions::max_memory_bytes).
+  Status set_keyframe_memory(int64_t bytes) { return store_.set_max_memory(bytes); }
+  void set_solve_memory(int64_t bytes) { options_.graph.max_memory_bytes = bytes; }
   // Memory the ties hold (their matches, points and flags; B).
   int64_t tie_bytes() const;
   const std::vector<TiePoints>& ties() const { return ties_; }

@@ -58,7 +58,10 @@ std::vector<HeightSample> Mapper::dense_parallax_samples(int corners, double max
     const size_t i = static_cast<size_t>(tie.i), j = static_cast<size_t>(tie.j);
     const MapKeyframe &a = keyframes_[i], &b = keyframes_[j];
     const int r = std::max(reduction_of(a), reduction_of(b));
-    const cv::Mat grey_a = grey(keyframe_data(i).get(), r), grey_b = grey(keyframe_data(j).get(), r);
+    // Read for this pair alone: the store, spilled before the final solve, stays so (its memory is
+    // the heights' now).
+    const cv::Mat grey_a = grey(keyframe_data(i, false).get(), r),
+                  grey_b = grey(keyframe_data(j, false).get(), r);
     if (grey_a.empty() || grey_b.empty()) return;
     std::vector<cv::Point2f> at;
     cv::Mat mask(grey_a.size(), CV_8U, cv::Scalar(0));

@@ -227,18 +227,24 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   MapRunOptions options = quiet_map(Positioning::kGps);
   options.preview = true;  // as the live map keeps it
   options.preview_redraw_keyframes = 5;
-  // The keyframes' pictures and features within 1 MB: the loops read older strips back from disk.
-  options.mapper.keyframe_store.max_memory_bytes = 1 << 20;
+  // A process bound below what the program itself takes: every part keeps to its floor (the
+  // keyframes' pictures and features 4 MB, the final solve and the tiles 16 MB each), the loops
+  // reading older strips back from disk, and the map is as good.
+  options.max_memory_bytes = 1;
   const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), options);
   const KeyframeStoreStats& ks = m.summary.keyframe_store;
-  std::printf("[ map ] keyframes %.1f MB, at most %.2f in memory; %ld spilled, %ld read back\n",
-              ks.bytes / 1048576.0, ks.peak_resident_bytes / 1048576.0, static_cast<long>(ks.spilled),
-              static_cast<long>(ks.reloaded));
-  EXPECT_GT(ks.bytes, 3 * options.mapper.keyframe_store.max_memory_bytes);
-  EXPECT_LE(ks.peak_resident_bytes,
-            options.mapper.keyframe_store.max_memory_bytes + ks.bytes / ks.keyframes * 2);
+  std::printf(
+      "[ map ] keyframes %.1f MB, at most %.2f in memory; %ld spilled, %ld read back; tiles at most %.1f MB; "
+      "final solve %ld views + %ld after\n",
+      ks.bytes / 1048576.0, ks.peak_resident_bytes / 1048576.0, static_cast<long>(ks.spilled),
+      static_cast<long>(ks.reloaded), m.summary.peak_tile_bytes / 1048576.0,
+      static_cast<long>(m.summary.solve_views), static_cast<long>(m.summary.solve_views_after));
+  EXPECT_GT(ks.bytes, 6ll << 20);
+  EXPECT_LE(ks.peak_resident_bytes, (4ll << 20) + ks.bytes / ks.keyframes * 2);
   EXPECT_GT(ks.reloaded, 0);
   EXPECT_EQ(m.summary.keyframes, ks.keyframes);
+  EXPECT_LE(m.summary.peak_tile_bytes, 16ll << 20);
+  EXPECT_LE(m.summary.solve_views, (16ll << 20) / kSolveBytesPerView);
   EXPECT_GT(m.summary.loops, 0);
   EXPECT_GT(m.summary.seam_ties[1], 5);
   EXPECT_LT(m.summary.seam_px[1], 2.0);

@@ -230,7 +230,14 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
         {"composed", s.rss_mb[3]},
         {"written", s.rss_mb[4]},
         {"peak", s.peak_rss_mb},
+        {"phase_peaks",
+         {{"frames", s.phase_peak_mb[0]},
+          {"final_solve", s.phase_peak_mb[1]},
+          {"heights", s.phase_peak_mb[2]},
+          {"compose", s.phase_peak_mb[3]},
+          {"write", s.phase_peak_mb[4]}}},
         {"final_solve_added_at_peak", s.solve_peak_added_mb},
+        {"bound", s.max_memory_bytes / 1048576.0},
         {"ties", s.tie_mb},
         {"keyframes",
          {{"all", s.keyframe_store.bytes / 1048576.0},
@@ -355,11 +362,15 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   TileMapOptions to = o.tiles;
   const bool own_spill = to.spill_dir.empty();
   if (own_spill) to.spill_dir = (fs::path(out_dir) / "tiles.spill").string();
-  TileMap tiles(to);
+  // GDAL's cache while writing: the keyframes' share, spilled by then (below); an eighth of a process bound.
+  int64_t raster_cache = std::max<int64_t>(16ll << 20, mapper.options().keyframe_store.max_memory_bytes);
+  if (o.max_memory_bytes > 0) raster_cache = std::max<int64_t>(16ll << 20, o.max_memory_bytes / 8);
+  std::optional<TileMap> made_tiles;
   const Eigen::Vector2d origin(0.0, 0.0);
   int failed = 0;
   std::vector<double> blend_ms;
   std::optional<HeightMap> heights;
+  reset_peak_resident();
   if (o.heights) {
     // A map too large for its height raster keeps its orthomosaic, drawn on planes.
     auto made = make_heights(mapper, footprint_box(mapper, scene), o, s, pool);
@@ -373,12 +384,25 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   if (Status st = mapper.trim_keyframe_memory(0); !st) spdlog::warn("{}: kept in memory", st.message());
   return_free_memory();
   s->rss_mb[2] = resident_mb();
+  s->phase_peak_mb[2] = peak_resident_mb();
+  reset_peak_resident();
+  if (o.max_memory_bytes > 0) {
+    // The tiles take what the heights left of the bound, beside GDAL's cache.
+    const int64_t left = o.max_memory_bytes - static_cast<int64_t>(s->rss_mb[2] * 1048576.0) - raster_cache;
+    if (left < (16ll << 20))
+      spdlog::warn("with the heights the map holds {:.0f} MB of --max-memory {} MB: its tiles take 16 MB",
+                   s->rss_mb[2], o.max_memory_bytes >> 20);
+    to.max_memory_bytes = std::max<int64_t>(16ll << 20, std::min(to.max_memory_bytes, left));
+  }
+  TileMap& tiles = made_tiles.emplace(to);
   // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.
   const HeightMap* drawn_on = heights && o.orthorectify ? &*heights : nullptr;
   s->orthorectified = drawn_on != nullptr;
   if (Status st = mapper.compose(&tiles, origin, s->gsd_m, &failed, &blend_ms, drawn_on); !st) return st;
   bucket_means(blend_ms, s->blend_ms_per_keyframe);
   s->rss_mb[3] = resident_mb();
+  s->phase_peak_mb[3] = peak_resident_mb();
+  reset_peak_resident();
   if (failed > 0) spdlog::warn("{} keyframes could not be blended (folded or damaged)", failed);
   const cv::Rect extent = tiles.extent();
   if (extent.empty()) return Status::error("map: no keyframe was placed: nothing to write");
@@ -388,8 +412,7 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   s->tiles = tiles.stats().tiles;
   s->seams = tiles.stats().seams;
   MapGeoref georef;
-  // The writers' cache beside the tiles, in the keyframes' share of the bound (MapSession).
-  set_raster_cache_bytes(std::max<int64_t>(16ll << 20, mapper.options().keyframe_store.max_memory_bytes));
+  set_raster_cache_bytes(raster_cache);
   if (Status st = write_rasters(tiles, extent, mapper, scene, out_dir, o, s, &georef); !st) return st;
   s->tiles_spilled = tiles.stats().spilled;
   s->peak_tile_bytes = tiles.stats().peak_resident_bytes;
@@ -407,8 +430,10 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   }
   std::error_code ec;
   if (own_spill) fs::remove_all(to.spill_dir, ec);
+  s->phase_peak_mb[4] = peak_resident_mb();
+  return_free_memory();
   s->rss_mb[4] = resident_mb();
-  s->peak_rss_mb = std::max(s->peak_rss_mb, peak_resident_mb());  // the phases' peaks (MapSession::finish)
+  for (double peak : s->phase_peak_mb) s->peak_rss_mb = std::max(s->peak_rss_mb, peak);
   s->keyframe_store = mapper.store_stats();
   return write_json((fs::path(out_dir) / "map.json").string(), mapper, scene, *s, georef);
 }

@@ -89,6 +89,7 @@ int MapSession::add(const FrameSet& set) {
       }
     }
     added_keyframes += *added;
+    if (*added) fit_keyframe_memory();
   }
   return added_keyframes;
 }
@@ -128,6 +129,26 @@ Eigen::Vector2d MapSession::centre_on_ground(size_t k) const {
   const Eigen::Vector3d g =
       mapper_.ground_from_cam(k) * Eigen::Vector3d(0.5 * kf.width, 0.5 * kf.height, 1.0);
   return g.hnormalized();
+}
+
+void MapSession::fit_keyframe_memory() {
+  const int64_t bound = o_.max_memory_bytes;
+  if (bound <= 0) return;
+  constexpr int64_t kFloor = 4ll << 20;
+  const int64_t beside =
+      static_cast<int64_t>(resident_mb() * 1048576.0) - mapper_.store_stats().resident_bytes;
+  const int64_t share = std::max(kFloor, std::min(bound / 4, bound - beside));
+  if (share == kFloor && !memory_warned_) {
+    memory_warned_ = true;
+    spdlog::warn(
+        "the program and the map's ties take {} MB of --max-memory {} MB: the keyframes keep {} MB, the "
+        "rest spilled",
+        beside >> 20, bound >> 20, kFloor >> 20);
+  }
+  if (Status s = mapper_.set_keyframe_memory(share); !s && !memory_warned_) {
+    memory_warned_ = true;
+    spdlog::warn("{}: kept in memory", s.message());
+  }
 }
 
 // Keyframe k into the coarse preview, where the mapper has it now.
@@ -175,17 +196,37 @@ cv::Mat MapSession::preview(int max_px) {
   return colour;
 }
 
+// Spills the keyframes' pictures (the final solve reads none; the heights read them back) and gives
+// the final solve what the frames left of max_memory_bytes; the resident memory it starts from (MB).
+double MapSession::bound_final_solve() {
+  if (o_.max_memory_bytes <= 0) return resident_mb();
+  if (Status s = mapper_.trim_keyframe_memory(0); !s) spdlog::warn("{}: kept in memory", s.message());
+  return_free_memory();
+  const double held_mb = resident_mb();
+  const int64_t left = o_.max_memory_bytes - static_cast<int64_t>(held_mb * 1048576.0);
+  if (left < (16ll << 20))
+    spdlog::warn(
+        "after the frames the map holds {:.0f} MB of --max-memory {} MB: the final solve takes 16 MB",
+        held_mb, o_.max_memory_bytes >> 20);
+  const int64_t bound = mapper_.options().graph.max_memory_bytes;
+  mapper_.set_solve_memory(std::max<int64_t>(16ll << 20, bound > 0 ? std::min(bound, left) : left));
+  return held_mb;
+}
+
 Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   preview_.reset();
   std::error_code ec;
   fs::remove_all(fs::path(out_dir_) / "preview.spill", ec);
   MapSummary& summary = summary_;
   summary.rss_mb[0] = resident_mb();
-  summary.peak_rss_mb = peak_resident_mb();
+  summary.peak_rss_mb = summary.phase_peak_mb[0] = peak_resident_mb();
   summary.tie_mb = static_cast<double>(mapper_.tie_bytes()) / 1048576.0;
+  summary.max_memory_bytes = o_.max_memory_bytes;
+  const double held_mb = bound_final_solve();
   reset_peak_resident();
   const PoseGraphReport final_solve = mapper_.finish();
-  summary.solve_peak_added_mb = std::max(0.0, peak_resident_mb() - summary.rss_mb[0]);
+  summary.phase_peak_mb[1] = peak_resident_mb();
+  summary.solve_peak_added_mb = std::max(0.0, summary.phase_peak_mb[1] - held_mb);
   summary.solve_views = final_solve.views;
   summary.solve_views_after = final_solve.views_after;
   return_free_memory();
@@ -251,13 +292,18 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
       "memory (resident MB): {:.0f} after the frames, {:.0f} after the final solve (which added {:.0f} at "
       "its "
       "peak: {} views in the solve over the poses, {} fitted after it within the bound), {:.0f} with the "
-      "heights, {:.0f} composed, {:.0f} written; peak {:.0f}. The ties took {:.0f}; the keyframes' pictures "
+      "heights, {:.0f} composed, {:.0f} written; peak {:.0f} (frames {:.0f}, solve {:.0f}, heights {:.0f}, "
+      "compose {:.0f}, write {:.0f}). The ties took {:.0f}; the keyframes' pictures "
       "and features {:.0f} in memory at most of {:.0f} ({} spilled, {} read back)",
       summary.rss_mb[0], summary.rss_mb[1], summary.solve_peak_added_mb, summary.solve_views,
       summary.solve_views_after, summary.rss_mb[2], summary.rss_mb[3], summary.rss_mb[4], summary.peak_rss_mb,
-      summary.tie_mb, summary.keyframe_store.peak_resident_bytes / 1048576.0,
+      summary.phase_peak_mb[0], summary.phase_peak_mb[1], summary.phase_peak_mb[2], summary.phase_peak_mb[3],
+      summary.phase_peak_mb[4], summary.tie_mb, summary.keyframe_store.peak_resident_bytes / 1048576.0,
       summary.keyframe_store.bytes / 1048576.0, summary.keyframe_store.spilled,
       summary.keyframe_store.reloaded);
+  if (o_.max_memory_bytes > 0 && summary.peak_rss_mb * 1048576.0 > static_cast<double>(o_.max_memory_bytes))
+    spdlog::warn("the process peaked at {:.0f} MB, over --max-memory {} MB (map.json memory_mb by phase)",
+                 summary.peak_rss_mb, o_.max_memory_bytes >> 20);
   return summary;
 }
 

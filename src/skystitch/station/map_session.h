@@ -29,6 +29,12 @@ namespace skystitch {
 struct MapSessionOptions {
   MapperOptions mapper;
   TileMapOptions tiles;  // spill_dir empty: OUT_DIR/tiles.spill, removed at the end
+  // The process's memory the map keeps within (0: only the shares set in mapper and tiles). What the
+  // program and the mapper's ties hold is counted as it grows; of the rest, the keyframes' pictures
+  // and features take at most a quarter of the bound, the final solve and then the tiles (beside
+  // GDAL's cache, an eighth) what is left in their phase. Each keeps a floor (4, 16 and 16 MB) where
+  // too little is left, which is warned.
+  int64_t max_memory_bytes = 0;
   double gsd_m = 0.0;    // map pixel size; 0: the keyframes' median at their centres
   MapCrs crs = MapCrs::kUtm;
   bool geotiff = true;
@@ -51,6 +57,7 @@ struct MapSummary {
   // composition and the rasters, and its peak (util/memory.h).
   double rss_mb[5] = {0, 0, 0, 0, 0};
   double peak_rss_mb = 0.0;
+  double phase_peak_mb[5] = {0, 0, 0, 0, 0};  // the peak within each of those phases
   // The final solve (pose_graph.h): what it added to the resident memory at its peak (MB), the views
   // of points in its solve over the poses and those its memory bound left to the fit after it.
   double solve_peak_added_mb = 0.0;
@@ -58,6 +65,7 @@ struct MapSummary {
   // (in memory up to their share of the bound, the rest spilled: map/keyframe_store.h).
   double tie_mb = 0.0;
   KeyframeStoreStats keyframe_store;
+  int64_t max_memory_bytes = 0;  // MapSessionOptions::max_memory_bytes (0: none)
   int64_t solve_views = 0, solve_views_after = 0;
   int64_t instants = 0, source_frames = 0;
   int64_t keyframes = 0, registered = 0, telemetry = 0, unplaced = 0;
@@ -122,6 +130,9 @@ class MapSession {
 
  private:
   MapSession(MapSources sources, std::string out_dir, const MapSessionOptions& options);
+  // The keyframes' bound from what the rest of the process holds now (max_memory_bytes).
+  void fit_keyframe_memory();
+  double bound_final_solve();
   void draw_preview(size_t k, const cv::Mat& image);
   void redraw_preview();
   Eigen::Vector2d centre_on_ground(size_t k) const;
@@ -134,7 +145,7 @@ class MapSession {
   MapSummary summary_;
   std::vector<double> frame_ms_;
   std::vector<MapFrameRecord> records_;
-  bool warned_ = false;
+  bool warned_ = false, memory_warned_ = false;
   std::unique_ptr<TileMap> preview_;
   double preview_gsd_m_ = 0.0;
   int64_t preview_loops_ = 0;                     // the mapper's loops when the preview was last drawn whole
