@@ -77,8 +77,9 @@ struct PoseGraphOptions {
 
 // What one view of a point (a reprojection residual) costs a solve: Ceres's residual block and cost
 // function, its Jacobian and its share of the Schur complement (bytes; measured by the peak resident
-// memory of bench/map_cost.sh's final solve over its views).
-constexpr int64_t kSolveBytesPerView = 760;
+// memory of bench/map_cost.sh's final solve over its views: 743 over 664 070 views, 796 over 932 077
+// of 1265 keyframes; the pose blocks' share grows with the keyframes).
+constexpr int64_t kSolveBytesPerView = 850;
 
 struct PoseGraphReport {
   bool converged = false;

@@ -268,10 +268,27 @@ Result<HeightMap> make_heights(const Mapper& mapper, const Eigen::Vector4d& box,
   const std::vector<HeightSample> ranger = mapper.range_samples();
   std::vector<HeightSample> parallax = mapper.parallax_samples();
   s->tie_points = static_cast<int64_t>(parallax.size());
-  if (o.height_map.dense_points > 0) {
+  int corners = o.height_map.dense_points;
+  if (corners > 0 && o.max_memory_bytes > 0 && !mapper.ties().empty()) {
+    // The heights' memory grows with their samples (the grids and fits over them: about
+    // kHeightBytesPerSample each, 768 MB for 4.0 million measured), and about half the corners
+    // tracked become samples (587 of 1500 per tie over bench/map_cost.sh's survey): fewer corners
+    // per tie where the bound leaves too little.
+    constexpr int64_t kHeightBytesPerSample = 200;
+    const int64_t left = o.max_memory_bytes - static_cast<int64_t>(resident_mb() * 1048576.0);
+    const int64_t samples = left / kHeightBytesPerSample - static_cast<int64_t>(parallax.size());
+    const int fit = static_cast<int>(
+        std::clamp<int64_t>(2 * samples / static_cast<int64_t>(mapper.ties().size()), 0, corners));
+    if (fit < corners)
+      spdlog::warn(
+          "the heights keep within --max-memory {} MB: {} corners tracked per tie instead of {} "
+          "(--dense-points)",
+          o.max_memory_bytes >> 20, fit, corners);
+    corners = fit;
+  }
+  if (corners > 0) {
     Stopwatch watch;
-    const std::vector<HeightSample> dense =
-        mapper.dense_parallax_samples(o.height_map.dense_points, 1.0, pool);
+    const std::vector<HeightSample> dense = mapper.dense_parallax_samples(corners, 1.0, pool);
     parallax.insert(parallax.end(), dense.begin(), dense.end());
     spdlog::info(
         "dense parallax: {} ground points tracked between tied keyframes, beside the ties' own {}, in {:.1f} "
