@@ -3,7 +3,7 @@
 # long lawnmower survey (640 x 512 at 4 frames/s, 5 m/s, 10 strips; 5000 frames), the process within
 # --max-memory (tiles and keyframes spilled beyond their shares). Prints map.json's figures, with the
 # memory by phase.
-# Usage: bench/map_cost.sh [WORK_DIR] [MAX_MEMORY]   (about 15 minutes on 2 cores)
+# Usage: bench/map_cost.sh [WORK_DIR] [MAX_MEMORY]   (15-20 minutes on 2 cores, 3 more to simulate)
 #   SIM_ARGS="--path-heading 270 --seed 2" bench/map_cost.sh DIR: another survey (its scene made once per DIR)
 set -euo pipefail
 cd "$(dirname "$0")/.."
