@@ -89,11 +89,6 @@ Result<std::shared_ptr<const KeyframeData>> KeyframeStore::get(size_t k, bool ke
   return e.data;
 }
 
-size_t KeyframeStore::size() const {
-  const std::lock_guard<std::mutex> lock(mutex_);
-  return entries_.size();
-}
-
 KeyframeStoreStats KeyframeStore::stats() const {
   const std::lock_guard<std::mutex> lock(mutex_);
   return stats_;

@@ -54,7 +54,6 @@ class KeyframeStore {
   // store's keyframes as they were); an error for an index out of range or a missing or damaged
   // spill file. What it returns stays valid while held, even if the store spills it meanwhile.
   Result<std::shared_ptr<const KeyframeData>> get(size_t k, bool keep = true) const;
-  size_t size() const;
   KeyframeStoreStats stats() const;
   // Spills keyframes until at most `bytes` stay in memory (0: all of them), as when they are no longer
   // wanted and their memory is for something else; nothing without a spill directory.

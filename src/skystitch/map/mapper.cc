@@ -230,7 +230,7 @@ Result<bool> Mapper::add(const MapFrameInput& f) {
   cv::imencode(".jpg", *f.image, data.jpeg,
                {cv::IMWRITE_JPEG_QUALITY, static_cast<int>(options_.jpeg_quality)});
   data.jpeg.shrink_to_fit();
-  if (Status s = store_.add(std::move(data)); !s && stats_.store_errors++ == 0)
+  if (Status s = store_.add(std::move(data)); !s && store_errors_.fetch_add(1) == 0)
     spdlog::warn("{}: kept in memory (later ones are counted)", s.message());
   if (options_.refine_ties) {
     cv::cvtColor(*f.image, grey_[k], cv::COLOR_BGR2GRAY);

@@ -144,9 +144,6 @@ struct MapperStats {
   int64_t dropped = 0;  // frames refused (no image, bad features, no camera)
   int64_t range_readings = 0;  // frames with a rangefinder reading (and an attitude to point it)
   int64_t rejected_points = 0;  // tie points left out of the solves (MapperOptions::reject_px)
-  // Keyframes whose picture or features could not be kept or read back (KeyframeStore's errors: a
-  // spill that failed keeps them in memory; a damaged spill file drops that pair or picture).
-  int64_t store_errors = 0;
   double solve_s = 0.0, match_s = 0.0;
   double last_rms_px = 0.0;  // of the last solve
 };
@@ -190,7 +187,7 @@ class Mapper {
 
   const std::vector<MapKeyframe>& keyframes() const { return keyframes_; }
   // Keyframe k's picture and features (read back from the spill directory where the store's bound
-  // spilled them); null, logged and counted (stats().store_errors) where they cannot be read.
+  // spilled them); null, logged and counted (store_errors()) where they cannot be read.
   // keep false: for a pass over every keyframe (KeyframeStore::get).
   std::shared_ptr<const KeyframeData> keyframe_data(size_t k, bool keep = true) const;
   KeyframeStoreStats store_stats() const { return store_.stats(); }
@@ -204,11 +201,10 @@ class Mapper {
   // Memory the ties hold (their matches, points and flags; B).
   int64_t tie_bytes() const;
   const std::vector<TiePoints>& ties() const { return ties_; }
-  MapperStats stats() const {
-    MapperStats s = stats_;
-    s.store_errors += store_errors_.load();
-    return s;
-  }
+  const MapperStats& stats() const { return stats_; }
+  // Keyframes whose picture or features could not be kept or read back (KeyframeStore's errors: a
+  // spill that failed keeps them in memory; a damaged spill file drops that pair or picture).
+  int64_t store_errors() const { return store_errors_.load(); }
   const MapperOptions& options() const { return options_; }
   // The newest keyframe of `source` (-1: none yet).
   long last_keyframe_of(int source) const;
@@ -306,7 +302,7 @@ class Mapper {
   std::map<size_t, cv::Mat> grey_;  // the newest keyframes' grey images, for refine_tie
   std::vector<MapKeyframe> keyframes_;
   KeyframeStore store_;                           // keyframes_[k]'s picture and features
-  mutable std::atomic<int64_t> store_errors_{0};  // of keyframe_data()
+  mutable std::atomic<int64_t> store_errors_{0};  // store_errors(): counted from any thread
   std::vector<TiePoints> ties_;
   std::vector<std::vector<size_t>> ties_of_;  // per keyframe, the ties it is in
   std::vector<std::unique_ptr<SourceTrack>> tracks_;

@@ -245,7 +245,7 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
           {"bound", mapper.options().keyframe_store.max_memory_bytes / 1048576.0},
           {"spilled", s.keyframe_store.spilled},
           {"read_back", s.keyframe_store.reloaded},
-          {"errors", mapper.stats().store_errors}}}}},
+          {"errors", mapper.store_errors()}}}}},
       {"final_solve",
        {{"views", s.solve_views},
         {"views_fitted_after", s.solve_views_after},
@@ -276,7 +276,7 @@ Result<HeightMap> make_heights(const Mapper& mapper, const Eigen::Vector4d& box,
     // tracked become samples (587 of 1500 per tie over bench/map_cost.sh's survey): fewer corners
     // per tie where the bound leaves too little.
     constexpr int64_t kHeightBytesPerSample = 200;
-    const int64_t left = o.max_memory_bytes - static_cast<int64_t>(resident_mb() * 1048576.0);
+    const int64_t left = o.max_memory_bytes - resident_bytes();
     const int64_t samples = left / kHeightBytesPerSample - static_cast<int64_t>(parallax.size());
     const int fit = static_cast<int>(
         std::clamp<int64_t>(2 * samples / static_cast<int64_t>(mapper.ties().size()), 0, corners));
@@ -383,7 +383,6 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   // GDAL's cache while writing: the keyframes' share, spilled by then (below); an eighth of a process bound.
   int64_t raster_cache = std::max<int64_t>(16ll << 20, mapper.options().keyframe_store.max_memory_bytes);
   if (o.max_memory_bytes > 0) raster_cache = std::max<int64_t>(16ll << 20, o.max_memory_bytes / 8);
-  std::optional<TileMap> made_tiles;
   const Eigen::Vector2d origin(0.0, 0.0);
   int failed = 0;
   std::vector<double> blend_ms;
@@ -412,7 +411,7 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
                    s->rss_mb[2], o.max_memory_bytes >> 20);
     to.max_memory_bytes = std::max<int64_t>(16ll << 20, std::min(to.max_memory_bytes, left));
   }
-  TileMap& tiles = made_tiles.emplace(to);
+  TileMap tiles(to);
   // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.
   const HeightMap* drawn_on = heights && o.orthorectify ? &*heights : nullptr;
   s->orthorectified = drawn_on != nullptr;

@@ -135,8 +135,7 @@ void MapSession::fit_keyframe_memory() {
   const int64_t bound = o_.max_memory_bytes;
   if (bound <= 0) return;
   constexpr int64_t kFloor = 4ll << 20;
-  const int64_t beside =
-      static_cast<int64_t>(resident_mb() * 1048576.0) - mapper_.store_stats().resident_bytes;
+  const int64_t beside = resident_bytes() - mapper_.store_stats().resident_bytes;
   const int64_t share = std::max(kFloor, std::min(bound / 4, bound - beside));
   if (share == kFloor && !memory_warned_) {
     memory_warned_ = true;

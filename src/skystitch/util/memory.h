@@ -2,6 +2,7 @@
 // unknown).
 #pragma once
 
+#include <cstdint>
 #include <cstdlib>
 #include <fstream>
 #include <string>
@@ -20,6 +21,7 @@ inline double proc_status_mb(const char* field) {
 }
 
 inline double resident_mb() { return proc_status_mb("VmRSS"); }
+inline int64_t resident_bytes() { return static_cast<int64_t>(resident_mb() * 1048576.0); }
 inline double peak_resident_mb() { return proc_status_mb("VmHWM"); }
 
 // Starts peak_resident_mb() over from the resident memory now (Linux 4.0 and later; elsewhere
