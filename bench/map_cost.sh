@@ -19,10 +19,18 @@ if [[ ! -f $work/scene/scene.json ]]; then
 fi
 /usr/bin/time -v "$bin" map "$work/scene" --out "$work/map" --max-memory "$memory" --quiet 2>&1 |
   grep -E "keyframes of|wrote|Maximum resident"
-jq '{keyframes, loops, whole_solves, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px, rms_px,
+jq '{keyframes, loops, whole_solves, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px,
+  seam_residual_px_as_built, seam_residual_p95_px_as_built, rms_px,
   reprojection_px, memory_mb, final_solve}' "$work/map/map.json"
 # Frames 1-100 fly the first strip alone, later ones also tie to the strip beside them: like is
 # compared with like per tenth of the survey (a strip each), whose cost must not grow along it.
-jq -s 'length as $n | [to_entries[] | {tenth: (.key * 10 / $n | floor), ms: .value.mapper_ms}]
-  | group_by(.tenth) | map({tenth: .[0].tenth, frames: length, mean_ms: (map(.ms) | add / length),
-  median_ms: (map(.ms) | sort | .[length / 2 | floor])})' "$work/map/frames.jsonl"
+# Beside the time, the solves' work per frame (views x iterations, in millions), which a busy
+# machine does not change, and their iterations per keyframe.
+jq -r -s 'length as $n | [to_entries[] | {tenth: (.key * 10 / $n | floor), v: .value}] | group_by(.tenth)
+  | map([.[0].tenth, length, (map(.v.mapper_ms) | add / length),
+         (map(.v.mapper_ms) | sort | .[length / 2 | floor]), (map(.v.solve_ms) | add / length),
+         (map(.v.solve_view_iterations // 0) | add / length / 1e6),
+         (map(.v.solve_iterations // 0) | add) / (map(select(.v.keyframe)) | length | if . == 0 then 1 else . end)])
+  | (["tenth", "frames", "mean_ms", "median_ms", "solve_ms", "work_M", "iterations_per_keyframe"] | @tsv),
+    (.[] | map(if type == "number" and . != floor then (. * 100 | round / 100) else . end) | @tsv)' \
+  "$work/map/frames.jsonl"

@@ -56,6 +56,11 @@ void add_mapper_options(CLI::App* sub, MapperOptions& m) {
        "takes up to 100 (count)")
       ->check(Range(1, 1000))
       ->capture_default_str();
+  g->add_option("--solve-tolerance", m.incremental_tolerance,
+                "An incremental solve stops once an iteration lowers its cost by less than this share; the "
+                "final solve's is 1e-6 (fraction)")
+      ->check(Range(1e-12, 1.0))
+      ->capture_default_str();
   g->add_option("--map-neighbours", m.map_neighbours,
                 "Earlier overlapping keyframes each keyframe is matched with, beyond its predecessor (count)")
       ->check(Range(0, 64))

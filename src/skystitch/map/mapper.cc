@@ -60,6 +60,7 @@ OptionProblems MapperOptions::check() const {
                "must be in (0, 1)")
       .at_least("window", window, 2)
       .at_least("incremental_iterations", incremental_iterations, 1)
+      .above("incremental_tolerance", incremental_tolerance, 0.0)
       .at_least("map_neighbours", map_neighbours, 0)
       .above("loop_seam_px", loop_seam_px, 0.0)
       .above("reject_px", reject_px, 0.0)
@@ -301,7 +302,16 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
   }
   if (!loop_ties.empty()) ++stats_.loops;
   const Stopwatch solve_watch;
-  solve_window(false);
+  // The window moves with the earlier keyframes its newest one's loops reach. Held fixed, an earlier
+  // strip's keyframes keep what little their own windows left unsettled between them; each strip was
+  // fitted to the last one's and the strain grew strip by strip (from the ninth strip of
+  // bench/map_cost.sh's survey, window solves ran to their iteration cap with their loop ties left
+  // at 0.5-1.4 px, against under 0.2 before). Moved, they take it up where it shows. At most
+  // map_neighbours more keyframes: the solve stays bounded as the map grows.
+  std::vector<size_t> reached;
+  if (options_.move_loop_ends)
+    for (size_t t : loop_ties) reached.push_back(static_cast<size_t>(ties_[t].j));
+  solve_window(false, 0, reached);
   // A loop whose seam the window could not close re-solves its region too: the window and the
   // keyframes within a window either side of each earlier end, at most once per window of keyframes
   // (a strip running along an earlier one ties to it at every keyframe). A bounded region keeps the

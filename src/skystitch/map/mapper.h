@@ -3,9 +3,10 @@
 // predecessor (features, search region predicted by the on-board flow) and to every earlier
 // keyframe of any source that its footprint overlaps (the map already built: loops closed, paths of
 // other UAVs merged), then placed by a pose-graph least squares (pose_graph.h) over a window of the
-// newest keyframes; a tie that reaches outside the window closes a loop, and re-solves the loop's
-// region (a window either side of its earlier end) where the window leaves its seam open. finish()
-// solves everything once more; compose() blends the keyframes into a TileMap.
+// newest keyframes; a tie that reaches outside the window closes a loop: the solve moves its earlier
+// end too, and re-solves the loop's region (a window either side of that end) where the window
+// leaves its seam open. finish() solves everything once more; compose() blends the keyframes into
+// a TileMap.
 //
 // Positioning:
 //  - kGps: GPS, altitude and attitude priors (the map is georeferenced through them).
@@ -54,10 +55,14 @@ struct MapperOptions {
   int window = 8;             // newest keyframes the incremental solve moves
   // The incremental solves' iterations at most (the window's and a loop region's; the final solve
   // takes up to 100). They place keyframes for the next ones' matching, most in 4-6 iterations; a
-  // few converge slowly (the last two strips of bench/map_cost.sh's survey ran to 30), and the final
-  // solve settles what they leave.
+  // few converge slowly, and the final solve settles what they leave.
   int incremental_iterations = 10;
+  // And they stop once an iteration gains less than this share of the cost. Past their first 3-5
+  // iterations the robust loss leaves a slow tail, each iteration gaining 1e-5 to 1e-4 of the cost
+  // (traced on bench/map_cost.sh's survey); the final solve goes on to Ceres's 1e-6.
+  double incremental_tolerance = 1e-4;
   int map_neighbours = 4;     // earlier keyframes (beyond the predecessor) a keyframe is matched with
+  bool move_loop_ends = true;  // the window's solve also moves the earlier keyframes its loops reach
   double loop_seam_px = 1.0;  // a loop whose seam the window solve leaves above this re-solves everything
   double min_neighbour_overlap = 0.15;  // footprint overlap share (of the smaller) for a map neighbour
   int max_points_per_tie = 100;         // matches kept per pair (spread over the overlap)
@@ -145,6 +150,10 @@ struct MapperStats {
   int64_t range_readings = 0;  // frames with a rangefinder reading (and an attitude to point it)
   int64_t rejected_points = 0;  // tie points left out of the solves (MapperOptions::reject_px)
   double solve_s = 0.0, match_s = 0.0;
+  // The solves' work, a measure of their cost that no other load on the machine changes: each
+  // solve's views (reprojection residuals) times its iterations, summed.
+  int64_t solve_view_iterations = 0;
+  int64_t solve_iterations = 0;
   double last_rms_px = 0.0;  // of the last solve
 };
 

@@ -85,6 +85,8 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::
   for (size_t k = first; k < n; ++k) moved.push_back(k);
   for (size_t k : also)
     if (k < first) moved.push_back(k);
+  std::sort(moved.begin(), moved.end());
+  moved.erase(std::unique(moved.begin(), moved.end()), moved.end());
   for (size_t k : moved) {
     if (keyframes_[k].state == KeyframeState::kUnplaced) continue;  // an unplaced keyframe has no ties
     variable[k] = true;
@@ -105,12 +107,15 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::
   }
   PoseGraphOptions o = options_.graph;
   o.max_iterations = whole ? std::max(o.max_iterations, min_iterations) : options_.incremental_iterations;
+  if (!whole) o.function_tolerance = options_.incremental_tolerance;
   const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
   spdlog::debug("map: solve at keyframe {}: {} keyframes moved, {} ties, {} views, {} iterations, {:.1f} ms",
                 n - 1, moved.size(), use.size(), r.views, r.iterations, r.seconds * 1e3);
   for (size_t k : moved) keyframes_[k].pose = poses[k];
   update_ground_heights(moved);
   stats_.last_rms_px = r.rms_px;
+  stats_.solve_view_iterations += r.views * r.iterations;
+  stats_.solve_iterations += r.iterations;
   return r;
 }
 

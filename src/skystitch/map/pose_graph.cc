@@ -156,6 +156,7 @@ OptionProblems PoseGraphOptions::check() const {
       .above("pixel_sigma", pixel_sigma, 0.0)
       .above("robust_sigmas", robust_sigmas, 0.0)
       .above("relief_sigma_m", relief_sigma_m, 0.0)
+      .above("function_tolerance", function_tolerance, 0.0)
       .at_least("max_iterations", max_iterations, 1)
       .at_least("threads", threads, 1)
       .at_least("max_memory_bytes", max_memory_bytes, int64_t{0});
@@ -262,6 +263,7 @@ class TieProblem {
     ceres::Solver::Options so;
     so.linear_solver_type = solver;
     so.max_num_iterations = max_iterations;
+    so.function_tolerance = o_.function_tolerance;
     so.num_threads = o_.threads;
     so.logging_type = ceres::SILENT;
     ceres::Solve(so, problem_.get(), summary);

@@ -67,6 +67,9 @@ struct PoseGraphOptions {
   double robust_sigmas = 2.0;   // Cauchy scale, in pixel_sigma: matches beyond it lose their pull
   double relief_sigma_m = 3.0;  // how far a ground point may lie above or below z = 0
   int max_iterations = 30;
+  // A solve stops once an iteration lowers the cost by less than this share of it (Ceres's
+  // function_tolerance).
+  double function_tolerance = 1e-6;
   int threads = 1;
   // The most memory the solve's problem may take (0: no bound). Beyond it, the solve over the poses
   // takes an equal share of every tie's points (counted, about 12 or more each) and the points it left out

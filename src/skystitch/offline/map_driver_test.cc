@@ -248,6 +248,14 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   EXPECT_GT(m.summary.loops, 0);
   EXPECT_GT(m.summary.seam_ties[1], 5);
   EXPECT_LT(m.summary.seam_px[1], 2.0);
+  std::printf(
+      "[ map ] seams as built (before the final solve): loops %.3f px (p95 %.3f), along the path %.3f; "
+      "%ld loop regions re-solved\n",
+      m.summary.built_seam_px[1], m.summary.built_seam_p95_px[1], m.summary.built_seam_px[0],
+      static_cast<long>(m.summary.whole_solves));
+  // The incremental solves move the earlier keyframes a loop reaches (MapperOptions::move_loop_ends):
+  // measured 0.029 px median and 0.034 p95; held fixed, 0.037 and 0.047.
+  EXPECT_LT(m.summary.built_seam_p95_px[1], 0.04);
   EXPECT_LE(stats(m, "local").median_gsd, 1.0);
   // The loops closed moved keyframes drawn earlier: the preview was drawn again where they are.
   std::printf("[ map ] preview drawn again %ld times, keyframes moved up to %.2f preview px\n",

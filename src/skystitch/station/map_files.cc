@@ -147,6 +147,16 @@ void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSum
   bucket_means(frame_ms, s->ms_per_frame);
 }
 
+void summarise_seams_as_built(const Mapper& mapper, MapSummary* s) {
+  std::vector<double> seams[3];
+  for (size_t t = 0; t < mapper.ties().size(); ++t)
+    seams[static_cast<int>(mapper.tie_kind(t))].push_back(mapper.tie_residual_px(t));
+  for (int kind = 0; kind < 3; ++kind) {
+    s->built_seam_px[kind] = median(seams[kind]);
+    s->built_seam_p95_px[kind] = seams[kind].empty() ? 0.0 : quantile(seams[kind], 0.95);
+  }
+}
+
 // Means over items 1-100, 101-1000, 1001-5000.
 void bucket_means(const std::vector<double>& v, double out[3]) {
   const size_t bounds[4] = {0, 100, 1000, 5000};
@@ -161,6 +171,12 @@ void bucket_means(const std::vector<double>& v, double out[3]) {
 }
 
 namespace {
+
+// One figure per kind of tie (Mapper::TieKind's order).
+template <typename T>
+nlohmann::json per_tie_kind(const T (&v)[3]) {
+  return {{"sequential", v[0]}, {"loop", v[1]}, {"cross_source", v[2]}};
+}
 
 Status write_json(const std::string& path, const Mapper& mapper, const MapSources& scene, const MapSummary& s,
                   const MapGeoref& georef) {
@@ -193,16 +209,12 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
                        ? std::string()
                        : scene.sources[static_cast<size_t>(mapper.stats().telemetry_slide_source)].id},
         {"frame", mapper.stats().telemetry_slide_frame}}},
-      {"seam_residual_px",
-       {{"sequential", s.seam_px[0]}, {"loop", s.seam_px[1]}, {"cross_source", s.seam_px[2]}}},
-      {"parallax_px",
-       {{"sequential", s.parallax_px[0]}, {"loop", s.parallax_px[1]}, {"cross_source", s.parallax_px[2]}}},
-      {"parallax_p95_px",
-       {{"sequential", s.parallax_p95_px[0]},
-        {"loop", s.parallax_p95_px[1]},
-        {"cross_source", s.parallax_p95_px[2]}}},
-      {"seam_ties",
-       {{"sequential", s.seam_ties[0]}, {"loop", s.seam_ties[1]}, {"cross_source", s.seam_ties[2]}}},
+      {"seam_residual_px", per_tie_kind(s.seam_px)},
+      {"seam_residual_px_as_built", per_tie_kind(s.built_seam_px)},
+      {"seam_residual_p95_px_as_built", per_tie_kind(s.built_seam_p95_px)},
+      {"parallax_px", per_tie_kind(s.parallax_px)},
+      {"parallax_p95_px", per_tie_kind(s.parallax_p95_px)},
+      {"seam_ties", per_tie_kind(s.seam_ties)},
       {"ms_per_frame", {s.ms_per_frame[0], s.ms_per_frame[1], s.ms_per_frame[2]}},
       {"blend_ms_per_keyframe",
        {s.blend_ms_per_keyframe[0], s.blend_ms_per_keyframe[1], s.blend_ms_per_keyframe[2]}},

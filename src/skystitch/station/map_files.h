@@ -22,6 +22,8 @@ Result<MapFrameInput> mapper_input(const FramePacket& p, int source, const Camer
                                    const LocalEnu& enu, FeatureSet* features);
 // The summary's figures from the mapper after its final solve (frame_ms: the mapper's time per frame).
 void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSummary* s);
+// The seams before the final solve (MapSummary::built_seam_px).
+void summarise_seams_as_built(const Mapper& mapper, MapSummary* s);
 // Means over items 1-100, 101-1000, 1001-5000.
 void bucket_means(const std::vector<double>& v, double out[3]);
 // Blends the keyframes, renders the map and writes its files.

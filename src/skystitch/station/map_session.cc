@@ -62,7 +62,7 @@ int MapSession::add(const FrameSet& set) {
     auto in =
         mapper_input(*set.packets[s], static_cast<int>(s), sources_.sources[s].calibration, enu_, &features);
     if (in.ok()) in->terrain = measure_terrain(set.packets[s]->image, features, o_.terrain);
-    const double match_s = mapper_.stats().match_s, solve_s = mapper_.stats().solve_s;
+    const MapperStats before = mapper_.stats();
     Result<bool> added = in.ok() ? mapper_.add(*in) : Result<bool>(in.status());
     if (!added.ok()) {
       ++summary_.dropped;
@@ -73,9 +73,12 @@ int MapSession::add(const FrameSet& set) {
       continue;
     }
     frame_ms_.push_back(watch.elapsed_ms());
+    const MapperStats& after = mapper_.stats();
     records_.push_back({in->source, in->frame, in->t_us, mapper_.last_keyframe_of(in->source), *added,
-                        in->terrain, frame_ms_.back(), 1e3 * (mapper_.stats().match_s - match_s),
-                        1e3 * (mapper_.stats().solve_s - solve_s)});
+                        in->terrain, frame_ms_.back(), 1e3 * (after.match_s - before.match_s),
+                        1e3 * (after.solve_s - before.solve_s),
+                        after.solve_view_iterations - before.solve_view_iterations,
+                        after.solve_iterations - before.solve_iterations});
     ++summary_.terrain_frames[static_cast<int>(in->terrain.terrain)];
     if (*added && o_.preview) {
       // A loop closed moves keyframes drawn before (the window's, and a loop region's when it is
@@ -221,6 +224,7 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
   summary.peak_rss_mb = summary.phase_peak_mb[0] = peak_resident_mb();
   summary.tie_mb = static_cast<double>(mapper_.tie_bytes()) / 1048576.0;
   summary.max_memory_bytes = o_.max_memory_bytes;
+  summarise_seams_as_built(mapper_, &summary);
   const double held_mb = bound_final_solve();
   reset_peak_resident();
   const PoseGraphReport final_solve = mapper_.finish();
@@ -253,11 +257,13 @@ Result<MapSummary> MapSession::finish(ThreadPool* pool) {
       "{} keyframes of {} frames: {} registered, {} by telemetry, {} unplaced; {} ties ({} pairs refused, {} "
       "against the telemetry), {} loops closed; "
       "final solve {:.2f} px rms in {:.1f} s; seams (median px): along paths {:.2f} ({}), loops {:.2f} ({}), "
-      "between sources {:.2f} ({})",
+      "between sources {:.2f} ({}); before the final solve: along paths {:.2f}, loops {:.2f} (p95 {:.2f}), "
+      "between sources {:.2f}",
       summary.keyframes, summary.source_frames, summary.registered, summary.telemetry, summary.unplaced,
       summary.ties, summary.rejected_pairs, summary.contradicting_pairs, summary.loops, summary.rms_px,
       final_solve.seconds, summary.seam_px[0], summary.seam_ties[0], summary.seam_px[1], summary.seam_ties[1],
-      summary.seam_px[2], summary.seam_ties[2]);
+      summary.seam_px[2], summary.seam_ties[2], summary.built_seam_px[0], summary.built_seam_px[1],
+      summary.built_seam_p95_px[1], summary.built_seam_px[2]);
   if (summary.parallax_px[0] > 2.0 * std::max(summary.seam_px[0], 0.1))
     spdlog::info(
         "the ground is not flat: drawn on planes its overlaps would part by {:.1f} px (median, p95 {:.1f}); "

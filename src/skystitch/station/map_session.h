@@ -85,6 +85,10 @@ struct MapSummary {
   // Where the map's seams meet (Mapper::tie_residual_px), median over the ties of each kind, and
   // how many there are: along a path, loops closed, between sources (px; 0 where none).
   double seam_px[3] = {0, 0, 0};
+  // The same before the final solve: the seams as the map was built and shown live (median and p95
+  // over the ties of each kind; px). Where these grow and the final ones do not, the incremental
+  // solves left the map strained.
+  double built_seam_px[3] = {0, 0, 0}, built_seam_p95_px[3] = {0, 0, 0};
   // The overlaps' parallax: the same residual with each keyframe drawn on its own plane, as a map
   // without heights would draw it (median and p95 over the ties of each kind; px).
   double parallax_px[3] = {0, 0, 0}, parallax_p95_px[3] = {0, 0, 0};

@@ -29,6 +29,8 @@ Status write_frames_jsonl(const std::string& path, const std::vector<MapFrameRec
                         {"mapper_ms", r.mapper_ms},
                         {"match_ms", r.match_ms},
                         {"solve_ms", r.solve_ms},
+                        {"solve_view_iterations", r.solve_view_iterations},
+                        {"solve_iterations", r.solve_iterations},
                         {"terrain", enum_name(kTerrainClassNames, r.terrain.terrain)},
                         {"texture", r.terrain.texture},
                         {"ambiguity", r.terrain.ambiguity},

@@ -27,6 +27,9 @@ struct MapFrameRecord {
   TerrainMeasure terrain;
   double mapper_ms = 0.0;  // the mapper's time on it (terrain measure, keyframe choice, matching, solves)
   double match_ms = 0.0, solve_ms = 0.0;  // of it, a keyframe's matching (its pairs) and its solves
+  // Its solves' work (MapperStats::solve_view_iterations) and iterations: their cost, whatever else
+  // the machine runs.
+  int64_t solve_view_iterations = 0, solve_iterations = 0;
 };
 
 // frames.jsonl: per frame its source id, frame, t_us, mapper_ms, terrain class and measures, whether it is a
