@@ -1,6 +1,7 @@
 #include "skystitch/station/map_files.h"
 
 #include <algorithm>
+#include <array>
 #include <filesystem>
 #include <fstream>
 #include <optional>
@@ -116,6 +117,20 @@ std::vector<FootprintFeature> footprints(const Mapper& mapper, const MapSources&
 
 void bucket_means(const std::vector<double>& v, double out[3]);
 
+namespace {
+
+// Per kind of tie (Mapper::TieKind), each tie's residual (Mapper::tie_residual_px).
+std::array<std::vector<double>, 3> residuals_by_tie_kind(const Mapper& mapper, bool on_planes) {
+  std::array<std::vector<double>, 3> out;
+  for (size_t t = 0; t < mapper.ties().size(); ++t)
+    out[static_cast<size_t>(mapper.tie_kind(t))].push_back(mapper.tie_residual_px(t, on_planes));
+  return out;
+}
+
+double p95(const std::vector<double>& v) { return v.empty() ? 0.0 : quantile(v, 0.95); }
+
+}  // namespace
+
 void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSummary* s) {
   for (const MapKeyframe& kf : mapper.keyframes()) {
     s->registered += kf.state == KeyframeState::kRegistered;
@@ -132,28 +147,22 @@ void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSum
   s->whole_solves = mapper.stats().whole_solves;
   s->rejected_pairs = mapper.stats().rejected_pairs;
   s->contradicting_pairs = mapper.stats().contradicting_pairs;
-  std::vector<double> seams[3], parallax[3];
-  for (size_t t = 0; t < mapper.ties().size(); ++t) {
-    const int kind = static_cast<int>(mapper.tie_kind(t));
-    seams[kind].push_back(mapper.tie_residual_px(t));
-    parallax[kind].push_back(mapper.tie_residual_px(t, true));
-  }
+  const auto seams = residuals_by_tie_kind(mapper, false);
+  const auto parallax = residuals_by_tie_kind(mapper, true);
   for (int kind = 0; kind < 3; ++kind) {
     s->seam_px[kind] = median(seams[kind]);
     s->parallax_px[kind] = median(parallax[kind]);
-    s->parallax_p95_px[kind] = parallax[kind].empty() ? 0.0 : quantile(parallax[kind], 0.95);
+    s->parallax_p95_px[kind] = p95(parallax[kind]);
     s->seam_ties[kind] = static_cast<int64_t>(seams[kind].size());
   }
   bucket_means(frame_ms, s->ms_per_frame);
 }
 
 void summarise_seams_as_built(const Mapper& mapper, MapSummary* s) {
-  std::vector<double> seams[3];
-  for (size_t t = 0; t < mapper.ties().size(); ++t)
-    seams[static_cast<int>(mapper.tie_kind(t))].push_back(mapper.tie_residual_px(t));
+  const auto seams = residuals_by_tie_kind(mapper, false);
   for (int kind = 0; kind < 3; ++kind) {
     s->built_seam_px[kind] = median(seams[kind]);
-    s->built_seam_p95_px[kind] = seams[kind].empty() ? 0.0 : quantile(seams[kind], 0.95);
+    s->built_seam_p95_px[kind] = p95(seams[kind]);
   }
 }
 
@@ -393,8 +402,9 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   const bool own_spill = to.spill_dir.empty();
   if (own_spill) to.spill_dir = (fs::path(out_dir) / "tiles.spill").string();
   // GDAL's cache while writing: the keyframes' share, spilled by then (below); an eighth of a process bound.
-  int64_t raster_cache = std::max<int64_t>(16ll << 20, mapper.options().keyframe_store.max_memory_bytes);
-  if (o.max_memory_bytes > 0) raster_cache = std::max<int64_t>(16ll << 20, o.max_memory_bytes / 8);
+  int64_t raster_cache =
+      std::max<int64_t>(kMemoryFloorBytes, mapper.options().keyframe_store.max_memory_bytes);
+  if (o.max_memory_bytes > 0) raster_cache = std::max<int64_t>(kMemoryFloorBytes, o.max_memory_bytes / 8);
   const Eigen::Vector2d origin(0.0, 0.0);
   int failed = 0;
   std::vector<double> blend_ms;
@@ -418,10 +428,10 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
   if (o.max_memory_bytes > 0) {
     // The tiles take what the heights left of the bound, beside GDAL's cache.
     const int64_t left = o.max_memory_bytes - static_cast<int64_t>(s->rss_mb[2] * 1048576.0) - raster_cache;
-    if (left < (16ll << 20))
+    if (left < (kMemoryFloorBytes))
       spdlog::warn("with the heights the map holds {:.0f} MB of --max-memory {} MB: its tiles take 16 MB",
                    s->rss_mb[2], o.max_memory_bytes >> 20);
-    to.max_memory_bytes = std::max<int64_t>(16ll << 20, std::min(to.max_memory_bytes, left));
+    to.max_memory_bytes = std::max<int64_t>(kMemoryFloorBytes, std::min(to.max_memory_bytes, left));
   }
   TileMap tiles(to);
   // Over measured heights every keyframe is orthorectified; without, each lies on its own plane.

@@ -206,12 +206,12 @@ double MapSession::bound_final_solve() {
   return_free_memory();
   const double held_mb = resident_mb();
   const int64_t left = o_.max_memory_bytes - static_cast<int64_t>(held_mb * 1048576.0);
-  if (left < (16ll << 20))
+  if (left < (kMemoryFloorBytes))
     spdlog::warn(
         "after the frames the map holds {:.0f} MB of --max-memory {} MB: the final solve takes 16 MB",
         held_mb, o_.max_memory_bytes >> 20);
   const int64_t bound = mapper_.options().graph.max_memory_bytes;
-  mapper_.set_solve_memory(std::max<int64_t>(16ll << 20, bound > 0 ? std::min(bound, left) : left));
+  mapper_.set_solve_memory(std::max<int64_t>(kMemoryFloorBytes, bound > 0 ? std::min(bound, left) : left));
   return held_mb;
 }
 

@@ -26,6 +26,10 @@
 
 namespace skystitch {
 
+// The least memory the final solve, the tiles and GDAL's cache each keep under --max-memory, however
+// little the rest of the process leaves them.
+inline constexpr int64_t kMemoryFloorBytes = 16ll << 20;
+
 struct MapSessionOptions {
   MapperOptions mapper;
   TileMapOptions tiles;  // spill_dir empty: OUT_DIR/tiles.spill, removed at the end
