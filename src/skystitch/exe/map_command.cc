@@ -65,6 +65,11 @@ void add_mapper_options(CLI::App* sub, MapperOptions& m) {
                 "Earlier overlapping keyframes each keyframe is matched with, beyond its predecessor (count)")
       ->check(Range(0, 64))
       ->capture_default_str();
+  g->add_option("--carried-points", m.max_carried_per_tie,
+                "Points of the older keyframe's other ties found again in the newer one, kept per pair; 0 = "
+                "all (count)")
+      ->check(Range(0, 100000))
+      ->capture_default_str();
   g->add_option("--min-inliers", m.min_inliers, "RANSAC inliers a pair needs (count)")
       ->check(Range(8, 100000))
       ->capture_default_str();

@@ -1,5 +1,5 @@
 skystitch_add_module(NAME map
-  SOURCES tile_map.cc seam_cut.cc pose_graph.cc keyframe_store.cc mapper.cc mapper_solve.cc mapper_pairs.cc mapper_heights.cc mapper_dense.cc map_export.cc map_raster.cc height_map.cc
+  SOURCES tile_map.cc seam_cut.cc pose_graph.cc keyframe_store.cc mapper.cc mapper_solve.cc mapper_pairs.cc mapper_heights.cc mapper_dense.cc point_tracks.cc map_export.cc map_raster.cc height_map.cc
   PUBLIC_LIBS skystitch_util skystitch_geo skystitch_geometry skystitch_sensor skystitch_feature
     skystitch_match skystitch_estimate opencv_core Eigen3::Eigen
   PRIVATE_LIBS opencv_imgproc opencv_imgcodecs opencv_calib3d opencv_video opencv_stitching Ceres::ceres GDAL::GDAL spdlog::spdlog)

@@ -67,6 +67,7 @@ OptionProblems MapperOptions::check() const {
       .require(min_neighbour_overlap > 0.0 && min_neighbour_overlap < 1.0, "min_neighbour_overlap",
                min_neighbour_overlap, "must be in (0, 1)")
       .at_least("max_points_per_tie", max_points_per_tie, 8)
+      .at_least("max_carried_per_tie", max_carried_per_tie, 0)
       .at_least("min_inliers", min_inliers, 8)
       .above("gps_sigma_m", gps_sigma_m, 0.0)
       .above("altitude_sigma_m", altitude_sigma_m, 0.0)

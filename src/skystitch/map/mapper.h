@@ -66,6 +66,10 @@ struct MapperOptions {
   double loop_seam_px = 1.0;  // a loop whose seam the window solve leaves above this re-solves everything
   double min_neighbour_overlap = 0.15;  // footprint overlap share (of the smaller) for a map neighbour
   int max_points_per_tie = 100;         // matches kept per pair (spread over the overlap)
+  // Points of the older keyframe's other ties found again in the newer one, kept per pair (spread;
+  // 0: all of them). They tie consecutive pairs' scales together; beyond a hundred they only repeat
+  // the ground that b's other ties already see.
+  int max_carried_per_tie = 100;
   int min_inliers = 25;                 // fewer RANSAC inliers: the pair is not used
   double max_parallax_px = 80.0;        // relief: matches this far off the pair's homography may still tie
   // After a solve, a tie point whose reprojection stays beyond the larger of this (px per detection

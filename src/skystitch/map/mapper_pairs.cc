@@ -2,6 +2,7 @@
 // map, and blending the placed keyframes (mapper.h).
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <optional>
 #include <set>
 #include <utility>
@@ -10,7 +11,6 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
-#include <opencv2/video/tracking.hpp>
 #include <spdlog/spdlog.h>
 
 #include "skystitch/estimate/homography_estimator.h"
@@ -123,42 +123,6 @@ const cv::Mat& Mapper::grey_of(size_t k) {
   return decoded;
 }
 
-std::vector<std::optional<Eigen::Vector2d>> track_points(const cv::Mat& from, const cv::Mat& to,
-                                                         const Eigen::Matrix3d& to_from_from,
-                                                         const std::vector<Eigen::Vector2d>& points,
-                                                         double max_shift_px) {
-  std::vector<std::optional<Eigen::Vector2d>> out(points.size());
-  if (points.empty() || from.empty() || to.empty()) return out;
-  cv::Matx33d h;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) h(r, c) = to_from_from(r, c);
-  cv::Mat warped;
-  cv::warpPerspective(to, warped, h, from.size(), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                      cv::BORDER_CONSTANT);
-  std::vector<cv::Point2f> start, tracked, back;
-  for (const Eigen::Vector2d& x : points)
-    start.emplace_back(static_cast<float>(x.x()), static_cast<float>(x.y()));
-  std::vector<uchar> ok, ok_back;
-  std::vector<float> err;
-  const cv::TermCriteria stop(cv::TermCriteria::COUNT | cv::TermCriteria::EPS, 30, 0.01);
-  // Two pyramid levels follow some 40 px of parallax; more would reach the black beyond `to`.
-  const int levels = 2;
-  cv::calcOpticalFlowPyrLK(from, warped, start, tracked, ok, err, cv::Size(21, 21), levels, stop);
-  cv::calcOpticalFlowPyrLK(warped, from, tracked, back, ok_back, err, cv::Size(21, 21), levels, stop);
-  for (size_t q = 0; q < start.size(); ++q) {
-    if (!ok[q] || !ok_back[q]) continue;
-    const Eigen::Vector2d s(start[q].x, start[q].y), t(tracked[q].x, tracked[q].y), bk(back[q].x, back[q].y);
-    if ((bk - s).norm() > 0.25 || (t - s).norm() > max_shift_px) continue;
-    if (t.x() < 10 || t.y() < 10 || t.x() > from.cols - 11 || t.y() > from.rows - 11) continue;
-    const Eigen::Vector3d q3 = to_from_from * t.homogeneous();
-    if (std::abs(q3.z()) < 1e-12) continue;
-    const Eigen::Vector2d in_to = q3.hnormalized();
-    if (in_to.x() < 10 || in_to.y() < 10 || in_to.x() > to.cols - 11 || in_to.y() > to.rows - 11) continue;
-    out[q] = in_to;
-  }
-  return out;
-}
-
 void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
   if (tie->xi.size() < 8) return;
   const size_t a = static_cast<size_t>(tie->i), b = static_cast<size_t>(tie->j);
@@ -180,7 +144,7 @@ void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
   // The points b's earlier ties see, found again in a: one ground point seen three times.
   const Eigen::Matrix3d a_from_b = b_from_a.inverse();
   std::set<std::pair<int, int>> roots;
-  std::vector<Eigen::Vector2d> in_b;
+  std::vector<Eigen::Vector2d> in_b, in_a;
   std::vector<std::array<int, 2>> root_of;
   for (const size_t t : ties_of_[b]) {
     const TiePoints& other = ties_[t];
@@ -195,14 +159,33 @@ void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
       if (xa.x() < 16 || xa.y() < 16 || xa.x() > grey_a.cols - 17 || xa.y() > grey_a.rows - 17) continue;
       if (!roots.insert({root[0], root[1]}).second) continue;
       in_b.push_back(x);
+      in_a.push_back(xa);
       root_of.push_back(root);
     }
   }
-  const auto carried = track_points(grey_b, grey_a, a_from_b, in_b, options_.max_parallax_px);
+  // At most max_carried_per_tie, spread over a (b's ties see the same ground again and again), and
+  // half as many spares spread over the rest, as tracking loses some.
+  std::vector<size_t> all(in_b.size());
+  for (size_t q = 0; q < all.size(); ++q) all[q] = q;
+  const int cap = options_.max_carried_per_tie;
+  std::vector<size_t> order = cap > 0 ? spread(in_a, all, grey_a.cols, grey_a.rows, cap) : all;
+  if (order.size() < all.size()) {
+    std::vector<char> taken(all.size(), 0);
+    for (size_t q : order) taken[q] = 1;
+    std::vector<size_t> rest;
+    std::copy_if(all.begin(), all.end(), std::back_inserter(rest), [&](size_t q) { return !taken[q]; });
+    for (size_t q : spread(in_a, rest, grey_a.cols, grey_a.rows, cap / 2)) order.push_back(q);
+  }
+  std::vector<Eigen::Vector2d> chosen_b;
+  for (size_t q : order) chosen_b.push_back(in_b[q]);
+  const auto carried = track_points(grey_b, grey_a, a_from_b, chosen_b, options_.max_parallax_px);
   tie->same_as.assign(tie->xi.size(), {-1, -1});
-  for (size_t q = 0; q < carried.size(); ++q) {
-    if (!carried[q]) continue;
-    tie->xi.push_back(*carried[q]);
+  int kept = 0;
+  for (size_t o = 0; o < carried.size(); ++o) {
+    const size_t q = order[o];
+    if (!carried[o] || (cap > 0 && kept >= cap)) continue;
+    ++kept;
+    tie->xi.push_back(*carried[o]);
     tie->xj.push_back(in_b[q]);
     tie->same_as.push_back(root_of[q]);
     tie->points.clear();  // seeded later: own points triangulated, carried ones their root's

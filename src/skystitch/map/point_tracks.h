@@ -1,4 +1,4 @@
-// Points of one keyframe found again in another by Lucas-Kanade (mapper_pairs.cc): shared by the
+// Points of one keyframe found again in another by Lucas-Kanade (point_tracks.cc): shared by the
 // ties' refinement and the dense parallax heights (mapper_dense.cc).
 #pragma once
 

@@ -79,10 +79,11 @@ struct PoseGraphOptions {
 };
 
 // What one view of a point (a reprojection residual) costs a solve: Ceres's residual block and cost
-// function, its Jacobian and its share of the Schur complement (bytes; measured by the peak resident
-// memory of bench/map_cost.sh's final solve over its views: 743 over 664 070 views, 796 over 932 077
-// of 1265 keyframes; the pose blocks' share grows with the keyframes).
-constexpr int64_t kSolveBytesPerView = 850;
+// function, its Jacobian and its share of the Schur complement (bytes). Measured as the memory the
+// final solve of bench/map_cost.sh's survey added at its peak over its views: 880 MB over 833 345
+// views (1107 a view) with at most 100 carried points a tie, 594 MB over 639 742 (974) with all of
+// them; a view of a point seen twice costs more than one of a point seen many times.
+constexpr int64_t kSolveBytesPerView = 1150;
 
 struct PoseGraphReport {
   bool converged = false;
