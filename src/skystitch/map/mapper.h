@@ -52,15 +52,21 @@ struct MapperOptions {
   Positioning positioning = Positioning::kGps;
   double keyframe_overlap =
       0.7;                    // a frame becomes a keyframe when it shares less than this with the last one
-  int window = 8;             // newest keyframes the incremental solve moves
+  // Newest keyframes the incremental solve moves. Strips laid beside earlier ones strain against
+  // them where the solve holds too short a stretch of the new strip: over bench/map_cost.sh's
+  // survey in 20 strips, 8 left the final map 0.26 m (p95, 9 GSD) from the truth after a similarity
+  // and its loop seams 3.6 px (p95) as built; 16 left 0.04 m and 2.8 px.
+  int window = 16;
   // The incremental solves' iterations at most (the window's and a loop region's; the final solve
   // takes up to 100). They place keyframes for the next ones' matching, most in 4-6 iterations; a
   // few converge slowly, and the final solve settles what they leave.
   int incremental_iterations = 10;
-  // And they stop once an iteration gains less than this share of the cost. Past their first 3-5
-  // iterations the robust loss leaves a slow tail, each iteration gaining 1e-5 to 1e-4 of the cost
-  // (traced on bench/map_cost.sh's survey); the final solve goes on to Ceres's 1e-6.
-  double incremental_tolerance = 1e-4;
+  // And they stop once an iteration gains less than this share of the cost. Traced over long
+  // lawnmower surveys, a window's cost falls three- to fourfold in its first two iterations and by
+  // the third or fourth is within 0.5 % of where 40 iterations leave it; the rest is a slow tail
+  // (1e-5 to 1e-4 of the cost an iteration) that moves no keyframe the next one's matching would
+  // notice. The final solve goes on to Ceres's 1e-6.
+  double incremental_tolerance = 1e-3;
   int map_neighbours = 4;     // earlier keyframes (beyond the predecessor) a keyframe is matched with
   bool move_loop_ends = true;  // the window's solve also moves the earlier keyframes its loops reach
   double loop_seam_px = 1.0;  // a loop whose seam the window solve leaves above this re-solves everything

@@ -258,7 +258,8 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
       m.summary.built_seam_px[1], m.summary.built_seam_p95_px[1], m.summary.built_seam_px[0],
       static_cast<long>(m.summary.whole_solves));
   // The incremental solves move the earlier keyframes a loop reaches (MapperOptions::move_loop_ends):
-  // measured 0.029 px median and 0.034 p95; held fixed, 0.037 and 0.047.
+  // measured 0.024 px median and 0.030 p95 (at 965de69 0.029 and 0.034; held fixed there, 0.037 and
+  // 0.047).
   EXPECT_LT(m.summary.built_seam_p95_px[1], 0.04);
   EXPECT_LE(stats(m, "local").median_gsd, 1.0);
   // The loops closed moved keyframes drawn earlier: the preview was drawn again where they are.
