@@ -58,7 +58,7 @@ struct MapperOptions {
   // and its loop seams 3.6 px (p95) as built; 16 left 0.04 m and 2.8 px.
   int window = 16;
   // The incremental solves' iterations at most (the window's and a loop region's; the final solve
-  // takes up to 100). They place keyframes for the next ones' matching, most in 4-6 iterations; a
+  // takes up to 100). They place keyframes for the next ones' matching, in about 3 iterations; a
   // few converge slowly, and the final solve settles what they leave.
   int incremental_iterations = 10;
   // And they stop once an iteration gains less than this share of the cost. Traced over long
