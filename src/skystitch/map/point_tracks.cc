@@ -1,6 +1,8 @@
 // Points of one keyframe found again in another (point_tracks.h).
 #include "skystitch/map/point_tracks.h"
 
+#include <cmath>
+
 #include <opencv2/imgproc.hpp>
 #include <opencv2/video/tracking.hpp>
 
