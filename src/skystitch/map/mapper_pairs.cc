@@ -181,9 +181,9 @@ void Mapper::refine_tie(TiePoints* tie, const Eigen::Matrix3d& b_from_a) {
   const auto carried = track_points(grey_b, grey_a, a_from_b, chosen_b, options_.max_parallax_px);
   tie->same_as.assign(tie->xi.size(), {-1, -1});
   int kept = 0;
-  for (size_t o = 0; o < carried.size(); ++o) {
+  for (size_t o = 0; o < carried.size() && (cap == 0 || kept < cap); ++o) {
+    if (!carried[o]) continue;
     const size_t q = order[o];
-    if (!carried[o] || (cap > 0 && kept >= cap)) continue;
     ++kept;
     tie->xi.push_back(*carried[o]);
     tie->xj.push_back(in_b[q]);

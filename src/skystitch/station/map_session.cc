@@ -206,7 +206,7 @@ double MapSession::bound_final_solve() {
   return_free_memory();
   const double held_mb = resident_mb();
   const int64_t left = o_.max_memory_bytes - static_cast<int64_t>(held_mb * 1048576.0);
-  if (left < (kMemoryFloorBytes))
+  if (left < kMemoryFloorBytes)
     spdlog::warn(
         "after the frames the map holds {:.0f} MB of --max-memory {} MB: the final solve takes 16 MB",
         held_mb, o_.max_memory_bytes >> 20);
