@@ -61,6 +61,11 @@ void add_mapper_options(CLI::App* sub, MapperOptions& m) {
                 "final solve's is 1e-6 (fraction)")
       ->check(Range(1e-12, 1.0))
       ->capture_default_str();
+  g->add_option("--relax-growth", m.relax_growth,
+                "Every keyframe is solved together from 64 keyframes on, again each time the map has grown "
+                "by this factor; 0 = only at the end (factor)")
+      ->check(Range(0.0, 100.0))
+      ->capture_default_str();
   g->add_option("--map-neighbours", m.map_neighbours,
                 "Earlier overlapping keyframes each keyframe is matched with, beyond its predecessor (count)")
       ->check(Range(0, 64))

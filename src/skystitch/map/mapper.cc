@@ -61,6 +61,10 @@ OptionProblems MapperOptions::check() const {
       .at_least("window", window, 2)
       .at_least("incremental_iterations", incremental_iterations, 1)
       .above("incremental_tolerance", incremental_tolerance, 0.0)
+      .require(relax_growth == 0.0 || (relax_growth > 1.0 && relax_growth <= 100.0), "relax_growth",
+               relax_growth, "must be 0 or in (1, 100]")
+      .at_least("relax_first", relax_first, 2)
+      .at_least("relax_views_per_keyframe", relax_views_per_keyframe, 10)
       .at_least("map_neighbours", map_neighbours, 0)
       .above("loop_seam_px", loop_seam_px, 0.0)
       .above("reject_px", reject_px, 0.0)
@@ -333,6 +337,16 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
     solve_window(false, 0, std::vector<size_t>(region.begin(), region.end()));
   }
   reject_outliers(ties_of_[k]);
+  // What the windows left unsettled between strips, settled over the whole map at geometrically
+  // growing intervals (MapperOptions::relax_growth).
+  if (options_.relax_growth > 1.0) {
+    if (next_relax_ == 0) next_relax_ = static_cast<size_t>(options_.relax_first);
+    if (keyframes_.size() >= next_relax_) {
+      relax();
+      next_relax_ = std::max(keyframes_.size() + static_cast<size_t>(options_.window),
+                             static_cast<size_t>(std::ceil(keyframes_.size() * options_.relax_growth)));
+    }
+  }
   stats_.solve_s += solve_watch.elapsed_s();
 }
 
@@ -371,17 +385,7 @@ void Mapper::place_fallback(size_t k, size_t p, const Eigen::Matrix3d* p_from_k,
 
 std::optional<Eigen::Vector3d> rays_meet(const MapKeyframe& a, const Eigen::Vector2d& x_a,
                                          const MapKeyframe& b, const Eigen::Vector2d& x_b, double min_sin2) {
-  const Eigen::Vector3d ca = a.pose.centre(), cb = b.pose.centre();
-  const Eigen::Vector3d da =
-      (a.pose.enu_from_cam() * a.camera_matrix.inverse() * x_a.homogeneous()).normalized();
-  const Eigen::Vector3d db =
-      (b.pose.enu_from_cam() * b.camera_matrix.inverse() * x_b.homogeneous()).normalized();
-  const double ab = da.dot(db), d = 1.0 - ab * ab;
-  if (!(d > min_sin2)) return std::nullopt;
-  const Eigen::Vector3d w = ca - cb;
-  const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
-  if (!(ta > 0.0 && tb > 0.0)) return std::nullopt;
-  return Eigen::Vector3d(0.5 * (ca + ta * da + cb + tb * db));
+  return rays_meet(a.camera_matrix, a.pose, x_a, b.camera_matrix, b.pose, x_b, min_sin2);
 }
 
 namespace {

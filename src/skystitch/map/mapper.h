@@ -67,6 +67,19 @@ struct MapperOptions {
   // (1e-5 to 1e-4 of the cost an iteration) that moves no keyframe the next one's matching would
   // notice. The final solve goes on to Ceres's 1e-6.
   double incremental_tolerance = 1e-3;
+  // Every keyframe is solved together, over a share of the ties' points, once the map has
+  // relax_first keyframes and again each time it has grown by relax_growth since (0: only at the end).
+  // Held fixed once they leave the window, earlier strips keep what their windows left unsettled,
+  // and each strip was fitted to the last one's: over bench/map_cost.sh's survey in 20 strips the
+  // window solves strained from the 9th strip on (iterations per keyframe 2.8 rising to 8, loop seams
+  // as built 2.8 px p95); relaxed at 64, 96, 144 ... 1094 keyframes they stayed at 2.7 to the end
+  // (seams 0.05 px). Growing geometrically, the relaxations cost about three times one of the size
+  // the map ends at, shared over all its frames: flat per frame as the map grows.
+  double relax_growth = 1.5;
+  int relax_first = 64;
+  // The relaxation's share of the ties' points, in views per keyframe (the final solve takes all
+  // that --max-memory lets it); the points it leaves out are put where their rays then meet.
+  int relax_views_per_keyframe = 150;
   int map_neighbours = 4;     // earlier keyframes (beyond the predecessor) a keyframe is matched with
   bool move_loop_ends = true;  // the window's solve also moves the earlier keyframes its loops reach
   double loop_seam_px = 1.0;  // a loop whose seam the window solve leaves above this re-solves everything
@@ -150,6 +163,8 @@ struct MapperStats {
   int64_t attitude_flagged = 0;     // keyframes whose reported heading the images overruled
   int64_t loops = 0;                // keyframes tied beyond the window (loops closed)
   int64_t whole_solves = 0;         // loop regions re-solved (at most one per window of keyframes)
+  int64_t relaxations = 0;          // every keyframe solved together while mapping (relax_growth)
+  double relax_s = 0.0;             // their time, also counted in solve_s
   // The largest disagreement between where a source's telemetry moved its view since its last
   // keyframe and where its images (the flow) moved it, and at which frame (m; -1: none measured).
   double telemetry_slide_m = 0.0;
@@ -298,6 +313,12 @@ class Mapper {
   // Solves the newest `window` keyframes (whole: every placed one), and the keyframes in `also`,
   // with at least min_iterations.
   PoseGraphReport solve_window(bool whole, int min_iterations = 0, const std::vector<size_t>& also = {});
+  // Solves with the keyframes `moved` variable (sorted, unique) under options o.
+  PoseGraphReport solve_moving(const std::vector<size_t>& moved, const PoseGraphOptions& o);
+  // Solves every keyframe together over a share of the ties' points (relax_views_per_keyframe,
+  // within a quarter of the final solve's memory bound); the points left out are put where their
+  // rays then meet, not fitted.
+  PoseGraphReport relax();
   void update_ground_heights(const std::vector<size_t>& keyframes);
   // Tie point q's reprojection errors in the tie's keyframes i and j under the current poses (px; a
   // non-finite point or projection: infinity).
@@ -326,6 +347,7 @@ class Mapper {
   std::vector<std::vector<size_t>> ties_of_;  // per keyframe, the ties it is in
   std::vector<std::unique_ptr<SourceTrack>> tracks_;
   long last_whole_ = -1;  // the keyframe whose loop last re-solved the whole graph
+  size_t next_relax_ = 0;  // the keyframe count at which relax() runs next (0: not yet set)
   MapperStats stats_;
 };
 

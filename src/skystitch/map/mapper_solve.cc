@@ -77,16 +77,24 @@ int64_t Mapper::reject_outliers(const std::vector<size_t>& ties, bool whole_ties
 PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::vector<size_t>& also) {
   const size_t n = keyframes_.size();
   if (n == 0) return PoseGraphReport{};
-  std::vector<bool> variable(n, false);
   const size_t first = whole ? 0 : n - std::min(n, static_cast<size_t>(options_.window));
-  std::vector<size_t> use;
-  std::vector<char> used(ties_.size(), 0);
   std::vector<size_t> moved;
   for (size_t k = first; k < n; ++k) moved.push_back(k);
   for (size_t k : also)
     if (k < first) moved.push_back(k);
   std::sort(moved.begin(), moved.end());
   moved.erase(std::unique(moved.begin(), moved.end()), moved.end());
+  PoseGraphOptions o = options_.graph;
+  o.max_iterations = whole ? std::max(o.max_iterations, min_iterations) : options_.incremental_iterations;
+  if (!whole) o.function_tolerance = options_.incremental_tolerance;
+  return solve_moving(moved, o);
+}
+
+PoseGraphReport Mapper::solve_moving(const std::vector<size_t>& moved, const PoseGraphOptions& o) {
+  const size_t n = keyframes_.size();
+  std::vector<bool> variable(n, false);
+  std::vector<size_t> use;
+  std::vector<char> used(ties_.size(), 0);
   for (size_t k : moved) {
     if (keyframes_[k].state == KeyframeState::kUnplaced) continue;  // an unplaced keyframe has no ties
     variable[k] = true;
@@ -105,9 +113,6 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::
     priors[k] = keyframes_[k].prior;
     k_mats[k] = keyframes_[k].camera_matrix;
   }
-  PoseGraphOptions o = options_.graph;
-  o.max_iterations = whole ? std::max(o.max_iterations, min_iterations) : options_.incremental_iterations;
-  if (!whole) o.function_tolerance = options_.incremental_tolerance;
   const PoseGraphReport r = solve_pose_graph(&poses, priors, k_mats, variable, &ties_, use, o);
   spdlog::debug("map: solve at keyframe {}: {} keyframes moved, {} ties, {} views, {} iterations, {:.1f} ms",
                 n - 1, moved.size(), use.size(), r.views, r.iterations, r.seconds * 1e3);
@@ -116,6 +121,27 @@ PoseGraphReport Mapper::solve_window(bool whole, int min_iterations, const std::
   stats_.last_rms_px = r.rms_px;
   stats_.solve_view_iterations += r.views * r.iterations;
   stats_.solve_iterations += r.iterations;
+  return r;
+}
+
+PoseGraphReport Mapper::relax() {
+  const size_t n = keyframes_.size();
+  std::vector<size_t> moved(n);
+  for (size_t k = 0; k < n; ++k) moved[k] = k;
+  PoseGraphOptions o = options_.graph;
+  o.max_iterations = options_.incremental_iterations;
+  o.function_tolerance = options_.incremental_tolerance;
+  const int64_t budget = static_cast<int64_t>(n) * options_.relax_views_per_keyframe * kSolveBytesPerView;
+  o.max_memory_bytes = o.max_memory_bytes > 0 ? std::min(o.max_memory_bytes / 4, budget) : budget;
+  o.fit_left_out = false;
+  const Stopwatch watch;
+  const PoseGraphReport r = solve_moving(moved, o);
+  ++stats_.relaxations;
+  stats_.relax_s += watch.elapsed_s();
+  spdlog::debug(
+      "map: relaxed all {} keyframes over {} views (the other points put where their rays meet), {} "
+      "iterations, {:.1f} ms",
+      n, r.views, r.iterations, watch.elapsed_s() * 1e3);
   return r;
 }
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <set>
 #include <utility>
 
@@ -190,6 +191,20 @@ Eigen::Vector2d reproject(const Eigen::Matrix3d& camera_matrix, const MapPose& p
                           const Eigen::Vector3d& point) {
   const Eigen::Vector3d c = pose.enu_from_cam().transpose() * (point - pose.centre());
   return (camera_matrix * c).hnormalized();
+}
+
+std::optional<Eigen::Vector3d> rays_meet(const Eigen::Matrix3d& k_a, const MapPose& a,
+                                         const Eigen::Vector2d& x_a, const Eigen::Matrix3d& k_b,
+                                         const MapPose& b, const Eigen::Vector2d& x_b, double min_sin2) {
+  const Eigen::Vector3d ca = a.centre(), cb = b.centre();
+  const Eigen::Vector3d da = (a.enu_from_cam() * k_a.inverse() * x_a.homogeneous()).normalized();
+  const Eigen::Vector3d db = (b.enu_from_cam() * k_b.inverse() * x_b.homogeneous()).normalized();
+  const double ab = da.dot(db), d = 1.0 - ab * ab;
+  if (!(d > min_sin2)) return std::nullopt;
+  const Eigen::Vector3d w = ca - cb;
+  const double ta = (ab * db.dot(w) - da.dot(w)) / d, tb = (db.dot(w) - ab * da.dot(w)) / d;
+  if (!(ta > 0.0 && tb > 0.0)) return std::nullopt;
+  return Eigen::Vector3d(0.5 * (ca + ta * da + cb + tb * db));
 }
 
 namespace {
@@ -400,7 +415,7 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
   report.iterations = static_cast<int>(summary.iterations.size());
   // The points the bound left out, under the solved poses, in batches within the bound: each alone
   // with its views (the poses held), so the batches are independent.
-  if (left_out > 0) {
+  if (left_out > 0 && options.fit_left_out) {
     const int batches = static_cast<int>(std::max<int64_t>(1, (left_out + max_views - 1) / max_views));
     for (int b = 0; b < batches; ++b) {
       TieProblem problem(poses, camera_matrix, variable, ties, use, options, true);
@@ -408,6 +423,25 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
       ceres::Solver::Summary s;
       problem.solve(options.max_iterations, ceres::SPARSE_NORMAL_CHOLESKY, &s);
       report.views_after += problem.observations();
+    }
+  }
+  // Or, where they are not to be fitted, each put where its two rays now pass closest: a stand-in
+  // for the fit at a thousandth of its cost, as close where the rays cross at a fair angle. A point
+  // whose rays are nearly parallel, or that would move a quarter of its distance from camera j
+  // (a false match), keeps where it was.
+  if (left_out > 0 && !options.fit_left_out) {
+    for (size_t t : use) {
+      TiePoints& tie = (*ties)[t];
+      const auto i = static_cast<size_t>(tie.i), j = static_cast<size_t>(tie.j);
+      if (!variable[i] && !variable[j]) continue;
+      for (size_t m = 0; m < tie.points.size(); ++m) {
+        if (tie.carried(m) || tie.is_rejected(m) || taken(static_cast<int>(t), static_cast<int>(m))) continue;
+        const auto p = rays_meet(camera_matrix[i], (*poses)[i], tie.xi[m], camera_matrix[j], (*poses)[j],
+                                 tie.xj[m], 1e-6);
+        const Eigen::Vector3d was(tie.points[m][0], tie.points[m][1], tie.points[m][2]);
+        if (p && (*p - was).norm() < 0.25 * (was - (*poses)[j].centre()).norm())
+          tie.points[m] = {p->x(), p->y(), p->z()};
+      }
     }
   }
   // Carried points read their shared point back.

@@ -12,6 +12,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -75,6 +76,9 @@ struct PoseGraphOptions {
   // takes an equal share of every tie's points (counted, about 12 or more each) and the points it left out
   // are then fitted under the solved poses, in independent batches within the bound.
   int64_t max_memory_bytes = 0;
+  // Whether the points max_memory_bytes left out are then fitted under the solved poses. Not: each
+  // is put where its two rays pass closest under them (rays_meet), much cheaper (Mapper::relax).
+  bool fit_left_out = true;
   OptionProblems check() const;
 };
 
@@ -99,6 +103,13 @@ struct PoseGraphReport {
 // height 0 when the ray is parallel to the ground).
 std::array<double, 3> ground_point(const Eigen::Matrix3d& camera_matrix, const MapPose& pose,
                                    const Eigen::Vector2d& x);
+
+// Where the ray of pixel x_a of camera a (K k_a) and that of x_b of camera b pass closest (their
+// midpoint); nullopt where they meet behind a camera or cross at an angle whose sine squared is
+// min_sin2 or less.
+std::optional<Eigen::Vector3d> rays_meet(const Eigen::Matrix3d& k_a, const MapPose& a,
+                                         const Eigen::Vector2d& x_a, const Eigen::Matrix3d& k_b,
+                                         const MapPose& b, const Eigen::Vector2d& x_b, double min_sin2);
 
 // Pixel of ENU point `point` in a camera (nonsense behind it; the solve's residuals are guarded).
 Eigen::Vector2d reproject(const Eigen::Matrix3d& camera_matrix, const MapPose& pose,

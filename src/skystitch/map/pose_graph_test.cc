@@ -165,45 +165,74 @@ TEST(PoseGraph, PriorsPullOnTheirOwnParts) {
   EXPECT_NEAR(std::atan2(-right.y(), right.x()) * 180 / 3.14159265358979, 30.0, 3.0);
 }
 
+// A strip whose cameras 1-4 start 1 m east and 0.5 m high, each with an altitude prior; its ties'
+// points start where their rays from j meet the ground.
+struct OffStrip {
+  Strip s = make_strip(0.1, 11);
+  std::vector<MapPose> poses = s.truth;
+  std::vector<PosePrior> priors = std::vector<PosePrior>(5);
+  std::vector<Eigen::Matrix3d> k = std::vector<Eigen::Matrix3d>(5, s.k);
+  static constexpr int64_t kViews = 4 * 80 * 2;
+  OffStrip() {
+    for (size_t c = 1; c < 5; ++c) {
+      poses[c].p[0] += 1.0;
+      poses[c].p[2] += 0.5;
+      priors[c].altitude = true;
+      priors[c].up_m = s.truth[c].p[2];
+    }
+    for (TiePoints& t : s.ties)
+      for (const Eigen::Vector2d& x : t.xj)
+        t.points.push_back(ground_point(s.k, poses[static_cast<size_t>(t.j)], x));
+  }
+  // Solved within a bound of a quarter of the views.
+  PoseGraphReport solve(bool fit_left_out) {
+    PoseGraphOptions o;
+    o.max_memory_bytes = kViews / 4 * kSolveBytesPerView;
+    o.fit_left_out = fit_left_out;
+    return solve_pose_graph(&poses, priors, k, {false, true, true, true, true}, &s.ties, {0, 1, 2, 3}, o);
+  }
+  // Points within 2 px of both their views.
+  int64_t close_points() const {
+    int64_t close = 0;
+    for (const TiePoints& t : s.ties) {
+      for (size_t m = 0; m < t.points.size(); ++m) {
+        const Eigen::Vector3d x(t.points[m][0], t.points[m][1], t.points[m][2]);
+        const double e = std::max((reproject(s.k, poses[static_cast<size_t>(t.i)], x) - t.xi[m]).norm(),
+                                  (reproject(s.k, poses[static_cast<size_t>(t.j)], x) - t.xj[m]).norm());
+        close += e < 2.0;
+      }
+    }
+    return close;
+  }
+};
+
 // A memory bound that holds a quarter of the views: the solve over the poses takes at most that
 // (an equal share of each tie's points) and still recovers the footprints (within 15 cm, where all
 // the points give 3 cm: a quarter of them measure less); every point it left out is fitted
 // afterwards under the solved poses (a point left where it started, 1 m off, reprojects tens of
 // pixels off).
 TEST(PoseGraph, AMemoryBoundSolvesOnAShareOfThePointsAndFitsTheRestAfter) {
-  Strip s = make_strip(0.1, 11);
-  std::vector<MapPose> poses = s.truth;
-  std::vector<PosePrior> priors(5);
-  for (size_t c = 1; c < 5; ++c) {
-    poses[c].p[0] += 1.0;
-    poses[c].p[2] += 0.5;
-    priors[c].altitude = true;
-    priors[c].up_m = s.truth[c].p[2];
-  }
-  for (TiePoints& t : s.ties)
-    for (const Eigen::Vector2d& x : t.xj)
-      t.points.push_back(ground_point(s.k, poses[static_cast<size_t>(t.j)], x));
-  const std::vector<Eigen::Matrix3d> k(5, s.k);
-  PoseGraphOptions o;
-  const int64_t all_views = 4 * 80 * 2;
-  o.max_memory_bytes = all_views / 4 * kSolveBytesPerView;
-  const PoseGraphReport r =
-      solve_pose_graph(&poses, priors, k, {false, true, true, true, true}, &s.ties, {0, 1, 2, 3}, o);
-  EXPECT_LE(r.views, all_views / 4);
-  EXPECT_GE(r.views, all_views / 8);
-  EXPECT_EQ(r.views + r.views_after, all_views);
+  OffStrip strip;
+  const PoseGraphReport r = strip.solve(true);
+  EXPECT_LE(r.views, OffStrip::kViews / 4);
+  EXPECT_GE(r.views, OffStrip::kViews / 8);
+  EXPECT_EQ(r.views + r.views_after, OffStrip::kViews);
   for (size_t c = 1; c < 5; ++c)
-    EXPECT_LT(footprint_error(s.k, poses[c], s.truth[c]), 0.15) << "camera " << c;
-  int64_t close = 0, points = 0;
-  for (const TiePoints& t : s.ties) {
-    for (size_t m = 0; m < t.points.size(); ++m, ++points) {
-      const Eigen::Vector3d x(t.points[m][0], t.points[m][1], t.points[m][2]);
-      const double e = std::max((reproject(s.k, poses[static_cast<size_t>(t.i)], x) - t.xi[m]).norm(),
-                                (reproject(s.k, poses[static_cast<size_t>(t.j)], x) - t.xj[m]).norm());
-      close += e < 2.0;
-    }
-  }
-  EXPECT_GE(close, points * 85 / 100);  // 10 % of the matches are a few px off
+    EXPECT_LT(footprint_error(strip.s.k, strip.poses[c], strip.s.truth[c]), 0.15) << "camera " << c;
+  EXPECT_GE(strip.close_points(), 4 * 80 * 85 / 100);  // 10 % of the matches are a few px off
+}
+
+// Told not to fit them (Mapper::relax), the solve puts each point it left out where its rays meet
+// under the solved poses: as close to its views as the fitted ones (left where they started, 1 m
+// off, three quarters of them would reproject tens of pixels off), with no fit after.
+TEST(PoseGraph, AMemoryBoundCanPutThePointsItLeftOutWhereTheirRaysMeet) {
+  OffStrip strip;
+  const PoseGraphReport r = strip.solve(false);
+  EXPECT_EQ(r.views_after, 0);
+  EXPECT_LE(r.views, OffStrip::kViews / 4);
+  for (size_t c = 1; c < 5; ++c)
+    EXPECT_LT(footprint_error(strip.s.k, strip.poses[c], strip.s.truth[c]), 0.15) << "camera " << c;
+  EXPECT_GE(strip.close_points(), 4 * 80 * 85 / 100);
 }
 
 }  // namespace

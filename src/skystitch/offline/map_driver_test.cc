@@ -231,6 +231,8 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   // keyframes' pictures and features 4 MB, the final solve and the tiles 16 MB each), the loops
   // reading older strips back from disk, and the map is as good.
   options.max_memory_bytes = 1;
+  // Its 29 keyframes relaxed together at 8 and 24 (MapperOptions::relax_first: 64 by default).
+  options.mapper.relax_first = 8;
   const Mapped m = map_and_eval(dir.file("scene"), dir.file("map"), options);
   const KeyframeStoreStats& ks = m.summary.keyframe_store;
   std::printf(
@@ -254,9 +256,15 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   EXPECT_LT(m.summary.seam_px[1], 2.0);
   std::printf(
       "[ map ] seams as built (before the final solve): loops %.3f px (p95 %.3f), along the path %.3f; "
-      "%ld loop regions re-solved\n",
+      "%ld loop regions re-solved; %ld relaxations in %.2f s\n",
       m.summary.built_seam_px[1], m.summary.built_seam_p95_px[1], m.summary.built_seam_px[0],
-      static_cast<long>(m.summary.whole_solves));
+      static_cast<long>(m.summary.whole_solves), static_cast<long>(m.summary.relaxations), m.summary.relax_s);
+  // The whole map relaxed each time it grew by half (MapperOptions::relax_growth), at least a window
+  // (16 keyframes) apart.
+  int64_t relaxations = 0;
+  for (int64_t at = 8; at <= m.summary.keyframes; at = std::max(at + 16, (at * 3 + 1) / 2)) ++relaxations;
+  EXPECT_EQ(relaxations, 2);
+  EXPECT_EQ(m.summary.relaxations, relaxations);
   // The incremental solves move the earlier keyframes a loop reaches (MapperOptions::move_loop_ends):
   // measured 0.024 px median and 0.030 p95 (at 965de69 0.029 and 0.034; held fixed there, 0.037 and
   // 0.047).

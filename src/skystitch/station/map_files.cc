@@ -145,6 +145,8 @@ void summarise(const Mapper& mapper, const std::vector<double>& frame_ms, MapSum
   s->loops = mapper.stats().loops;
   s->dropped += mapper.stats().dropped;
   s->whole_solves = mapper.stats().whole_solves;
+  s->relaxations = mapper.stats().relaxations;
+  s->relax_s = mapper.stats().relax_s;
   s->rejected_pairs = mapper.stats().rejected_pairs;
   s->contradicting_pairs = mapper.stats().contradicting_pairs;
   const auto seams = residuals_by_tie_kind(mapper, false);
@@ -209,6 +211,8 @@ Status write_json(const std::string& path, const Mapper& mapper, const MapSource
       {"dropped", s.dropped},
       {"rms_px", s.rms_px},
       {"whole_solves", s.whole_solves},
+      {"relaxations", s.relaxations},
+      {"relax_s", s.relax_s},
       {"rejected_pairs", s.rejected_pairs},
       {"contradicting_pairs", s.contradicting_pairs},
       {"attitude_flagged", mapper.stats().attitude_flagged},

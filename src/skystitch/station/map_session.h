@@ -86,6 +86,8 @@ struct MapSummary {
   double ms_per_frame[3] = {0, 0, 0};
   double blend_ms_per_keyframe[3] = {0, 0, 0};
   int64_t whole_solves = 0;
+  int64_t relaxations = 0;  // every keyframe solved together while mapping (MapperOptions::relax_growth)
+  double relax_s = 0.0;
   // Where the map's seams meet (Mapper::tie_residual_px), median over the ties of each kind, and
   // how many there are: along a path, loops closed, between sources (px; 0 where none).
   double seam_px[3] = {0, 0, 0};
