@@ -21,7 +21,7 @@ if [[ ! -f $work/scene/scene.json ]]; then
 fi
 /usr/bin/time -v "$bin" map "$work/scene" --out "$work/map" --max-memory "$memory" --quiet 2>&1 |
   grep -E "keyframes of|wrote|Maximum resident"
-jq '{keyframes, loops, whole_solves, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px,
+jq '{keyframes, loops, whole_solves, relaxations, relax_s, ms_per_frame, blend_ms_per_keyframe, tiles, seam_residual_px,
   seam_residual_px_as_built, seam_residual_p95_px_as_built, rms_px,
   reprojection_px, memory_mb, final_solve}' "$work/map/map.json"
 # Frames 1-100 fly the first strip alone, later ones also tie to the strip beside them: like is
