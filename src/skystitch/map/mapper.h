@@ -73,7 +73,7 @@ struct MapperOptions {
   // and each strip was fitted to the last one's: over bench/map_cost.sh's survey in 20 strips the
   // window solves strained from the 9th strip on (iterations per keyframe 2.8 rising to 8, loop seams
   // as built 2.8 px p95); relaxed at 64, 96, 144 ... 1094 keyframes they stayed at 2.7 to the end
-  // (seams 0.05 px). Growing geometrically, the relaxations cost about three times one of the size
+  // (seams 0.05 px p95). Growing geometrically, the relaxations cost about three times one of the size
   // the map ends at, shared over all its frames: flat per frame as the map grows.
   double relax_growth = 1.5;
   int relax_first = 64;

@@ -426,7 +426,8 @@ PoseGraphReport solve_pose_graph(std::vector<MapPose>* poses, const std::vector<
     }
   }
   // Or, where they are not to be fitted, each put where its two rays now pass closest: a stand-in
-  // for the fit at a thousandth of its cost, as close where the rays cross at a fair angle. A point
+  // for the fit, as close where the rays cross at a fair angle (a relaxation of 729 keyframes took
+  // 2.4 s so, 6.2 s fitting its points; the seams as built came out alike). A point
   // whose rays are nearly parallel, or that would move a quarter of its distance from camera j
   // (a false match), keeps where it was.
   if (left_out > 0 && !options.fit_left_out) {
