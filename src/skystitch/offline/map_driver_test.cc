@@ -245,8 +245,8 @@ TEST(MapDriver, ALawnmowerSurveyClosesLoopsWhereItsStripsMeet) {
   EXPECT_LE(ks.peak_resident_bytes, (4ll << 20) + ks.bytes / ks.keyframes * 2);
   EXPECT_GT(ks.reloaded, 0);
   EXPECT_EQ(m.summary.keyframes, ks.keyframes);
-  EXPECT_LE(m.summary.peak_tile_bytes, 16ll << 20);
-  EXPECT_LE(m.summary.solve_views, (16ll << 20) / kSolveBytesPerView);
+  EXPECT_LE(m.summary.peak_tile_bytes, kMemoryFloorBytes);
+  EXPECT_LE(m.summary.solve_views, kMemoryFloorBytes / kSolveBytesPerView);
   // A tie keeps at most 100 points of its own and 100 carried from the older keyframe's other ties
   // (MapperOptions::max_carried_per_tie): measured 15.8 KB a tie; with all of them carried, 27.7.
   std::printf("[ map ] ties %.1f KB each\n", m.summary.tie_mb * 1024.0 / static_cast<double>(m.summary.ties));

@@ -433,8 +433,8 @@ Status write_map(const Mapper& mapper, const MapSources& scene, const std::strin
     // The tiles take what the heights left of the bound, beside GDAL's cache.
     const int64_t left = o.max_memory_bytes - static_cast<int64_t>(s->rss_mb[2] * 1048576.0) - raster_cache;
     if (left < kMemoryFloorBytes)
-      spdlog::warn("with the heights the map holds {:.0f} MB of --max-memory {} MB: its tiles take 16 MB",
-                   s->rss_mb[2], o.max_memory_bytes >> 20);
+      spdlog::warn("with the heights the map holds {:.0f} MB of --max-memory {} MB: its tiles take {} MB",
+                   s->rss_mb[2], o.max_memory_bytes >> 20, kMemoryFloorBytes >> 20);
     to.max_memory_bytes = std::max<int64_t>(kMemoryFloorBytes, std::min(to.max_memory_bytes, left));
   }
   TileMap tiles(to);

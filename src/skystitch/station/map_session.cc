@@ -208,8 +208,8 @@ double MapSession::bound_final_solve() {
   const int64_t left = o_.max_memory_bytes - static_cast<int64_t>(held_mb * 1048576.0);
   if (left < kMemoryFloorBytes)
     spdlog::warn(
-        "after the frames the map holds {:.0f} MB of --max-memory {} MB: the final solve takes 16 MB",
-        held_mb, o_.max_memory_bytes >> 20);
+        "after the frames the map holds {:.0f} MB of --max-memory {} MB: the final solve takes {} MB",
+        held_mb, o_.max_memory_bytes >> 20, kMemoryFloorBytes >> 20);
   const int64_t bound = mapper_.options().graph.max_memory_bytes;
   mapper_.set_solve_memory(std::max<int64_t>(kMemoryFloorBytes, bound > 0 ? std::min(bound, left) : left));
   return held_mb;
