@@ -85,7 +85,10 @@ OptionProblems MapperOptions::check() const {
 }
 
 Mapper::Mapper(MapperOptions options, const LocalEnu& enu)
-    : options_(std::move(options)), enu_(enu), store_(options_.keyframe_store) {}
+    : options_(std::move(options)),
+      enu_(enu),
+      store_(options_.keyframe_store),
+      next_relax_(static_cast<size_t>(std::max(0, options_.relax_first))) {}
 Mapper::~Mapper() = default;
 
 std::shared_ptr<const KeyframeData> Mapper::keyframe_data(size_t k, bool keep) const {
@@ -340,7 +343,6 @@ void Mapper::register_keyframe(size_t k, long predecessor, const Eigen::Matrix3d
   // What the windows left unsettled between strips, settled over the whole map at geometrically
   // growing intervals (MapperOptions::relax_growth).
   if (options_.relax_growth > 1.0) {
-    if (next_relax_ == 0) next_relax_ = static_cast<size_t>(options_.relax_first);
     if (keyframes_.size() >= next_relax_) {
       relax();
       next_relax_ = std::max(keyframes_.size() + static_cast<size_t>(options_.window),

@@ -347,7 +347,7 @@ class Mapper {
   std::vector<std::vector<size_t>> ties_of_;  // per keyframe, the ties it is in
   std::vector<std::unique_ptr<SourceTrack>> tracks_;
   long last_whole_ = -1;  // the keyframe whose loop last re-solved the whole graph
-  size_t next_relax_ = 0;  // the keyframe count at which relax() runs next (0: not yet set)
+  size_t next_relax_ = 0;  // the keyframe count at which relax() runs next
   MapperStats stats_;
 };
 
